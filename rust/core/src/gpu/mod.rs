@@ -1,0 +1,9 @@
+//! Everything that talks to the GPU through wgpu: one process-wide context, the id rasteriser and
+//! the readback helper.
+
+pub mod context;
+pub mod raster;
+pub mod readback;
+
+pub use context::{Gpu, GpuInfo, gpu};
+pub use raster::{GpuMesh, Raster, Tile, rasterize, rasterize_tiles};

@@ -1,0 +1,325 @@
+//! Id rasterisation of a surface's layer-0 cells through wgpu (DESIGN.md §3).
+//!
+//! The real mesh is drawn at s× the image resolution with a depth test; each id pixel gets the
+//! layer-0 cell and its (u, v), from which every layer's cell follows. Ids larger than the adapter's
+//! texture limit (or `max_tile`) are drawn in tiles by offsetting the projection.
+
+use super::context::{Gpu, gpu};
+use super::readback::read_texture;
+use crate::camera::Camera;
+use crate::error::{Error, Result};
+use crate::surface::Surface;
+use glam::{DMat4, DVec3, DVec4, Vec4};
+use std::sync::OnceLock;
+
+/// Supersampling factors allowed (the report uses 2).
+pub const SUPERSAMPLE_RANGE: std::ops::RangeInclusive<u32> = 1..=4;
+
+/// Largest tile drawn at once: 2048² Rgba32Uint is 64 MiB on the GPU and as much to read back.
+pub const DEFAULT_MAX_TILE: u32 = 2048;
+
+const ID_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba32Uint;
+const DEPTH_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Depth32Float;
+
+struct Pipeline {
+    pipeline: wgpu::RenderPipeline,
+    layout: wgpu::BindGroupLayout,
+}
+
+static PIPELINE: OnceLock<Pipeline> = OnceLock::new();
+
+fn pipeline(gpu: &Gpu) -> &'static Pipeline {
+    PIPELINE.get_or_init(|| {
+        let device = &gpu.device;
+        let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
+            label: Some("vdtex raster"),
+            source: wgpu::ShaderSource::Wgsl(include_str!("raster.wgsl").into()),
+        });
+        let storage = |binding| wgpu::BindGroupLayoutEntry {
+            binding,
+            visibility: wgpu::ShaderStages::VERTEX,
+            ty: wgpu::BindingType::Buffer {
+                ty: wgpu::BufferBindingType::Storage { read_only: true },
+                has_dynamic_offset: false,
+                min_binding_size: None,
+            },
+            count: None,
+        };
+        let layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+            label: Some("vdtex raster"),
+            entries: &[
+                wgpu::BindGroupLayoutEntry {
+                    binding: 0,
+                    visibility: wgpu::ShaderStages::VERTEX,
+                    ty: wgpu::BindingType::Buffer {
+                        ty: wgpu::BufferBindingType::Uniform,
+                        has_dynamic_offset: false,
+                        min_binding_size: None,
+                    },
+                    count: None,
+                },
+                storage(1),
+                storage(2),
+            ],
+        });
+        let pl = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+            label: Some("vdtex raster"),
+            bind_group_layouts: &[Some(&layout)],
+            immediate_size: 0,
+        });
+        let pipeline = device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
+            label: Some("vdtex raster"),
+            layout: Some(&pl),
+            vertex: wgpu::VertexState {
+                module: &module,
+                entry_point: Some("vs_main"),
+                compilation_options: Default::default(),
+                buffers: &[],
+            },
+            // No culling: open meshes are seen from both sides, and orientation may be inconsistent.
+            primitive: wgpu::PrimitiveState { cull_mode: None, ..Default::default() },
+            depth_stencil: Some(wgpu::DepthStencilState {
+                format: DEPTH_FORMAT,
+                depth_write_enabled: Some(true),
+                // Reversed z (depth = near / z): larger is closer, precise at every distance.
+                depth_compare: Some(wgpu::CompareFunction::Greater),
+                stencil: Default::default(),
+                bias: Default::default(),
+            }),
+            multisample: Default::default(),
+            fragment: Some(wgpu::FragmentState {
+                module: &module,
+                entry_point: Some("fs_main"),
+                compilation_options: Default::default(),
+                targets: &[Some(wgpu::ColorTargetState {
+                    format: ID_FORMAT,
+                    blend: None,
+                    write_mask: wgpu::ColorWrites::ALL,
+                })],
+            }),
+            multiview_mask: None,
+            cache: None,
+        });
+        Pipeline { pipeline, layout }
+    })
+}
+
+/// A surface's cells uploaded to the GPU. Positions are stored relative to `origin` so that f32
+/// keeps its precision for meshes far from the world origin (DTU is in millimetres at z ≈ 640).
+pub struct GpuMesh {
+    positions: wgpu::Buffer,
+    cells: wgpu::Buffer,
+    num_cells: u32,
+    origin: DVec3,
+    near: f64,
+}
+
+impl GpuMesh {
+    pub fn new(surface: &Surface) -> Result<GpuMesh> {
+        let gpu = gpu()?;
+        let (lo, hi) = surface
+            .positions()
+            .iter()
+            .fold((DVec3::splat(f64::MAX), DVec3::splat(f64::MIN)), |(lo, hi), p| (lo.min(p.as_dvec3()), hi.max(p.as_dvec3())));
+        let origin = 0.5 * (lo + hi);
+        let pos: Vec<Vec4> = surface.positions().iter().map(|p| (p.as_dvec3() - origin).as_vec3().extend(1.0)).collect();
+        let cells: Vec<[u32; 4]> = surface.cells().to_vec();
+        let max = gpu.limits.max_storage_buffer_binding_size as u64;
+        let bytes = (pos.len().max(cells.len()) * 16) as u64;
+        if bytes > max {
+            return Err(Error::Gpu(format!(
+                "the surface needs a {bytes}-byte GPU buffer but the adapter allows {max}"
+            )));
+        }
+        gpu.scoped("uploading the surface", || {
+            let make = |label, data: &[u8]| {
+                let b = gpu.device.create_buffer(&wgpu::BufferDescriptor {
+                    label: Some(label),
+                    size: data.len() as u64,
+                    usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_DST,
+                    mapped_at_creation: false,
+                });
+                gpu.queue.write_buffer(&b, 0, data);
+                b
+            };
+            Ok(GpuMesh {
+                positions: make("vdtex positions", bytemuck::cast_slice(&pos)),
+                cells: make("vdtex cells", bytemuck::cast_slice(&cells)),
+                num_cells: cells.len() as u32,
+                origin,
+                near: 1e-5 * (hi - lo).length().max(f64::MIN_POSITIVE),
+            })
+        })
+    }
+}
+
+/// One rendered tile of the id buffer: `ids[y * width + x]` is (cell + 1 or 0, u bits, v bits,
+/// camera z bits) for id pixel (x0 + x, y0 + y).
+pub struct Tile {
+    pub x0: u32,
+    pub y0: u32,
+    pub width: u32,
+    pub height: u32,
+    pub ids: Vec<[u32; 4]>,
+}
+
+/// A whole id buffer of (W·s) × (H·s) id pixels, row-major, in the packing of [`Tile`].
+pub struct Raster {
+    pub width: u32,
+    pub height: u32,
+    pub ids: Vec<[u32; 4]>,
+}
+
+impl Raster {
+    /// Layer-0 cell of id pixel `i`, `None` for background.
+    #[inline]
+    pub fn cell(&self, i: usize) -> Option<u32> {
+        self.ids[i][0].checked_sub(1)
+    }
+    #[inline]
+    pub fn uv(&self, i: usize) -> [f32; 2] {
+        [f32::from_bits(self.ids[i][1]), f32::from_bits(self.ids[i][2])]
+    }
+    /// Camera-space z of id pixel `i` (0 for background).
+    #[inline]
+    pub fn depth(&self, i: usize) -> f32 {
+        f32::from_bits(self.ids[i][3])
+    }
+}
+
+/// clip = M · (p − origin, 1) for the id pixels [x0, x0 + tw) × [y0, y0 + th) at s× resolution:
+/// id pixel (x, y) has its centre at image pixel ((x + 0.5)/s, (y + 0.5)/s).
+fn clip_from_world(camera: &Camera, s: u32, mesh: &GpuMesh, (x0, y0, tw, th): (u32, u32, u32, u32)) -> DMat4 {
+    let s = s as f64;
+    let (tw, th) = (tw as f64, th as f64);
+    let r = camera.rotation();
+    let t = r * mesh.origin + camera.t();
+    let view = DMat4::from_cols(r.x_axis.extend(0.0), r.y_axis.extend(0.0), r.z_axis.extend(0.0), t.extend(1.0));
+    // Rows of the projection acting on camera coordinates (x, y, z, 1).
+    let row0 = DVec4::new(2.0 * s * camera.fx() / tw, 2.0 * s * camera.skew() / tw, 2.0 * (s * camera.cx() - x0 as f64) / tw - 1.0, 0.0);
+    let row1 = DVec4::new(0.0, -2.0 * s * camera.fy() / th, 1.0 - 2.0 * (s * camera.cy() - y0 as f64) / th, 0.0);
+    let row2 = DVec4::new(0.0, 0.0, 0.0, mesh.near);
+    let row3 = DVec4::new(0.0, 0.0, 1.0, 0.0);
+    DMat4::from_cols(row0, row1, row2, row3).transpose() * view
+}
+
+fn check_supersample(s: u32) -> Result<()> {
+    if !SUPERSAMPLE_RANGE.contains(&s) {
+        return Err(Error::Value(format!("supersample must be in 1..=4, got {s}")));
+    }
+    Ok(())
+}
+
+/// Rasterises `mesh` from `camera` at `s`× resolution, tile by tile, handing each tile to `sink`
+/// in row-major tile order. `max_tile` bounds the tile side (clamped to the adapter's limit).
+pub fn rasterize_tiles(
+    mesh: &GpuMesh,
+    camera: &Camera,
+    s: u32,
+    max_tile: u32,
+    mut sink: impl FnMut(Tile) -> Result<()>,
+) -> Result<()> {
+    check_supersample(s)?;
+    let gpu = gpu()?;
+    let p = pipeline(gpu);
+    let (w, h) = camera.size();
+    let (w, h) = (w as u64 * s as u64, h as u64 * s as u64);
+    if w > u32::MAX as u64 || h > u32::MAX as u64 {
+        return Err(Error::Value(format!("the id buffer ({w}×{h}) is too large")));
+    }
+    let (w, h) = (w as u32, h as u32);
+    let tile = max_tile.clamp(16, gpu.limits.max_texture_dimension_2d);
+    let (tw, th) = (w.min(tile), h.min(tile));
+    let (id_tex, depth_tex, uniforms, bind) = gpu.scoped("creating the id buffer", || {
+        let tex = |label, format, usage| {
+            gpu.device.create_texture(&wgpu::TextureDescriptor {
+                label: Some(label),
+                size: wgpu::Extent3d { width: tw, height: th, depth_or_array_layers: 1 },
+                mip_level_count: 1,
+                sample_count: 1,
+                dimension: wgpu::TextureDimension::D2,
+                format,
+                usage,
+                view_formats: &[],
+            })
+        };
+        let id_tex = tex("vdtex ids", ID_FORMAT, wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::COPY_SRC);
+        let depth_tex = tex("vdtex depth", DEPTH_FORMAT, wgpu::TextureUsages::RENDER_ATTACHMENT);
+        let uniforms = gpu.device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("vdtex raster uniforms"),
+            size: 64,
+            usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        });
+        let bind = gpu.device.create_bind_group(&wgpu::BindGroupDescriptor {
+            label: Some("vdtex raster"),
+            layout: &p.layout,
+            entries: &[
+                wgpu::BindGroupEntry { binding: 0, resource: uniforms.as_entire_binding() },
+                wgpu::BindGroupEntry { binding: 1, resource: mesh.positions.as_entire_binding() },
+                wgpu::BindGroupEntry { binding: 2, resource: mesh.cells.as_entire_binding() },
+            ],
+        });
+        Ok((id_tex, depth_tex, uniforms, bind))
+    })?;
+    let id_view = id_tex.create_view(&Default::default());
+    let depth_view = depth_tex.create_view(&Default::default());
+    for y0 in (0..h).step_by(th as usize) {
+        for x0 in (0..w).step_by(tw as usize) {
+            let m = clip_from_world(camera, s, mesh, (x0, y0, tw, th)).as_mat4();
+            let bytes = gpu.scoped("rasterising", || {
+                gpu.queue.write_buffer(&uniforms, 0, bytemuck::cast_slice(&m.to_cols_array()));
+                let mut enc = gpu.device.create_command_encoder(&Default::default());
+                {
+                    let mut pass = enc.begin_render_pass(&wgpu::RenderPassDescriptor {
+                        label: Some("vdtex ids"),
+                        color_attachments: &[Some(wgpu::RenderPassColorAttachment {
+                            view: &id_view,
+                            depth_slice: None,
+                            resolve_target: None,
+                            ops: wgpu::Operations { load: wgpu::LoadOp::Clear(wgpu::Color::TRANSPARENT), store: wgpu::StoreOp::Store },
+                        })],
+                        depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
+                            view: &depth_view,
+                            depth_ops: Some(wgpu::Operations { load: wgpu::LoadOp::Clear(0.0), store: wgpu::StoreOp::Discard }),
+                            stencil_ops: None,
+                        }),
+                        timestamp_writes: None,
+                        occlusion_query_set: None,
+                        multiview_mask: None,
+                    });
+                    pass.set_pipeline(&p.pipeline);
+                    pass.set_bind_group(0, &bind, &[]);
+                    pass.draw(0..mesh.num_cells * 6, 0..1);
+                }
+                gpu.queue.submit([enc.finish()]);
+                read_texture(gpu, &id_tex, 16)
+            })?;
+            let all: &[[u32; 4]] = bytemuck::cast_slice(&bytes);
+            // Crop the tile where it runs past the id buffer's right or bottom edge.
+            let (cw, ch) = ((w - x0).min(tw), (h - y0).min(th));
+            let ids = if cw == tw && ch == th {
+                all.to_vec()
+            } else {
+                (0..ch as usize).flat_map(|y| all[y * tw as usize..y * tw as usize + cw as usize].iter().copied()).collect()
+            };
+            sink(Tile { x0, y0, width: cw, height: ch, ids })?;
+        }
+    }
+    Ok(())
+}
+
+/// Rasterises into one id buffer of (W·s) × (H·s) pixels.
+pub fn rasterize(mesh: &GpuMesh, camera: &Camera, s: u32, max_tile: u32) -> Result<Raster> {
+    check_supersample(s)?;
+    let (w, h) = (camera.size().0 * s, camera.size().1 * s);
+    let mut ids = vec![[0u32; 4]; w as usize * h as usize];
+    rasterize_tiles(mesh, camera, s, max_tile, |t| {
+        for y in 0..t.height as usize {
+            let dst = (t.y0 as usize + y) * w as usize + t.x0 as usize;
+            ids[dst..dst + t.width as usize].copy_from_slice(&t.ids[y * t.width as usize..(y + 1) * t.width as usize]);
+        }
+        Ok(())
+    })?;
+    Ok(Raster { width: w, height: h, ids })
+}

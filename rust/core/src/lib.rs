@@ -1,0 +1,20 @@
+//! vdtex-core: view-dependent texture maps after Grimm & Kowalski, *Creating View-dependent
+//! Texture Maps* (WUCS-2002-9). Pure Rust; the Python bindings live in `rust/python`.
+//!
+//! Data flow (DESIGN.md §1): [`mesh::Mesh`] → [`surface::Surface`] (layer-0 quad cells) →
+//! [`view::View`] (camera + image, rasterised on the GPU into per-cell samples) → pyramids →
+//! texture atlas → render.
+
+pub mod camera;
+pub mod cells;
+pub mod error;
+pub mod gpu;
+pub mod mesh;
+pub mod surface;
+pub mod view;
+
+pub use camera::Camera;
+pub use error::{Error, Result};
+pub use mesh::{Mesh, MeshReport};
+pub use surface::Surface;
+pub use view::{View, ViewKind};

@@ -1,0 +1,372 @@
+//! The surface of DESIGN.md §2: layer-0 quad cells over the input mesh, their (u, v)
+//! parameterisation, edge adjacency across charts, corner valence and frames.
+//!
+//! Every layer-0 cell has corners P00, P10, P11, P01 (counter-clockwise like the input face) and is
+//! two triangles split along its (0,0)–(1,1) diagonal with (u, v) linear on each; the rasteriser and
+//! the texel→surface map use this same mapping, so they agree exactly.
+
+use crate::cells;
+use crate::error::{Error, Result};
+use crate::mesh::{Mesh, MeshReport, newell_normal};
+use glam::{Vec2, Vec3};
+use rayon::prelude::*;
+use std::collections::HashMap;
+
+/// The (u, v) of a cell's corners in order P00, P10, P11, P01. Edge e runs from corner e to
+/// corner (e + 1) % 4: e0 is v = 0, e1 is u = 1, e2 is v = 1, e3 is u = 0.
+pub const CORNER_UV: [Vec2; 4] = [Vec2::new(0.0, 0.0), Vec2::new(1.0, 0.0), Vec2::new(1.0, 1.0), Vec2::new(0.0, 1.0)];
+
+/// Largest dense per-layer array handed out (cell centres, id meshes): beyond this a layer is too
+/// big to materialise, and the call says so instead of exhausting memory.
+pub const MAX_DENSE_CELLS: u64 = 1 << 28;
+
+/// The cell across one edge of a layer-0 cell.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Neighbour {
+    /// Neighbouring layer-0 cell.
+    pub cell: u32,
+    /// Its edge (0..4) that is shared.
+    pub edge: u8,
+    /// True when both cells traverse the shared edge in the same direction (the two charts have
+    /// opposite orientation). Consistently oriented meshes always have `false`.
+    pub same_direction: bool,
+}
+
+#[derive(Clone, Debug)]
+pub struct Surface {
+    layers: u32,
+    /// Cell-mesh vertices: the input vertices, then edge midpoints, then face centroids.
+    positions: Vec<Vec3>,
+    /// Smooth normals at the cell-mesh vertices (area-weighted face normals, interpolated).
+    normals: Vec<Vec3>,
+    /// Layer-0 cells as corner vertex indices P00, P10, P11, P01.
+    cells: Vec<[u32; 4]>,
+    /// Per cell and edge, the neighbour across it, `None` on boundaries and non-manifold edges.
+    neighbours: Vec<[Option<Neighbour>; 4]>,
+    /// Per cell-mesh vertex, the number of cells around it.
+    vertex_valence: Vec<u32>,
+    /// Per cell-mesh vertex, whether it lies on a boundary (or non-manifold) edge.
+    vertex_on_boundary: Vec<bool>,
+    report: MeshReport,
+}
+
+impl Surface {
+    /// Builds the cells of a cleaned mesh with layers 0..=`layers`.
+    pub fn new(mesh: &Mesh, report: MeshReport, layers: u32) -> Result<Surface> {
+        if layers > cells::MAX_LAYERS {
+            return Err(Error::Value(format!("layers must be in 0..={}, got {layers}", cells::MAX_LAYERS)));
+        }
+        let nf = mesh.num_faces();
+        // Mixed meshes split every face (quads too): a quad kept whole beside a split triangle
+        // would meet two half-edges along one edge (a T-junction) and break the adjacency.
+        let all_quads = (0..nf).all(|f| mesh.face(f).len() == 4);
+        let mut positions = mesh.positions.clone();
+        let face_normals: Vec<Vec3> = (0..nf).map(|f| newell_normal(&mesh.positions, mesh.face(f))).collect();
+        let mut normals = vec![Vec3::ZERO; positions.len()];
+        for f in 0..nf {
+            for &i in mesh.face(f) {
+                normals[i as usize] += face_normals[f];
+            }
+        }
+        for n in normals.iter_mut() {
+            *n = n.normalize_or_zero();
+        }
+        let mut cells_out: Vec<[u32; 4]> = Vec::with_capacity(if all_quads { nf } else { mesh.face_indices.len() });
+        if all_quads {
+            for f in 0..nf {
+                let q = mesh.face(f);
+                cells_out.push([q[0], q[1], q[2], q[3]]);
+            }
+        } else {
+            let mut midpoint: HashMap<(u32, u32), u32> = HashMap::with_capacity(mesh.face_indices.len());
+            for f in 0..nf {
+                let face = mesh.face(f);
+                let n = face.len();
+                let mut mids = Vec::with_capacity(n);
+                for k in 0..n {
+                    let (a, b) = (face[k], face[(k + 1) % n]);
+                    let key = (a.min(b), a.max(b));
+                    let m = *midpoint.entry(key).or_insert_with(|| {
+                        positions.push(0.5 * (positions[a as usize] + positions[b as usize]));
+                        let nm = (normals[a as usize] + normals[b as usize]).normalize_or_zero();
+                        normals.push(if nm == Vec3::ZERO { face_normals[f].normalize_or_zero() } else { nm });
+                        (positions.len() - 1) as u32
+                    });
+                    mids.push(m);
+                }
+                let centroid = face.iter().map(|&i| positions[i as usize]).sum::<Vec3>() / n as f32;
+                let nc = face.iter().map(|&i| normals[i as usize]).sum::<Vec3>().normalize_or_zero();
+                positions.push(centroid);
+                normals.push(if nc == Vec3::ZERO { face_normals[f].normalize_or_zero() } else { nc });
+                let c = (positions.len() - 1) as u32;
+                for k in 0..n {
+                    // Corner k: its vertex, the midpoint of the edge leaving it, the centroid,
+                    // the midpoint of the edge arriving at it — counter-clockwise like the face.
+                    cells_out.push([face[k], mids[k], c, mids[(k + n - 1) % n]]);
+                }
+            }
+        }
+        for n in normals.iter_mut() {
+            if *n == Vec3::ZERO {
+                *n = Vec3::Z;
+            }
+        }
+        if cells_out.len() >= u32::MAX as usize - 1 {
+            return Err(Error::Mesh(format!("the mesh makes {} cells; at most 2^32 - 2 are supported", cells_out.len())));
+        }
+        let (neighbours, vertex_on_boundary) = adjacency(&cells_out, positions.len());
+        let mut vertex_valence = vec![0u32; positions.len()];
+        for c in &cells_out {
+            for &v in c {
+                vertex_valence[v as usize] += 1;
+            }
+        }
+        Ok(Surface { layers, positions, normals, cells: cells_out, neighbours, vertex_valence, vertex_on_boundary, report })
+    }
+
+    /// Loads an OBJ and builds its cells.
+    pub fn from_obj(path: &std::path::Path, layers: u32) -> Result<Surface> {
+        let (mesh, report) = Mesh::from_obj(path)?;
+        Surface::new(&mesh, report, layers)
+    }
+
+    pub fn layers(&self) -> u32 {
+        self.layers
+    }
+    pub fn num_base_cells(&self) -> usize {
+        self.cells.len()
+    }
+    pub fn num_cells(&self, k: u32) -> u64 {
+        self.cells.len() as u64 * cells::cells_per_base(k)
+    }
+    pub fn positions(&self) -> &[Vec3] {
+        &self.positions
+    }
+    pub fn vertex_normals(&self) -> &[Vec3] {
+        &self.normals
+    }
+    pub fn cells(&self) -> &[[u32; 4]] {
+        &self.cells
+    }
+    pub fn report(&self) -> &MeshReport {
+        &self.report
+    }
+    pub fn neighbour(&self, cell: u32, edge: u8) -> Option<Neighbour> {
+        self.neighbours[cell as usize][edge as usize]
+    }
+    /// Valence of each corner of a cell (cells around that corner's vertex) and whether the corner
+    /// lies on a boundary.
+    pub fn corner_valence(&self, cell: u32) -> [(u32, bool); 4] {
+        self.cells[cell as usize].map(|v| (self.vertex_valence[v as usize], self.vertex_on_boundary[v as usize]))
+    }
+
+    /// Checks a layer index and that its dense arrays fit in memory.
+    pub fn check_layer(&self, k: u32) -> Result<()> {
+        if k > self.layers {
+            return Err(Error::Value(format!("layer must be in 0..={}, got {k}", self.layers)));
+        }
+        if self.num_cells(k) > MAX_DENSE_CELLS {
+            return Err(Error::Value(format!(
+                "layer {k} has {} cells, more than the {} a dense per-cell array may hold",
+                self.num_cells(k),
+                MAX_DENSE_CELLS
+            )));
+        }
+        Ok(())
+    }
+
+    fn corners(&self, cell: u32) -> [Vec3; 4] {
+        self.cells[cell as usize].map(|v| self.positions[v as usize])
+    }
+
+    /// The surface point at (u, v) of a layer-0 cell, on the two-triangle parameterisation.
+    pub fn point(&self, cell: u32, uv: Vec2) -> Vec3 {
+        let [p00, p10, p11, p01] = self.corners(cell);
+        if uv.x >= uv.y { p00 + uv.x * (p10 - p00) + uv.y * (p11 - p10) } else { p00 + uv.x * (p11 - p01) + uv.y * (p01 - p00) }
+    }
+
+    /// The frame at (u, v): smooth normal n (bilinear in the corner normals) and tangent x = ∂P/∂u
+    /// made orthogonal to n (DESIGN.md §2; Appendix B puts n on +y and x on +x).
+    pub fn frame(&self, cell: u32, uv: Vec2) -> (Vec3, Vec3) {
+        let c = self.cells[cell as usize];
+        let nrm = |i: usize| self.normals[c[i] as usize];
+        let (u, v) = (uv.x, uv.y);
+        let mut n = ((1.0 - u) * (1.0 - v) * nrm(0) + u * (1.0 - v) * nrm(1) + u * v * nrm(2) + (1.0 - u) * v * nrm(3))
+            .normalize_or_zero();
+        let [p00, p10, p11, p01] = self.corners(cell);
+        let dpdu = if u >= v { p10 - p00 } else { p11 - p01 };
+        if n == Vec3::ZERO {
+            n = (p10 - p00).cross(p01 - p00).normalize_or_zero();
+        }
+        let x = (dpdu - dpdu.dot(n) * n).normalize_or_zero();
+        let x = if x == Vec3::ZERO { n.any_orthonormal_vector() } else { x };
+        (n, x)
+    }
+
+    /// `f(c, i, j)` for every layer-k cell, in key order, in parallel.
+    fn for_each_cell<T: Send>(&self, k: u32, f: impl Fn(u32, u32, u32) -> T + Sync) -> Vec<T> {
+        (0..self.num_cells(k))
+            .into_par_iter()
+            .map(|key| {
+                let (c, i, j) = cells::unkey(key, k);
+                f(c, i, j)
+            })
+            .collect()
+    }
+
+    fn centre_uv(k: u32, i: u32, j: u32) -> Vec2 {
+        let s = 1.0 / (1u32 << k) as f32;
+        Vec2::new((i as f32 + 0.5) * s, (j as f32 + 0.5) * s)
+    }
+
+    /// Surface point at the centre of every layer-k cell, indexed by key.
+    pub fn cell_centers(&self, k: u32) -> Result<Vec<Vec3>> {
+        self.check_layer(k)?;
+        Ok(self.for_each_cell(k, |c, i, j| self.point(c, Self::centre_uv(k, i, j))))
+    }
+
+    /// Normal at the centre of every layer-k cell, indexed by key.
+    pub fn cell_normals(&self, k: u32) -> Result<Vec<Vec3>> {
+        self.check_layer(k)?;
+        Ok(self.for_each_cell(k, |c, i, j| self.frame(c, Self::centre_uv(k, i, j)).0))
+    }
+
+    /// The report's Figure 1: one quad per layer-k cell (its (u, v) square's corners on the
+    /// surface), four vertices of its own each. Returns (vertices, quads), quads in key order.
+    pub fn id_mesh(&self, k: u32) -> Result<(Vec<Vec3>, Vec<[u32; 4]>)> {
+        self.check_layer(k)?;
+        let s = 1.0 / (1u32 << k) as f32;
+        let verts: Vec<[Vec3; 4]> = self.for_each_cell(k, |c, i, j| {
+            CORNER_UV.map(|d| self.point(c, Vec2::new((i as f32 + d.x) * s, (j as f32 + d.y) * s)))
+        });
+        let quads = (0..verts.len() as u32).map(|q| [4 * q, 4 * q + 1, 4 * q + 2, 4 * q + 3]).collect();
+        Ok((verts.into_iter().flatten().collect(), quads))
+    }
+
+    /// Maps a point on edge `edge` of `cell` at parameter t (along the edge's direction) to the
+    /// neighbouring chart: (neighbour cell, its edge, parameter there).
+    pub fn across(&self, cell: u32, edge: u8, t: f32) -> Option<(u32, u8, f32)> {
+        self.neighbour(cell, edge).map(|n| (n.cell, n.edge, if n.same_direction { t } else { 1.0 - t }))
+    }
+}
+
+/// Edge adjacency of quad cells: pairs each cell edge with the one other cell edge on the same
+/// undirected vertex pair. Edges used once (boundary) or more than twice (non-manifold) get no
+/// neighbour; their vertices are marked as boundary vertices.
+fn adjacency(cells: &[[u32; 4]], num_vertices: usize) -> (Vec<[Option<Neighbour>; 4]>, Vec<bool>) {
+    let mut edges: HashMap<(u32, u32), Vec<(u32, u8, bool)>> = HashMap::with_capacity(cells.len() * 2);
+    for (c, q) in cells.iter().enumerate() {
+        for e in 0..4u8 {
+            let (a, b) = (q[e as usize], q[(e as usize + 1) % 4]);
+            edges.entry((a.min(b), a.max(b))).or_default().push((c as u32, e, a < b));
+        }
+    }
+    let mut out = vec![[None; 4]; cells.len()];
+    let mut boundary = vec![false; num_vertices];
+    for (&(a, b), uses) in &edges {
+        if let [(c0, e0, d0), (c1, e1, d1)] = uses[..] {
+            let same_direction = d0 == d1;
+            out[c0 as usize][e0 as usize] = Some(Neighbour { cell: c1, edge: e1, same_direction });
+            out[c1 as usize][e1 as usize] = Some(Neighbour { cell: c0, edge: e0, same_direction });
+        } else {
+            boundary[a as usize] = true;
+            boundary[b as usize] = true;
+        }
+    }
+    (out, boundary)
+}
+
+#[cfg(test)]
+pub(crate) mod tests {
+    use super::*;
+
+    /// A unit cube of 6 quads, outward-facing.
+    pub fn cube() -> Surface {
+        let p = [
+            [0., 0., 0.], [1., 0., 0.], [1., 1., 0.], [0., 1., 0.],
+            [0., 0., 1.], [1., 0., 1.], [1., 1., 1.], [0., 1., 1.],
+        ];
+        let faces: [[u32; 4]; 6] = [[0, 3, 2, 1], [4, 5, 6, 7], [0, 1, 5, 4], [2, 3, 7, 6], [1, 2, 6, 5], [0, 4, 7, 3]];
+        let off: Vec<u32> = (0..=6).map(|i| 4 * i).collect();
+        let idx: Vec<u32> = faces.iter().flatten().copied().collect();
+        let (m, r) = Mesh::new(p.iter().map(|v| Vec3::from(*v)).collect(), &off, &idx, "cube").unwrap();
+        Surface::new(&m, r, 3).unwrap()
+    }
+
+    fn tetra() -> Surface {
+        let p = [[0., 0., 0.], [1., 0., 0.], [0., 1., 0.], [0., 0., 1.]];
+        let idx = [0, 2, 1, 0, 1, 3, 1, 2, 3, 0, 3, 2];
+        let (m, r) = Mesh::new(p.iter().map(|v| Vec3::from(*v)).collect(), &[0, 3, 6, 9, 12], &idx, "t").unwrap();
+        Surface::new(&m, r, 2).unwrap()
+    }
+
+    #[test]
+    fn cube_corners_have_valence_three_and_adjacency_is_symmetric() {
+        for s in [cube(), tetra()] {
+            for c in 0..s.num_base_cells() as u32 {
+                for e in 0..4u8 {
+                    let n = s.neighbour(c, e).expect("closed mesh has no boundary");
+                    let back = s.neighbour(n.cell, n.edge).unwrap();
+                    assert_eq!((back.cell, back.edge), (c, e));
+                    assert!(!n.same_direction, "consistently oriented");
+                    // The shared edge's endpoints coincide (reversed traversal).
+                    let a0 = s.point(c, CORNER_UV[e as usize]);
+                    let b1 = s.point(n.cell, CORNER_UV[(n.edge as usize + 1) % 4]);
+                    assert!(a0.distance(b1) < 1e-6);
+                }
+            }
+        }
+        let s = cube();
+        assert_eq!(s.num_base_cells(), 6);
+        for c in 0..6 {
+            assert!(s.corner_valence(c).iter().all(|&(v, b)| v == 3 && !b));
+        }
+        // A tetrahedron splits into 12 quads: original corners valence 3, midpoints 4, centroids 3.
+        let t = tetra();
+        assert_eq!(t.num_base_cells(), 12);
+        assert_eq!(t.num_cells(2), 12 * 16);
+        assert_eq!(t.corner_valence(0).map(|c| c.0), [3, 4, 3, 4]);
+    }
+
+    #[test]
+    fn parameterisation_hits_corners_and_frames_are_orthonormal() {
+        let s = tetra();
+        for c in 0..12u32 {
+            for (k, uv) in CORNER_UV.iter().enumerate() {
+                let p = s.point(c, *uv);
+                assert!(p.distance(s.positions[s.cells[c as usize][k] as usize]) < 1e-6);
+            }
+            let (n, x) = s.frame(c, Vec2::new(0.3, 0.6));
+            assert!((n.length() - 1.0).abs() < 1e-5 && (x.length() - 1.0).abs() < 1e-5 && n.dot(x).abs() < 1e-5);
+        }
+        let cube = cube();
+        // Face 1 (z = 1) has outward normal +z at its centre and ∂P/∂u along +x.
+        let (n, x) = cube.frame(1, Vec2::splat(0.5));
+        assert!(n.distance(Vec3::new(0.577, 0.577, 0.577)) < 0.01 || n.z > 0.5);
+        assert!(x.x > 0.5);
+        let centres = cube.cell_centers(1).unwrap();
+        assert_eq!(centres.len(), 24);
+        assert!(centres[cells::key(1, 0, 0, 1) as usize].distance(Vec3::new(0.25, 0.25, 1.0)) < 1e-6);
+    }
+
+    #[test]
+    fn boundaries_and_non_manifold_edges_have_no_neighbour() {
+        // Three triangles on one edge (0, 1), plus a fourth closing nothing.
+        let p = [[0., 0., 0.], [1., 0., 0.], [0., 1., 0.], [0., -1., 0.], [0., 0., 1.]];
+        let idx = [0, 1, 2, 1, 0, 3, 0, 1, 4];
+        let (m, r) = Mesh::new(p.iter().map(|v| Vec3::from(*v)).collect(), &[0, 3, 6, 9], &idx, "nm").unwrap();
+        assert_eq!(r.non_manifold_edges, 1);
+        let s = Surface::new(&m, r, 1).unwrap();
+        let mut linked = 0;
+        for c in 0..s.num_base_cells() as u32 {
+            for e in 0..4 {
+                if let Some(n) = s.neighbour(c, e) {
+                    linked += 1;
+                    assert_eq!(s.neighbour(n.cell, n.edge).map(|b| b.cell), Some(c));
+                }
+            }
+        }
+        // Inside each triangle: 3 spokes to the centroid, linked both ways = 6 per triangle.
+        assert_eq!(linked, 18);
+    }
+}

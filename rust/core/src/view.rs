@@ -1,0 +1,259 @@
+//! A view: camera + RGBA image (alpha = mask) + kind, rasterised once into the per-view cache of
+//! DESIGN.md §3: the covered id pixels sorted by their finest-layer cell key, each with the image
+//! pixel under it. Every layer's cells are contiguous runs of that array, so cell colours at any
+//! layer, the view's depth and a re-imaged view's colours all come from it without rasterising again.
+
+use crate::camera::Camera;
+use crate::cells;
+use crate::error::{Error, Result};
+use crate::gpu::{GpuMesh, rasterize_tiles};
+use crate::gpu::raster::DEFAULT_MAX_TILE;
+use crate::surface::Surface;
+use rayon::prelude::*;
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum ViewKind {
+    /// Contributes to the view-independent colour pyramid.
+    Independent,
+    /// Contributes to the view-dependent hemisphere pyramid.
+    Dependent,
+}
+
+/// An RGBA image in linear [0, 1] floats, row-major, top row first. Alpha is the mask.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Image {
+    pub width: u32,
+    pub height: u32,
+    pub rgba: Vec<[f32; 4]>,
+}
+
+impl Image {
+    pub fn new(width: u32, height: u32, rgba: Vec<[f32; 4]>) -> Result<Image> {
+        if rgba.len() != width as usize * height as usize {
+            return Err(Error::Value(format!("image data has {} pixels, expected {width}×{height}", rgba.len())));
+        }
+        if let Some(i) = rgba.iter().position(|p| p.iter().any(|c| !c.is_finite())) {
+            return Err(Error::Value(format!(
+                "image pixel ({}, {}) is not finite; expected finite colours",
+                i % width as usize,
+                i / width as usize
+            )));
+        }
+        Ok(Image { width, height, rgba })
+    }
+}
+
+/// Per-cell colours a view sees at one layer (only cells with at least one id pixel).
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct CellColors {
+    /// Cell keys at the layer, ascending.
+    pub keys: Vec<u64>,
+    /// Σ α·rgb / Σ α per cell (0 where Σ α = 0).
+    pub rgb: Vec<[f32; 3]>,
+    /// Mean alpha of the cell's id pixels: the masked fraction of the cell this view sees.
+    pub mask: Vec<f32>,
+}
+
+pub struct View {
+    camera: Camera,
+    kind: ViewKind,
+    supersample: u32,
+    layers: u32,
+    /// Finest-layer keys of the covered id pixels, ascending.
+    keys: Vec<u64>,
+    /// Image pixel index (y·W + x) under each id pixel, in the order of `keys`.
+    pixels: Vec<u32>,
+    depth: f64,
+    image: Image,
+}
+
+impl View {
+    /// Rasterises `surface` (uploaded as `mesh`) from `camera` at `supersample`× and builds the
+    /// cache. The image must have the camera's size.
+    pub fn new(
+        surface: &Surface,
+        mesh: &GpuMesh,
+        camera: Camera,
+        image: Image,
+        kind: ViewKind,
+        supersample: u32,
+    ) -> Result<View> {
+        check_size(&camera, &image)?;
+        let layers = surface.layers();
+        let (w, s) = (camera.size().0, supersample);
+        let mut pairs: Vec<(u64, u32)> = Vec::new();
+        rasterize_tiles(mesh, &camera, s, DEFAULT_MAX_TILE, |t| {
+            let rows: Vec<Vec<(u64, u32)>> = (0..t.height)
+                .into_par_iter()
+                .map(|y| {
+                    let yy = t.y0 + y;
+                    let row = &t.ids[(y * t.width) as usize..((y + 1) * t.width) as usize];
+                    row.iter()
+                        .enumerate()
+                        .filter(|(_, id)| id[0] != 0)
+                        .map(|(x, id)| {
+                            let xx = t.x0 + x as u32;
+                            let key = cells::key_at(id[0] - 1, f32::from_bits(id[1]), f32::from_bits(id[2]), layers);
+                            (key, (yy / s) * w + xx / s)
+                        })
+                        .collect()
+                })
+                .collect();
+            pairs.extend(rows.into_iter().flatten());
+            Ok(())
+        })?;
+        // Sorting whole (key, pixel) pairs makes the order unique, hence deterministic.
+        pairs.par_sort_unstable();
+        let keys: Vec<u64> = pairs.iter().map(|p| p.0).collect();
+        let pixels: Vec<u32> = pairs.iter().map(|p| p.1).collect();
+        drop(pairs);
+        let depth = depth_of(&keys, layers, supersample);
+        Ok(View { camera, kind, supersample, layers, keys, pixels, depth, image })
+    }
+
+    pub fn camera(&self) -> &Camera {
+        &self.camera
+    }
+    pub fn kind(&self) -> ViewKind {
+        self.kind
+    }
+    pub fn supersample(&self) -> u32 {
+        self.supersample
+    }
+    pub fn image(&self) -> &Image {
+        &self.image
+    }
+    /// Number of covered id pixels.
+    pub fn num_samples(&self) -> usize {
+        self.keys.len()
+    }
+    /// The layer whose cells each cover one image pixel (DESIGN.md §3), in [0, L].
+    pub fn depth(&self) -> f64 {
+        self.depth
+    }
+    /// The two layers the view contributes to, (i, i + 1) with i = ⌊d⌋, kept within 0..=L:
+    /// a view at d = L gives (L − 1, L) with all its weight on L.
+    pub fn bracketing_layers(&self) -> (u32, u32) {
+        if self.layers == 0 {
+            return (0, 0);
+        }
+        let i = (self.depth.floor() as u32).min(self.layers - 1);
+        (i, i + 1)
+    }
+
+    /// Replaces the image (painting): colours are recomputed from the cache, without rasterising.
+    pub fn set_image(&mut self, image: Image) -> Result<()> {
+        check_size(&self.camera, &image)?;
+        self.image = image;
+        Ok(())
+    }
+
+    /// Colour and mask of every cell the view sees at layer `k`.
+    pub fn cell_colors(&self, k: u32) -> Result<CellColors> {
+        if k > self.layers {
+            return Err(Error::Value(format!("layer must be in 0..={}, got {k}", self.layers)));
+        }
+        let shift = 2 * (self.layers - k);
+        let runs = runs(&self.keys, shift);
+        let per: Vec<(u64, [f32; 3], f32)> = runs
+            .par_windows(2)
+            .map(|w| {
+                let (a, b) = (w[0], w[1]);
+                let (mut sa, mut rgb) = (0.0f64, [0.0f64; 3]);
+                for &p in &self.pixels[a..b] {
+                    let c = self.image.rgba[p as usize];
+                    let al = c[3] as f64;
+                    sa += al;
+                    for i in 0..3 {
+                        rgb[i] += al * c[i] as f64;
+                    }
+                }
+                let col = if sa > 0.0 { rgb.map(|v| (v / sa) as f32) } else { [0.0; 3] };
+                (self.keys[a] >> shift, col, (sa / (b - a) as f64) as f32)
+            })
+            .collect();
+        let mut out = CellColors { keys: Vec::with_capacity(per.len()), rgb: Vec::with_capacity(per.len()), mask: Vec::with_capacity(per.len()) };
+        for (k, c, m) in per {
+            out.keys.push(k);
+            out.rgb.push(c);
+            out.mask.push(m);
+        }
+        Ok(out)
+    }
+}
+
+fn check_size(camera: &Camera, image: &Image) -> Result<()> {
+    if (image.width, image.height) != camera.size() {
+        return Err(Error::Value(format!(
+            "image is {}×{} but the camera is {}×{}; expected the camera's size",
+            image.width,
+            image.height,
+            camera.size().0,
+            camera.size().1
+        )));
+    }
+    Ok(())
+}
+
+/// Start indices of the runs of equal `key >> shift` in sorted `keys`, with `keys.len()` appended.
+fn runs(keys: &[u64], shift: u32) -> Vec<usize> {
+    let mut out = Vec::new();
+    for i in 0..keys.len() {
+        if i == 0 || keys[i] >> shift != keys[i - 1] >> shift {
+            out.push(i);
+        }
+    }
+    out.push(keys.len());
+    out
+}
+
+/// Depth of DESIGN.md §3: with N_k the image pixels per visible layer-k cell (id pixels / s²),
+/// d = k + log4(N_k), measured at the first layer where N_k < 1 (coarse layers are biased by
+/// partly hidden cells), clamped to [0, L]. The exact form of the report's linear approximation.
+pub fn depth_of(keys: &[u64], layers: u32, supersample: u32) -> f64 {
+    if keys.is_empty() {
+        return 0.0;
+    }
+    let pixels = keys.len() as f64 / (supersample * supersample) as f64;
+    let mut d = layers as f64;
+    for k in 0..=layers {
+        let shift = 2 * (layers - k);
+        let visible = 1 + keys.windows(2).filter(|w| w[0] >> shift != w[1] >> shift).count();
+        let n_k = pixels / visible as f64;
+        if n_k < 1.0 || k == layers {
+            d = k as f64 + n_k.log(4.0);
+            break;
+        }
+    }
+    d.clamp(0.0, layers as f64)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn depth_is_the_layer_where_a_cell_covers_one_pixel() {
+        // L = 4, s = 2: 16 layer-0 cells, 4 id pixels (1 image pixel) on each of their 256 fine
+        // cells: N_0 = 256, …, N_4 = 1, never below 1, so d = 4 + log4(1) = 4.
+        let mut keys = Vec::new();
+        for c in 0..16u64 {
+            for f in 0..256u64 {
+                keys.extend(std::iter::repeat_n(c * 256 + f, 4));
+            }
+        }
+        assert!((depth_of(&keys, 4, 2) - 4.0).abs() < 1e-12);
+        // Keep one id pixel per fine cell: N_4 = 1/4 → d = 4 + log4(1/4) = 3.
+        keys.dedup();
+        assert!((depth_of(&keys, 4, 2) - 3.0).abs() < 1e-12);
+        assert_eq!(depth_of(&[], 4, 2), 0.0);
+    }
+
+    #[test]
+    fn runs_split_at_coarse_cell_changes() {
+        let keys = [0, 1, 4, 5, 16, 17];
+        assert_eq!(runs(&keys, 0), vec![0, 1, 2, 3, 4, 5, 6]);
+        assert_eq!(runs(&keys, 2), vec![0, 2, 4, 6]);
+        assert_eq!(runs(&keys, 4), vec![0, 4, 6]);
+    }
+}
