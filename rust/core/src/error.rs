@@ -19,6 +19,9 @@ pub enum Error {
     /// An argument has the wrong shape, size or value.
     #[error("{0}")]
     Value(String),
+    /// A file is truncated, corrupt or not in the expected format.
+    #[error("{0}")]
+    Format(String),
     /// A file could not be read or written.
     #[error("{path}: {source}")]
     Io {

@@ -9,6 +9,7 @@ pub mod camera;
 pub mod cells;
 pub mod error;
 pub mod gpu;
+pub mod image;
 pub mod mesh;
 pub mod surface;
 pub mod view;

@@ -1,3 +1,24 @@
+//! Thin PyO3 bindings of vdtex-core: each file converts arguments for one concept and delegates.
+//! Users import `vdtex`, never this module.
+
 use pyo3::prelude::*;
+
+mod camera;
+mod errors;
+mod gpu;
+mod image;
+mod surface;
+mod view;
+
 #[pymodule]
-fn _vdtex(_m: &Bound<'_, PyModule>) -> PyResult<()> { Ok(()) }
+fn _vdtex(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    errors::register(m)?;
+    m.add_class::<surface::PySurface>()?;
+    m.add_class::<camera::PyCamera>()?;
+    m.add_class::<view::PyView>()?;
+    m.add_function(wrap_pyfunction!(gpu::gpu_info, m)?)?;
+    m.add_function(wrap_pyfunction!(gpu::rasterize, m)?)?;
+    m.add_function(wrap_pyfunction!(image::read_image, m)?)?;
+    m.add("__version__", env!("CARGO_PKG_VERSION"))?;
+    Ok(())
+}

@@ -1,0 +1,36 @@
+"""vdtex: view-dependent texture maps from many images, blended on the surface.
+
+After Grimm & Kowalski, *Creating View-dependent Texture Maps* (WUCS-2002-9). Images of a known
+object, each with its camera, become per-cell data on a hierarchy of surface cells; per camera a
+texture map is refilled from that data at a nearly fixed cost.
+"""
+
+from __future__ import annotations
+
+from . import io
+from ._vdtex import __version__
+from .camera import Camera
+from .errors import CameraError, FormatError, GpuError, MeshError, MeshWarning, VdtexError
+from .gpu import gpu_info
+from .image import read_image
+from .raster import Raster, rasterize
+from .surface import Surface
+from .view import View
+
+__all__ = [
+    "Camera",
+    "CameraError",
+    "FormatError",
+    "GpuError",
+    "MeshError",
+    "MeshWarning",
+    "Raster",
+    "Surface",
+    "VdtexError",
+    "View",
+    "__version__",
+    "gpu_info",
+    "io",
+    "rasterize",
+    "read_image",
+]

@@ -1,0 +1,131 @@
+"""Views: an image of the surface with its camera, rasterised once into a per-view cache.
+
+The cache holds every covered id pixel sorted by its finest-layer cell key, with the image pixel
+under it, so colours at any layer (and after the image is repainted) come without rasterising
+again. The view's **depth** d is the layer whose cells each cover about one image pixel:
+with N_k the image pixels per visible layer-k cell, ``d = k + log4(N_k)`` at the first layer
+where N_k < 1, clamped to [0, L] — the exact form of the report's linear approximation.
+"""
+
+from __future__ import annotations
+
+from typing import Literal
+
+import numpy as np
+import numpy.typing as npt
+
+from . import _vdtex
+from .camera import Camera
+from .gpu import ensure_runtime_dir
+from .image import to_rgba
+from .surface import Surface
+
+Kind = Literal["independent", "dependent"]
+
+
+class View:
+    """An image of ``surface`` seen by ``camera``.
+
+    Parameters
+    ----------
+    surface : Surface
+    image : (H, W, 3) or (H, W, 4) uint8, uint16 or float32
+        Colours; a fourth channel is the mask (alpha). Must match ``camera.size``.
+    camera : Camera
+    kind : {"independent", "dependent"}
+        Whether the view feeds the view-independent or the view-dependent pyramid.
+    mask : (H, W) bool, uint8, uint16 or float32, optional
+        Overrides the image's alpha.
+    supersample : int
+        Id pixels per image pixel along each axis (1–4; the report uses 2).
+    """
+
+    __slots__ = ("_image", "_inner", "camera", "surface")
+
+    def __init__(
+        self,
+        surface: Surface,
+        image: npt.ArrayLike,
+        camera: Camera,
+        *,
+        kind: Kind = "independent",
+        mask: npt.ArrayLike | None = None,
+        supersample: int = 2,
+    ) -> None:
+        if kind not in ("independent", "dependent"):
+            raise ValueError(f'kind must be "independent" or "dependent", got {kind!r}')
+        rgba = self._checked(image, mask, camera)
+        if not 1 <= supersample <= 4:
+            raise ValueError(f"supersample must be in 1..4, got {supersample}")
+        self.surface = surface
+        self.camera = camera
+        self._image = rgba
+        ensure_runtime_dir()
+        self._inner = _vdtex.View(surface._inner, camera._inner, rgba, kind, int(supersample))
+
+    @staticmethod
+    def _checked(image: npt.ArrayLike, mask: npt.ArrayLike | None, camera: Camera) -> npt.NDArray[np.float32]:
+        rgba = to_rgba(image, mask)
+        w, h = camera.size
+        if rgba.shape[:2] != (h, w):
+            raise ValueError(
+                f"image is {rgba.shape[1]}×{rgba.shape[0]} but the camera is {w}×{h}; expected the camera's size"
+            )
+        return rgba
+
+    @property
+    def kind(self) -> Kind:
+        """``"independent"`` or ``"dependent"``."""
+        return self._inner.kind  # type: ignore[return-value]
+
+    @property
+    def supersample(self) -> int:
+        return self._inner.supersample
+
+    @property
+    def depth(self) -> float:
+        """The layer d ∈ [0, L] whose cells each cover one image pixel."""
+        return self._inner.depth
+
+    @property
+    def bracketing_layers(self) -> tuple[int, int]:
+        """(⌊d⌋, ⌊d⌋ + 1) kept within 0..L; the view adds 1 − f to the first and f to the second."""
+        return self._inner.bracketing_layers
+
+    @property
+    def num_samples(self) -> int:
+        """Covered id pixels in the cache."""
+        return self._inner.num_samples
+
+    @property
+    def image(self) -> npt.NDArray[np.float32]:
+        """(H, W, 4) float32 RGBA in [0, 1]. Setting it (painting) recomputes the cell colours
+        from the cache without rasterising again; the mask comes from the new image's alpha."""
+        return self._image
+
+    @image.setter
+    def image(self, image: npt.ArrayLike) -> None:
+        rgba = self._checked(image, None, self.camera)
+        self._inner.set_image(rgba)
+        self._image = rgba
+
+    def cell_colors(self, k: int) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.float32], npt.NDArray[np.float32]]:
+        """Colours of the cells this view sees at layer k.
+
+        Returns
+        -------
+        cell_keys : (m,) int64
+            Layer-k keys, ascending.
+        rgb : (m, 3) float32
+            Σ α·rgb / Σ α over the cell's id pixels (0 where Σ α = 0).
+        mask : (m,) float32
+            Mean α of the cell's id pixels: how much of the cell the view sees inside its mask.
+        """
+        return self._inner.cell_colors(k)
+
+    def __repr__(self) -> str:
+        w, h = self.camera.size
+        return f"View({self.kind}, {w}×{h}, depth {self.depth:.2f}, layers {self.bracketing_layers})"
+
+
+__all__ = ["View"]

@@ -1,0 +1,50 @@
+//! The one mapping from `vdtex_core::Error` to Python exceptions.
+//!
+//! To add an error: add a variant to `vdtex_core::Error`, declare its exception here with
+//! `create_exception!` (a subclass of `VdtexError`), map it in `to_py`, register it in `register`
+//! and re-export it from `python/vdtex/errors.py`.
+
+use pyo3::create_exception;
+use pyo3::exceptions::{PyException, PyFileNotFoundError, PyOSError, PyValueError};
+use pyo3::prelude::*;
+use vdtex_core::Error;
+
+create_exception!(_vdtex, VdtexError, PyException, "Base class of every vdtex error.");
+create_exception!(_vdtex, MeshError, VdtexError, "A mesh could not be read or is not a usable surface.");
+create_exception!(_vdtex, CameraError, VdtexError, "A camera's intrinsics, pose or size are invalid.");
+create_exception!(_vdtex, GpuError, VdtexError, "No usable GPU adapter, or the GPU reported an error.");
+create_exception!(_vdtex, FormatError, VdtexError, "A file is truncated, corrupt or not in the expected format.");
+
+pub fn to_py(e: Error) -> PyErr {
+    let msg = e.to_string();
+    match e {
+        Error::Mesh(_) => MeshError::new_err(msg),
+        Error::Camera(_) => CameraError::new_err(msg),
+        Error::Gpu(_) => GpuError::new_err(msg),
+        Error::Value(_) => PyValueError::new_err(msg),
+        Error::Format(_) => FormatError::new_err(msg),
+        Error::Io { source, .. } if source.kind() == std::io::ErrorKind::NotFound => PyFileNotFoundError::new_err(msg),
+        Error::Io { .. } => PyOSError::new_err(msg),
+    }
+}
+
+/// `Result` → `PyResult` with the mapping above.
+pub trait IntoPy<T> {
+    fn py_err(self) -> PyResult<T>;
+}
+
+impl<T> IntoPy<T> for vdtex_core::Result<T> {
+    fn py_err(self) -> PyResult<T> {
+        self.map_err(to_py)
+    }
+}
+
+pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    let py = m.py();
+    m.add("VdtexError", py.get_type::<VdtexError>())?;
+    m.add("MeshError", py.get_type::<MeshError>())?;
+    m.add("CameraError", py.get_type::<CameraError>())?;
+    m.add("GpuError", py.get_type::<GpuError>())?;
+    m.add("FormatError", py.get_type::<FormatError>())?;
+    Ok(())
+}

@@ -1,0 +1,99 @@
+//! `vdtex._vdtex.View`: a rasterised view and its per-view cache.
+
+use crate::camera::PyCamera;
+use crate::errors::IntoPy;
+use crate::surface::PySurface;
+use numpy::ndarray::Array2;
+use numpy::{IntoPyArray, PyArray1, PyArray2, PyReadonlyArray3};
+use pyo3::exceptions::PyValueError;
+use pyo3::prelude::*;
+use std::sync::RwLock;
+use vdtex_core::view::{Image, View, ViewKind};
+
+#[pyclass(module = "vdtex._vdtex", name = "View", frozen)]
+pub struct PyView {
+    inner: RwLock<View>,
+}
+
+fn image_of(a: &PyReadonlyArray3<'_, f32>) -> PyResult<Image> {
+    let v = a.as_array();
+    if v.shape()[2] != 4 {
+        return Err(PyValueError::new_err(format!("image must have shape (H, W, 4), got {:?}", v.shape())));
+    }
+    let (h, w) = (v.shape()[0], v.shape()[1]);
+    let rgba: Vec<[f32; 4]> = match v.as_slice() {
+        Some(s) => s.chunks_exact(4).map(|p| [p[0], p[1], p[2], p[3]]).collect(),
+        None => v.rows().into_iter().map(|p| [p[0], p[1], p[2], p[3]]).collect(),
+    };
+    Image::new(w as u32, h as u32, rgba).py_err()
+}
+
+fn kind_of(kind: &str) -> PyResult<ViewKind> {
+    match kind {
+        "independent" => Ok(ViewKind::Independent),
+        "dependent" => Ok(ViewKind::Dependent),
+        other => Err(PyValueError::new_err(format!("kind must be \"independent\" or \"dependent\", got {other:?}"))),
+    }
+}
+
+impl PyView {
+    fn read(&self) -> PyResult<std::sync::RwLockReadGuard<'_, View>> {
+        self.inner.read().map_err(|_| PyValueError::new_err("view lock poisoned"))
+    }
+}
+
+#[pymethods]
+impl PyView {
+    /// image (H, W, 4) float32 RGBA in [0, 1] (alpha = mask).
+    #[new]
+    #[pyo3(signature = (surface, camera, image, kind, supersample))]
+    fn new(py: Python<'_>, surface: &PySurface, camera: &PyCamera, image: PyReadonlyArray3<'_, f32>, kind: &str, supersample: u32) -> PyResult<Self> {
+        let kind = kind_of(kind)?;
+        let image = image_of(&image)?;
+        let mesh = py.detach(|| surface.gpu_mesh())?;
+        let s = surface.inner.clone();
+        let cam = camera.inner;
+        let v = py.detach(move || View::new(&s, &mesh, cam, image, kind, supersample)).py_err()?;
+        Ok(PyView { inner: RwLock::new(v) })
+    }
+    #[getter]
+    fn depth(&self) -> PyResult<f64> {
+        Ok(self.read()?.depth())
+    }
+    #[getter]
+    fn bracketing_layers(&self) -> PyResult<(u32, u32)> {
+        Ok(self.read()?.bracketing_layers())
+    }
+    #[getter]
+    fn num_samples(&self) -> PyResult<usize> {
+        Ok(self.read()?.num_samples())
+    }
+    #[getter]
+    fn kind(&self) -> PyResult<&'static str> {
+        Ok(match self.read()?.kind() {
+            ViewKind::Independent => "independent",
+            ViewKind::Dependent => "dependent",
+        })
+    }
+    #[getter]
+    fn supersample(&self) -> PyResult<u32> {
+        Ok(self.read()?.supersample())
+    }
+    /// Replaces the image; colours come from the cache without rasterising again.
+    fn set_image(&self, py: Python<'_>, image: PyReadonlyArray3<'_, f32>) -> PyResult<()> {
+        let image = image_of(&image)?;
+        py.detach(|| self.inner.write().map_err(|_| PyValueError::new_err("view lock poisoned"))?.set_image(image).py_err())
+    }
+    /// (cell_keys (m,) int64, rgb (m, 3) float32, mask (m,) float32) of the cells seen at layer k.
+    #[allow(clippy::type_complexity)]
+    fn cell_colors<'py>(&self, py: Python<'py>, k: u32) -> PyResult<(Bound<'py, PyArray1<i64>>, Bound<'py, PyArray2<f32>>, Bound<'py, PyArray1<f32>>)> {
+        let c = py.detach(|| self.read()?.cell_colors(k).py_err())?;
+        let m = c.keys.len();
+        let keys: Vec<i64> = c.keys.into_iter().map(|k| k as i64).collect();
+        Ok((
+            keys.into_pyarray(py),
+            Array2::from_shape_vec((m, 3), c.rgb.concat()).expect("m×3").into_pyarray(py),
+            c.mask.into_pyarray(py),
+        ))
+    }
+}
