@@ -12,7 +12,7 @@ from ._vdtex import __version__
 from .camera import Camera
 from .errors import CameraError, FormatError, GpuError, MeshError, MeshWarning, VdtexError
 from .gpu import gpu_info
-from .image import read_image
+from .image import read_image, save_image
 from .raster import Raster, rasterize
 from .surface import Surface
 from .view import View
@@ -33,4 +33,5 @@ __all__ = [
     "io",
     "rasterize",
     "read_image",
+    "save_image",
 ]

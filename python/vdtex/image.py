@@ -28,6 +28,31 @@ def read_image(path: str | os.PathLike[str]) -> npt.NDArray[np.uint8] | npt.NDAr
     return _vdtex.read_image(os.fspath(path))  # type: ignore[no-any-return]
 
 
+def save_image(path: str | os.PathLike[str], array: npt.ArrayLike) -> None:
+    """Write an image as PNG, atomically (temporary file, then rename).
+
+    Parameters
+    ----------
+    path : str or PathLike
+        Destination; must end in ``.png``.
+    array : (H, W) or (H, W, 1..4) uint8, uint16 or float
+        Floats are taken as [0, 1], clipped and stored as 8-bit.
+    """
+    p = os.fspath(path)
+    if not p.lower().endswith(".png"):
+        raise ValueError(f"{p}: unsupported image extension; expected .png")
+    a = np.asarray(array)
+    if np.issubdtype(a.dtype, np.floating):
+        if not np.isfinite(a).all():
+            raise ValueError(f"{p}: the image contains NaN or infinite values")
+        a = (np.clip(a, 0.0, 1.0) * 255.0 + 0.5).astype(np.uint8)
+    elif a.dtype == np.bool_:
+        a = a.astype(np.uint8) * 255
+    elif a.dtype not in (np.uint8, np.uint16):
+        raise TypeError(f"{p}: images are uint8, uint16 or float, got {a.dtype}")
+    _vdtex.write_png(p, np.ascontiguousarray(a))
+
+
 def _scale(dtype: np.dtype[np.generic], name: str) -> float:
     if dtype == np.uint8:
         return 1.0 / 255.0
