@@ -1,0 +1,62 @@
+"""Shared fixtures: small procedural meshes and the real test data in ../shared/data."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import vdtex
+
+DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data"
+
+
+def data_dir(name: str) -> Path:
+    d = DATA / name
+    if not d.is_dir():
+        pytest.skip(f"test data {d} is not available")
+    return d
+
+
+def cube_mesh() -> tuple[np.ndarray, np.ndarray]:
+    """A unit cube centred on the origin, 6 outward quads."""
+    v = np.array(
+        [[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0], [0, 0, 1], [1, 0, 1], [1, 1, 1], [0, 1, 1]], np.float64
+    ) - 0.5
+    f = np.array([[0, 3, 2, 1], [4, 5, 6, 7], [0, 1, 5, 4], [2, 3, 7, 6], [1, 2, 6, 5], [0, 4, 7, 3]])
+    return v, f
+
+
+def sphere_mesh(n_lat: int = 16, n_lon: int = 24) -> tuple[np.ndarray, list[list[int]]]:
+    """A unit UV sphere: quads, with triangle fans at the poles (a mixed mesh)."""
+    v = [[0.0, 1.0, 0.0]]
+    for i in range(1, n_lat):
+        th = math.pi * i / n_lat
+        for j in range(n_lon):
+            ph = 2 * math.pi * j / n_lon
+            v.append([math.sin(th) * math.cos(ph), math.cos(th), math.sin(th) * math.sin(ph)])
+    v.append([0.0, -1.0, 0.0])
+
+    def ring(i: int, j: int) -> int:
+        return 1 + (i - 1) * n_lon + j % n_lon
+
+    f = [[0, ring(1, j + 1), ring(1, j)] for j in range(n_lon)]
+    for i in range(1, n_lat - 1):
+        f += [[ring(i, j), ring(i, j + 1), ring(i + 1, j + 1), ring(i + 1, j)] for j in range(n_lon)]
+    last = len(v) - 1
+    f += [[last, ring(n_lat - 1, j), ring(n_lat - 1, j + 1)] for j in range(n_lon)]
+    return np.array(v), f
+
+
+@pytest.fixture(scope="session")
+def sphere() -> vdtex.Surface:
+    v, f = sphere_mesh()
+    return vdtex.Surface(v, f, layers=4)
+
+
+@pytest.fixture(scope="session")
+def cube() -> vdtex.Surface:
+    v, f = cube_mesh()
+    return vdtex.Surface(v, f, layers=3)

@@ -1,0 +1,86 @@
+"""Cameras: the OpenCV/COLMAP convention, conversions at the edge, and bad input."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import vdtex
+
+K = np.array([[500.0, 0.0, 320.0], [0.0, 510.0, 240.0], [0.0, 0.0, 1.0]])
+
+
+def rot_y(deg: float) -> np.ndarray:
+    a = np.radians(deg)
+    return np.array([[np.cos(a), 0, np.sin(a)], [0, 1, 0], [-np.sin(a), 0, np.cos(a)]])
+
+
+def test_projection_follows_the_opencv_convention() -> None:
+    R = rot_y(30)
+    t = np.array([0.1, -0.2, 4.0])
+    cam = vdtex.Camera(K, R, t, size=(640, 480))
+    X = np.array([[0.3, 0.4, -0.5], [0.0, 0.0, 0.0]])
+    px, z = cam.project(X)
+    xc = X @ R.T + t
+    assert np.allclose(z, xc[:, 2])
+    assert np.allclose(px[:, 0], 500 * xc[:, 0] / xc[:, 2] + 320)
+    assert np.allclose(px[:, 1], 510 * xc[:, 1] / xc[:, 2] + 240)
+    assert np.allclose(cam.position, -R.T @ t)
+    assert np.allclose(cam.K, K) and np.allclose(cam.R, R) and np.allclose(cam.t, t)
+    assert cam.size == (640, 480)
+    assert "Camera(size=(640, 480)" in repr(cam)
+
+
+def test_look_at_centres_the_target_with_up_towards_the_top() -> None:
+    cam = vdtex.Camera.look_at((3, 2, 5), (0.5, 0.2, -0.1), up=(0, 1, 0), fov_y_deg=60, size=(400, 300))
+    px, z = cam.project(np.array([[0.5, 0.2, -0.1], [0.5, 1.2, -0.1]]))
+    assert np.allclose(px[0], (200, 150)) and z[0] > 0
+    assert px[1, 1] < px[0, 1]  # a point above the target is higher in the image (smaller y)
+    assert np.allclose(cam.position, (3, 2, 5))
+    assert np.isclose(cam.K[1, 1], 150 / np.tan(np.radians(30)))
+    with pytest.raises(vdtex.CameraError, match="parallel"):
+        vdtex.Camera.look_at((0, 5, 0), (0, 0, 0), up=(0, 1, 0))
+    with pytest.raises(vdtex.CameraError, match="distinct"):
+        vdtex.Camera.look_at((1, 1, 1), (1, 1, 1))
+
+
+def test_from_c2w_opengl_matches_look_at() -> None:
+    eye = np.array([1.0, 2.0, 3.0])
+    ref = vdtex.Camera.look_at(eye, (0, 0, 0), size=(200, 100), fov_y_deg=50)
+    # OpenGL camera-to-world: columns x right, y up, z backwards.
+    R = ref.R
+    c2w = np.eye(4)
+    c2w[:3, 0], c2w[:3, 1], c2w[:3, 2], c2w[:3, 3] = R[0], -R[1], -R[2], eye
+    k = ref.K
+    cam = vdtex.Camera.from_c2w_opengl(c2w, k[0, 0], k[1, 1], k[0, 2], k[1, 2], (200, 100))
+    pts = np.random.default_rng(0).normal(size=(10, 3))
+    assert np.allclose(cam.project(pts)[0], ref.project(pts)[0])
+    assert cam == ref or np.allclose(cam.R, ref.R)
+
+
+@pytest.mark.parametrize(
+    ("k", "r", "t", "size", "match"),
+    [
+        ([[0, 0, 320], [0, 510, 240], [0, 0, 1]], np.eye(3), np.zeros(3), (640, 480), "singular"),
+        ([[500, 0, 320], [0, 510, 240], [0, 0, 0]], np.eye(3), np.zeros(3), (640, 480), "K must be"),
+        (K, [[1, 0.2, 0], [0, 1, 0], [0, 0, 1]], np.zeros(3), (640, 480), "not orthonormal"),
+        (K, np.diag([1.0, 1.0, -1.0]), np.zeros(3), (640, 480), "reflection"),
+        (K, np.eye(3), [0, np.nan, 0], (640, 480), "non-finite"),
+        ([[np.inf, 0, 320], [0, 510, 240], [0, 0, 1]], np.eye(3), np.zeros(3), (640, 480), "non-finite"),
+        (K, np.eye(3), np.zeros(3), (0, 480), "size must be"),
+        (K, np.eye(3), np.zeros(3), (640, -1), "size must be"),
+    ],
+)
+def test_bad_cameras_are_rejected(k, r, t, size, match) -> None:
+    with pytest.raises(vdtex.CameraError, match=match):
+        vdtex.Camera(k, r, t, size=size)
+
+
+def test_wrong_shapes_are_value_errors() -> None:
+    with pytest.raises(ValueError, match=r"K must have shape \(3, 3\)"):
+        vdtex.Camera(np.eye(2), np.eye(3), np.zeros(3), size=(4, 4))
+    with pytest.raises(ValueError, match=r"t must have shape \(3,\)"):
+        vdtex.Camera(K, np.eye(3), np.zeros(4), size=(4, 4))
+    cam = vdtex.Camera(K, np.eye(3), np.zeros(3), size=(4, 4))
+    with pytest.raises(ValueError, match=r"points must have shape \(n, 3\)"):
+        cam.project(np.zeros((3, 2)))
