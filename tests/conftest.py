@@ -22,9 +22,13 @@ def data_dir(name: str) -> Path:
 
 def cube_mesh() -> tuple[np.ndarray, np.ndarray]:
     """A unit cube centred on the origin, 6 outward quads."""
-    v = np.array(
-        [[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0], [0, 0, 1], [1, 0, 1], [1, 1, 1], [0, 1, 1]], np.float64
-    ) - 0.5
+    v = (
+        np.array(
+            [[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0], [0, 0, 1], [1, 0, 1], [1, 1, 1], [0, 1, 1]],
+            np.float64,
+        )
+        - 0.5
+    )
     f = np.array([[0, 3, 2, 1], [4, 5, 6, 7], [0, 1, 5, 4], [2, 3, 7, 6], [1, 2, 6, 5], [0, 4, 7, 3]])
     return v, f
 

@@ -10,6 +10,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+
 from vdtex import Camera, CameraError, FormatError
 from vdtex.io import ViewRecord, read_colmap
 

@@ -64,7 +64,11 @@ def test_cells_agree_with_a_cpu_ray_cast(small_sphere: vdtex.Surface, supersampl
     ys, xs = np.nonzero(agree)
     k = cam.K
     d_cam = np.stack(
-        [((xs + 0.5) / supersample - k[0, 2]) / k[0, 0], ((ys + 0.5) / supersample - k[1, 2]) / k[1, 1], np.ones(len(xs))],
+        [
+            ((xs + 0.5) / supersample - k[0, 2]) / k[0, 0],
+            ((ys + 0.5) / supersample - k[1, 2]) / k[1, 1],
+            np.ones(len(xs)),
+        ],
         -1,
     )
     d = d_cam @ cam.R

@@ -93,7 +93,10 @@ def run(out: Path, *, quiet: bool = False) -> dict[str, float]:
     times["view"] = time.perf_counter() - t0
     k = view.bracketing_layers[0]
     keys, rgb, mask = view.cell_colors(k)
-    say(f"view: depth {view.depth:.2f} → layers {view.bracketing_layers}; sees {keys.size} cells at layer {k}")
+    say(
+        f"view: depth {view.depth:.2f} → layers {view.bracketing_layers}; sees {keys.size} cells at layer {k}, "
+        f"mean colour {rgb.mean(axis=0).round(3).tolist()}, {float((mask > 0.99).mean()):.0%} of them fully"
+    )
     for name, secs in times.items():
         say(f"  {name:<10} {secs * 1000:8.1f} ms")
     say(f"wrote {out / 'ids.png'} and {out / 'depth.png'}")

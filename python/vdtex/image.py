@@ -63,9 +63,7 @@ def _scale(dtype: np.dtype[np.generic], name: str) -> float:
     raise TypeError(f"{name} must be uint8, uint16 or float32, got {dtype}")
 
 
-def to_rgba(
-    image: npt.ArrayLike, mask: npt.ArrayLike | None = None, *, name: str = "image"
-) -> npt.NDArray[np.float32]:
+def to_rgba(image: npt.ArrayLike, mask: npt.ArrayLike | None = None, *, name: str = "image") -> npt.NDArray[np.float32]:
     """Convert an image (and optional mask) to (H, W, 4) float32 RGBA in [0, 1].
 
     Parameters

@@ -49,9 +49,7 @@ class Raster:
         return f"Raster({w}×{h} id pixels, supersample={self.supersample}, {int((self.cell >= 0).sum())} covered)"
 
 
-def rasterize(
-    surface: Surface, camera: Camera, *, supersample: int = 2, max_tile: int = DEFAULT_MAX_TILE
-) -> Raster:
+def rasterize(surface: Surface, camera: Camera, *, supersample: int = 2, max_tile: int = DEFAULT_MAX_TILE) -> Raster:
     """Draw the surface's cells from ``camera`` on the GPU, with a depth test.
 
     Parameters

@@ -184,9 +184,7 @@ def _read_cameras(path: Path) -> dict[int, _Intrinsics]:
         where = f"{path}:{line}"
         fields = text.split()
         if len(fields) < 2:
-            raise FormatError(
-                f"{where}: expected CAMERA_ID MODEL WIDTH HEIGHT PARAMS[], got {len(fields)} field(s)"
-            )
+            raise FormatError(f"{where}: expected CAMERA_ID MODEL WIDTH HEIGHT PARAMS[], got {len(fields)} field(s)")
         model = fields[1]
         params = _MODELS.get(model)
         if params is None:
@@ -198,8 +196,7 @@ def _read_cameras(path: Path) -> dict[int, _Intrinsics]:
         expected = ("CAMERA_ID", "MODEL", "WIDTH", "HEIGHT", *params)
         if len(fields) != len(expected):
             raise FormatError(
-                f"{where}: expected {len(expected)} fields for {model} ({' '.join(expected)}), "
-                f"got {len(fields)}"
+                f"{where}: expected {len(expected)} fields for {model} ({' '.join(expected)}), got {len(fields)}"
             )
         camera_id = _int(fields[0], "CAMERA_ID", where)
         width, height = (_int(f, n, where) for f, n in zip(fields[2:4], ("WIDTH", "HEIGHT")))
@@ -240,9 +237,7 @@ def _read_images(path: Path) -> list[_Image]:
         t = [_float(f, n, where) for f, n in zip(fields[5:8], ("TX", "TY", "TZ"))]
         camera_id = _int(fields[8], "CAMERA_ID", where)
         if image_id in first_line:
-            raise FormatError(
-                f"{where}: duplicate IMAGE_ID {image_id} (first used on line {first_line[image_id]})"
-            )
+            raise FormatError(f"{where}: duplicate IMAGE_ID {image_id} (first used on line {first_line[image_id]})")
         first_line[image_id] = line
         R = _rotation(q, where)
         images.append(_Image(line, R, np.array(t), camera_id, fields[9]))

@@ -30,9 +30,7 @@ impl Camera {
             return Err(Error::Camera(format!("size must be positive (width, height), got {size:?}")));
         }
         if k[1][0] != 0.0 || k[2][0] != 0.0 || k[2][1] != 0.0 || (k[2][2] - 1.0).abs() > 1e-9 {
-            return Err(Error::Camera(format!(
-                "K must be [[fx, s, cx], [0, fy, cy], [0, 0, 1]], got {k:?}"
-            )));
+            return Err(Error::Camera(format!("K must be [[fx, s, cx], [0, fy, cy], [0, 0, 1]], got {k:?}")));
         }
         if k[0][0] <= 0.0 || k[1][1] <= 0.0 {
             return Err(Error::Camera(format!(

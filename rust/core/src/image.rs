@@ -61,9 +61,13 @@ pub fn write_png(path: &Path, width: u32, height: u32, channels: u32, pixels: &P
         // The encoder takes 16-bit samples in native byte order.
         Pixels::U16(p) => p.iter().flat_map(|v| v.to_ne_bytes()).collect(),
     };
-    let expected = width as usize * height as usize * channels as usize * if matches!(pixels, Pixels::U8(_)) { 1 } else { 2 };
+    let expected =
+        width as usize * height as usize * channels as usize * if matches!(pixels, Pixels::U8(_)) { 1 } else { 2 };
     if bytes.len() != expected {
-        return Err(Error::Value(format!("image data has {} bytes, expected {expected} for {width}×{height}×{channels}", bytes.len())));
+        return Err(Error::Value(format!(
+            "image data has {} bytes, expected {expected} for {width}×{height}×{channels}",
+            bytes.len()
+        )));
     }
     write_atomically(path, |tmp| {
         image::save_buffer_with_format(tmp, &bytes, width, height, color, image::ImageFormat::Png)
@@ -75,9 +79,8 @@ pub fn write_png(path: &Path, width: u32, height: u32, channels: u32, pixels: &P
 pub fn write_atomically(path: &Path, write: impl FnOnce(&Path) -> Result<()>) -> Result<()> {
     let name = path.file_name().ok_or_else(|| Error::Value(format!("{}: not a file path", path.display())))?;
     let tmp = path.with_file_name(format!(".{}.tmp-{}", name.to_string_lossy(), std::process::id()));
-    let out = write(&tmp).and_then(|()| {
-        std::fs::rename(&tmp, path).map_err(|e| Error::Io { path: path.to_path_buf(), source: e })
-    });
+    let out = write(&tmp)
+        .and_then(|()| std::fs::rename(&tmp, path).map_err(|e| Error::Io { path: path.to_path_buf(), source: e }));
     if out.is_err() {
         let _ = std::fs::remove_file(&tmp);
     }

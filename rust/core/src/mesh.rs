@@ -128,7 +128,8 @@ impl Mesh {
     pub fn from_obj(path: &Path) -> Result<(Mesh, MeshReport)> {
         let source = path.display().to_string();
         let bytes = std::fs::read(path).map_err(|e| Error::Io { path: path.to_path_buf(), source: e })?;
-        let opts = tobj::LoadOptions { triangulate: false, single_index: false, ignore_points: true, ignore_lines: true };
+        let opts =
+            tobj::LoadOptions { triangulate: false, single_index: false, ignore_points: true, ignore_lines: true };
         let mut reader = std::io::BufReader::new(bytes.as_slice());
         let (models, _) = tobj::load_obj_buf(&mut reader, &opts, |_| Err(tobj::LoadError::OpenFileFailed))
             .map_err(|e| Error::Mesh(locate_obj_error(&source, &bytes, e)))?;
@@ -161,11 +162,8 @@ impl Mesh {
                 })
                 .collect();
             let mut start = 0usize;
-            let arities: Vec<u32> = if mesh.face_arities.is_empty() {
-                vec![3; mesh.indices.len() / 3]
-            } else {
-                mesh.face_arities.clone()
-            };
+            let arities: Vec<u32> =
+                if mesh.face_arities.is_empty() { vec![3; mesh.indices.len() / 3] } else { mesh.face_arities.clone() };
             for a in arities {
                 let a = a as usize;
                 indices.extend(mesh.indices[start..start + a].iter().map(|&i| remap[i as usize]));
@@ -227,12 +225,12 @@ fn locate_obj_error(source: &str, bytes: &[u8], err: tobj::LoadError) -> String 
                 match idx.parse::<i64>() {
                     Err(_) => Some(format!("face corner `{w}` is not a vertex index")),
                     Ok(0) => Some("face refers to vertex 0; OBJ indices start at 1".to_string()),
-                    Ok(i) if i > 0 && i as usize > total_v => Some(format!(
-                        "face refers to vertex {i} but the file has {total_v} vertices"
-                    )),
-                    Ok(i) if i < 0 && (-i) as usize > v_so_far => Some(format!(
-                        "face refers to relative vertex {i} but only {v_so_far} vertices precede it"
-                    )),
+                    Ok(i) if i > 0 && i as usize > total_v => {
+                        Some(format!("face refers to vertex {i} but the file has {total_v} vertices"))
+                    }
+                    Ok(i) if i < 0 && (-i) as usize > v_so_far => {
+                        Some(format!("face refers to relative vertex {i} but only {v_so_far} vertices precede it"))
+                    }
                     _ => None,
                 }
             }),

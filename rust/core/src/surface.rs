@@ -63,9 +63,9 @@ impl Surface {
         let mut positions = mesh.positions.clone();
         let face_normals: Vec<Vec3> = (0..nf).map(|f| newell_normal(&mesh.positions, mesh.face(f))).collect();
         let mut normals = vec![Vec3::ZERO; positions.len()];
-        for f in 0..nf {
+        for (f, fnormal) in face_normals.iter().enumerate() {
             for &i in mesh.face(f) {
-                normals[i as usize] += face_normals[f];
+                normals[i as usize] += *fnormal;
             }
         }
         for n in normals.iter_mut() {
@@ -79,7 +79,7 @@ impl Surface {
             }
         } else {
             let mut midpoint: HashMap<(u32, u32), u32> = HashMap::with_capacity(mesh.face_indices.len());
-            for f in 0..nf {
+            for (f, fnormal) in face_normals.iter().enumerate() {
                 let face = mesh.face(f);
                 let n = face.len();
                 let mut mids = Vec::with_capacity(n);
@@ -89,7 +89,7 @@ impl Surface {
                     let m = *midpoint.entry(key).or_insert_with(|| {
                         positions.push(0.5 * (positions[a as usize] + positions[b as usize]));
                         let nm = (normals[a as usize] + normals[b as usize]).normalize_or_zero();
-                        normals.push(if nm == Vec3::ZERO { face_normals[f].normalize_or_zero() } else { nm });
+                        normals.push(if nm == Vec3::ZERO { fnormal.normalize_or_zero() } else { nm });
                         (positions.len() - 1) as u32
                     });
                     mids.push(m);
@@ -97,7 +97,7 @@ impl Surface {
                 let centroid = face.iter().map(|&i| positions[i as usize]).sum::<Vec3>() / n as f32;
                 let nc = face.iter().map(|&i| normals[i as usize]).sum::<Vec3>().normalize_or_zero();
                 positions.push(centroid);
-                normals.push(if nc == Vec3::ZERO { face_normals[f].normalize_or_zero() } else { nc });
+                normals.push(if nc == Vec3::ZERO { fnormal.normalize_or_zero() } else { nc });
                 let c = (positions.len() - 1) as u32;
                 for k in 0..n {
                     // Corner k: its vertex, the midpoint of the edge leaving it, the centroid,
@@ -112,7 +112,10 @@ impl Surface {
             }
         }
         if cells_out.len() >= u32::MAX as usize - 1 {
-            return Err(Error::Mesh(format!("the mesh makes {} cells; at most 2^32 - 2 are supported", cells_out.len())));
+            return Err(Error::Mesh(format!(
+                "the mesh makes {} cells; at most 2^32 - 2 are supported",
+                cells_out.len()
+            )));
         }
         let (neighbours, vertex_on_boundary) = adjacency(&cells_out, positions.len());
         let mut vertex_valence = vec![0u32; positions.len()];
@@ -121,7 +124,16 @@ impl Surface {
                 vertex_valence[v as usize] += 1;
             }
         }
-        Ok(Surface { layers, positions, normals, cells: cells_out, neighbours, vertex_valence, vertex_on_boundary, report })
+        Ok(Surface {
+            layers,
+            positions,
+            normals,
+            cells: cells_out,
+            neighbours,
+            vertex_valence,
+            vertex_on_boundary,
+            report,
+        })
     }
 
     /// Loads an OBJ and builds its cells.
@@ -182,7 +194,11 @@ impl Surface {
     /// The surface point at (u, v) of a layer-0 cell, on the two-triangle parameterisation.
     pub fn point(&self, cell: u32, uv: Vec2) -> Vec3 {
         let [p00, p10, p11, p01] = self.corners(cell);
-        if uv.x >= uv.y { p00 + uv.x * (p10 - p00) + uv.y * (p11 - p10) } else { p00 + uv.x * (p11 - p01) + uv.y * (p01 - p00) }
+        if uv.x >= uv.y {
+            p00 + uv.x * (p10 - p00) + uv.y * (p11 - p10)
+        } else {
+            p00 + uv.x * (p11 - p01) + uv.y * (p01 - p00)
+        }
     }
 
     /// The frame at (u, v): smooth normal n (bilinear in the corner normals) and tangent x = ∂P/∂u
@@ -254,7 +270,9 @@ impl Surface {
 /// undirected vertex pair. Edges used once (boundary) or more than twice (non-manifold) get no
 /// neighbour; their vertices are marked as boundary vertices.
 fn adjacency(cells: &[[u32; 4]], num_vertices: usize) -> (Vec<[Option<Neighbour>; 4]>, Vec<bool>) {
-    let mut edges: HashMap<(u32, u32), Vec<(u32, u8, bool)>> = HashMap::with_capacity(cells.len() * 2);
+    // Undirected edge → its uses as (cell, edge, runs from the smaller vertex).
+    type Uses = Vec<(u32, u8, bool)>;
+    let mut edges: HashMap<(u32, u32), Uses> = HashMap::with_capacity(cells.len() * 2);
     for (c, q) in cells.iter().enumerate() {
         for e in 0..4u8 {
             let (a, b) = (q[e as usize], q[(e as usize + 1) % 4]);
@@ -283,8 +301,14 @@ pub(crate) mod tests {
     /// A unit cube of 6 quads, outward-facing.
     pub fn cube() -> Surface {
         let p = [
-            [0., 0., 0.], [1., 0., 0.], [1., 1., 0.], [0., 1., 0.],
-            [0., 0., 1.], [1., 0., 1.], [1., 1., 1.], [0., 1., 1.],
+            [0., 0., 0.],
+            [1., 0., 0.],
+            [1., 1., 0.],
+            [0., 1., 0.],
+            [0., 0., 1.],
+            [1., 0., 1.],
+            [1., 1., 1.],
+            [0., 1., 1.],
         ];
         let faces: [[u32; 4]; 6] = [[0, 3, 2, 1], [4, 5, 6, 7], [0, 1, 5, 4], [2, 3, 7, 6], [1, 2, 6, 5], [0, 4, 7, 3]];
         let off: Vec<u32> = (0..=6).map(|i| 4 * i).collect();

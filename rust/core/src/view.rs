@@ -6,8 +6,8 @@
 use crate::camera::Camera;
 use crate::cells;
 use crate::error::{Error, Result};
-use crate::gpu::{GpuMesh, rasterize_tiles};
 use crate::gpu::raster::DEFAULT_MAX_TILE;
+use crate::gpu::{GpuMesh, rasterize_tiles};
 use crate::surface::Surface;
 use rayon::prelude::*;
 
@@ -172,7 +172,11 @@ impl View {
                 (self.keys[a] >> shift, col, (sa / (b - a) as f64) as f32)
             })
             .collect();
-        let mut out = CellColors { keys: Vec::with_capacity(per.len()), rgb: Vec::with_capacity(per.len()), mask: Vec::with_capacity(per.len()) };
+        let mut out = CellColors {
+            keys: Vec::with_capacity(per.len()),
+            rgb: Vec::with_capacity(per.len()),
+            mask: Vec::with_capacity(per.len()),
+        };
         for (k, c, m) in per {
             out.keys.push(k);
             out.rgb.push(c);

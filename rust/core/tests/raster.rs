@@ -1,4 +1,5 @@
 //! The GPU id rasteriser against a CPU ray cast of the same cells, on lavapipe or a real GPU.
+#![allow(clippy::unwrap_used)] // test code: a failed setup should panic
 
 use glam::{DVec3, Vec2, Vec3};
 use vdtex_core::camera::Camera;

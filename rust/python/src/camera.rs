@@ -24,7 +24,12 @@ fn mat3(a: &PyReadonlyArray2<'_, f64>, name: &str) -> PyResult<[[f64; 3]; 3]> {
 impl PyCamera {
     /// K (3, 3), R (3, 3), t (3,) float64; size (width, height) in pixels.
     #[new]
-    fn new(k: PyReadonlyArray2<'_, f64>, r: PyReadonlyArray2<'_, f64>, t: PyReadonlyArray1<'_, f64>, size: (u32, u32)) -> PyResult<Self> {
+    fn new(
+        k: PyReadonlyArray2<'_, f64>,
+        r: PyReadonlyArray2<'_, f64>,
+        t: PyReadonlyArray1<'_, f64>,
+        size: (u32, u32),
+    ) -> PyResult<Self> {
         let t = t.as_array();
         if t.len() != 3 {
             return Err(PyValueError::new_err(format!("t must have shape (3,), got {:?}", t.shape())));
@@ -53,7 +58,11 @@ impl PyCamera {
         self.inner.position().to_array().to_vec().into_pyarray(py)
     }
     /// points (n, 3) float64 → (pixels (n, 2) float64, depth (n,) float64 camera z).
-    fn project<'py>(&self, py: Python<'py>, points: PyReadonlyArray2<'_, f64>) -> PyResult<(Bound<'py, PyArray2<f64>>, Bound<'py, PyArray1<f64>>)> {
+    fn project<'py>(
+        &self,
+        py: Python<'py>,
+        points: PyReadonlyArray2<'_, f64>,
+    ) -> PyResult<(Bound<'py, PyArray2<f64>>, Bound<'py, PyArray1<f64>>)> {
         let p = points.as_array();
         if p.ncols() != 3 {
             return Err(PyValueError::new_err(format!("points must have shape (n, 3), got {:?}", p.shape())));

@@ -25,7 +25,6 @@ pub fn gpu_info<'py>(py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
 /// depth (H·s, W·s) float32 camera z).
 #[pyfunction]
 #[pyo3(signature = (surface, camera, supersample, max_tile))]
-#[allow(clippy::type_complexity)]
 pub fn rasterize<'py>(
     py: Python<'py>,
     surface: &PySurface,

@@ -15,7 +15,9 @@ pub fn read_image(py: Python<'_>, path: std::path::PathBuf) -> PyResult<Py<PyAny
     Ok(match d.pixels {
         Pixels::U8(p) if c == 1 => Array2::from_shape_vec((h, w), p).expect("h×w").into_pyarray(py).into_any().unbind(),
         Pixels::U8(p) => Array3::from_shape_vec((h, w, c), p).expect("h×w×c").into_pyarray(py).into_any().unbind(),
-        Pixels::U16(p) if c == 1 => Array2::from_shape_vec((h, w), p).expect("h×w").into_pyarray(py).into_any().unbind(),
+        Pixels::U16(p) if c == 1 => {
+            Array2::from_shape_vec((h, w), p).expect("h×w").into_pyarray(py).into_any().unbind()
+        }
         Pixels::U16(p) => Array3::from_shape_vec((h, w, c), p).expect("h×w×c").into_pyarray(py).into_any().unbind(),
     })
 }
@@ -27,7 +29,9 @@ pub fn write_png(py: Python<'_>, path: std::path::PathBuf, array: &Bound<'_, PyA
         match *shape {
             [h, w] => Ok((w as u32, h as u32, 1)),
             [h, w, c] if (1..=4).contains(&c) => Ok((w as u32, h as u32, c as u32)),
-            _ => Err(PyValueError::new_err(format!("a PNG image must have shape (H, W) or (H, W, 1..4), got {shape:?}"))),
+            _ => {
+                Err(PyValueError::new_err(format!("a PNG image must have shape (H, W) or (H, W, 1..4), got {shape:?}")))
+            }
         }
     };
     let (dims, pixels) = if let Ok(a) = array.cast::<PyArrayDyn<u8>>() {

@@ -1,6 +1,9 @@
 //! Thin PyO3 bindings of vdtex-core: each file converts arguments for one concept and delegates.
 //! Users import `vdtex`, never this module.
 
+// Functions returning several numpy arrays have long tuple types by nature.
+#![allow(clippy::type_complexity)]
+
 use pyo3::prelude::*;
 
 mod camera;

@@ -60,11 +60,16 @@ impl PySurface {
         if v.ncols() != 3 {
             return Err(PyValueError::new_err(format!("vertices must have shape (n, 3), got {:?}", v.shape())));
         }
-        let positions: Vec<glam::Vec3> = v.rows().into_iter().map(|r| glam::DVec3::new(r[0], r[1], r[2]).as_vec3()).collect();
+        let positions: Vec<glam::Vec3> =
+            v.rows().into_iter().map(|r| glam::DVec3::new(r[0], r[1], r[2]).as_vec3()).collect();
         let to_u32 = |a: &PyReadonlyArray1<'_, i64>, what: &str| -> PyResult<Vec<u32>> {
             a.as_array()
                 .iter()
-                .map(|&x| u32::try_from(x).map_err(|_| PyValueError::new_err(format!("{source}: {what} contains {x}; expected indices in 0..2^32"))))
+                .map(|&x| {
+                    u32::try_from(x).map_err(|_| {
+                        PyValueError::new_err(format!("{source}: {what} contains {x}; expected indices in 0..2^32"))
+                    })
+                })
                 .collect()
         };
         let off = to_u32(&face_offsets, "face offsets")?;
@@ -113,7 +118,11 @@ impl PySurface {
         let s = self.inner.clone();
         Ok(vec3s(py, py.detach(move || s.cell_normals(k)).py_err()?))
     }
-    fn id_mesh<'py>(&self, py: Python<'py>, k: u32) -> PyResult<(Bound<'py, PyArray2<f32>>, Bound<'py, PyArray2<i64>>)> {
+    fn id_mesh<'py>(
+        &self,
+        py: Python<'py>,
+        k: u32,
+    ) -> PyResult<(Bound<'py, PyArray2<f32>>, Bound<'py, PyArray2<i64>>)> {
         let s = self.inner.clone();
         let (v, q) = py.detach(move || s.id_mesh(k)).py_err()?;
         let n = q.len();
@@ -133,9 +142,13 @@ impl PySurface {
         Array2::from_shape_vec((c.len(), 4), flat).expect("n×4").into_pyarray(py)
     }
     /// (neighbour (N, 4) int64, −1 on boundaries; neighbour_edge (N, 4) int8; same_direction (N, 4) bool).
-    fn adjacency<'py>(&self, py: Python<'py>) -> (Bound<'py, PyArray2<i64>>, Bound<'py, PyArray2<i8>>, Bound<'py, PyArray2<bool>>) {
+    fn adjacency<'py>(
+        &self,
+        py: Python<'py>,
+    ) -> (Bound<'py, PyArray2<i64>>, Bound<'py, PyArray2<i8>>, Bound<'py, PyArray2<bool>>) {
         let n = self.inner.num_base_cells();
-        let (mut cell, mut edge, mut same) = (Vec::with_capacity(4 * n), Vec::with_capacity(4 * n), Vec::with_capacity(4 * n));
+        let (mut cell, mut edge, mut same) =
+            (Vec::with_capacity(4 * n), Vec::with_capacity(4 * n), Vec::with_capacity(4 * n));
         for c in 0..n as u32 {
             for e in 0..4 {
                 match self.inner.neighbour(c, e) {
@@ -175,7 +188,6 @@ impl PySurface {
     }
     /// Surface points, normals and tangents at (cell, u, v): `cells` (n,) int64, `uv` (n, 2)
     /// float32. Returns (n, 3, 3) float32: [:, 0] points, [:, 1] normals, [:, 2] tangents.
-    #[allow(clippy::type_complexity)]
     fn evaluate<'py>(
         &self,
         py: Python<'py>,
@@ -192,7 +204,9 @@ impl PySurface {
         }
         let n = self.inner.num_base_cells() as i64;
         if let Some(bad) = c.iter().find(|&&x| x < 0 || x >= n) {
-            return Err(PyValueError::new_err(format!("cells contains {bad}; expected layer-0 cell indices in 0..{n}")));
+            return Err(PyValueError::new_err(format!(
+                "cells contains {bad}; expected layer-0 cell indices in 0..{n}"
+            )));
         }
         let mut out = Vec::with_capacity(c.len() * 9);
         for (i, &cell) in c.iter().enumerate() {

@@ -47,7 +47,14 @@ impl PyView {
     /// image (H, W, 4) float32 RGBA in [0, 1] (alpha = mask).
     #[new]
     #[pyo3(signature = (surface, camera, image, kind, supersample))]
-    fn new(py: Python<'_>, surface: &PySurface, camera: &PyCamera, image: PyReadonlyArray3<'_, f32>, kind: &str, supersample: u32) -> PyResult<Self> {
+    fn new(
+        py: Python<'_>,
+        surface: &PySurface,
+        camera: &PyCamera,
+        image: PyReadonlyArray3<'_, f32>,
+        kind: &str,
+        supersample: u32,
+    ) -> PyResult<Self> {
         let kind = kind_of(kind)?;
         let image = image_of(&image)?;
         let mesh = py.detach(|| surface.gpu_mesh())?;
@@ -82,11 +89,16 @@ impl PyView {
     /// Replaces the image; colours come from the cache without rasterising again.
     fn set_image(&self, py: Python<'_>, image: PyReadonlyArray3<'_, f32>) -> PyResult<()> {
         let image = image_of(&image)?;
-        py.detach(|| self.inner.write().map_err(|_| PyValueError::new_err("view lock poisoned"))?.set_image(image).py_err())
+        py.detach(|| {
+            self.inner.write().map_err(|_| PyValueError::new_err("view lock poisoned"))?.set_image(image).py_err()
+        })
     }
     /// (cell_keys (m,) int64, rgb (m, 3) float32, mask (m,) float32) of the cells seen at layer k.
-    #[allow(clippy::type_complexity)]
-    fn cell_colors<'py>(&self, py: Python<'py>, k: u32) -> PyResult<(Bound<'py, PyArray1<i64>>, Bound<'py, PyArray2<f32>>, Bound<'py, PyArray1<f32>>)> {
+    fn cell_colors<'py>(
+        &self,
+        py: Python<'py>,
+        k: u32,
+    ) -> PyResult<(Bound<'py, PyArray1<i64>>, Bound<'py, PyArray2<f32>>, Bound<'py, PyArray1<f32>>)> {
         let c = py.detach(|| self.read()?.cell_colors(k).py_err())?;
         let m = c.keys.len();
         let keys: Vec<i64> = c.keys.into_iter().map(|k| k as i64).collect();

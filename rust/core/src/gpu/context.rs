@@ -56,7 +56,8 @@ impl Gpu {
         let backends = desc.backends;
         let instance = wgpu::Instance::new(desc);
         let mut adapters = instance.enumerate_adapters(backends).await;
-        let names: Vec<String> = adapters.iter().map(|a| format!("{} ({:?})", a.get_info().name, a.get_info().backend)).collect();
+        let names: Vec<String> =
+            adapters.iter().map(|a| format!("{} ({:?})", a.get_info().name, a.get_info().backend)).collect();
         let wanted = std::env::var("VDTEX_ADAPTER").ok().or_else(|| std::env::var("WGPU_ADAPTER_NAME").ok());
         if let Some(w) = &wanted {
             let w = w.to_lowercase();

@@ -117,12 +117,13 @@ pub struct GpuMesh {
 impl GpuMesh {
     pub fn new(surface: &Surface) -> Result<GpuMesh> {
         let gpu = gpu()?;
-        let (lo, hi) = surface
-            .positions()
-            .iter()
-            .fold((DVec3::splat(f64::MAX), DVec3::splat(f64::MIN)), |(lo, hi), p| (lo.min(p.as_dvec3()), hi.max(p.as_dvec3())));
+        let (lo, hi) =
+            surface.positions().iter().fold((DVec3::splat(f64::MAX), DVec3::splat(f64::MIN)), |(lo, hi), p| {
+                (lo.min(p.as_dvec3()), hi.max(p.as_dvec3()))
+            });
         let origin = 0.5 * (lo + hi);
-        let pos: Vec<Vec4> = surface.positions().iter().map(|p| (p.as_dvec3() - origin).as_vec3().extend(1.0)).collect();
+        let pos: Vec<Vec4> =
+            surface.positions().iter().map(|p| (p.as_dvec3() - origin).as_vec3().extend(1.0)).collect();
         let cells: Vec<[u32; 4]> = surface.cells().to_vec();
         let max = gpu.limits.max_storage_buffer_binding_size as u64;
         let bytes = (pos.len().max(cells.len()) * 16) as u64;
@@ -196,7 +197,12 @@ fn clip_from_world(camera: &Camera, s: u32, mesh: &GpuMesh, (x0, y0, tw, th): (u
     let t = r * mesh.origin + camera.t();
     let view = DMat4::from_cols(r.x_axis.extend(0.0), r.y_axis.extend(0.0), r.z_axis.extend(0.0), t.extend(1.0));
     // Rows of the projection acting on camera coordinates (x, y, z, 1).
-    let row0 = DVec4::new(2.0 * s * camera.fx() / tw, 2.0 * s * camera.skew() / tw, 2.0 * (s * camera.cx() - x0 as f64) / tw - 1.0, 0.0);
+    let row0 = DVec4::new(
+        2.0 * s * camera.fx() / tw,
+        2.0 * s * camera.skew() / tw,
+        2.0 * (s * camera.cx() - x0 as f64) / tw - 1.0,
+        0.0,
+    );
     let row1 = DVec4::new(0.0, -2.0 * s * camera.fy() / th, 1.0 - 2.0 * (s * camera.cy() - y0 as f64) / th, 0.0);
     let row2 = DVec4::new(0.0, 0.0, 0.0, mesh.near);
     let row3 = DVec4::new(0.0, 0.0, 1.0, 0.0);
@@ -243,7 +249,8 @@ pub fn rasterize_tiles(
                 view_formats: &[],
             })
         };
-        let id_tex = tex("vdtex ids", ID_FORMAT, wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::COPY_SRC);
+        let id_tex =
+            tex("vdtex ids", ID_FORMAT, wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::COPY_SRC);
         let depth_tex = tex("vdtex depth", DEPTH_FORMAT, wgpu::TextureUsages::RENDER_ATTACHMENT);
         let uniforms = gpu.device.create_buffer(&wgpu::BufferDescriptor {
             label: Some("vdtex raster uniforms"),
@@ -277,11 +284,17 @@ pub fn rasterize_tiles(
                             view: &id_view,
                             depth_slice: None,
                             resolve_target: None,
-                            ops: wgpu::Operations { load: wgpu::LoadOp::Clear(wgpu::Color::TRANSPARENT), store: wgpu::StoreOp::Store },
+                            ops: wgpu::Operations {
+                                load: wgpu::LoadOp::Clear(wgpu::Color::TRANSPARENT),
+                                store: wgpu::StoreOp::Store,
+                            },
                         })],
                         depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
                             view: &depth_view,
-                            depth_ops: Some(wgpu::Operations { load: wgpu::LoadOp::Clear(0.0), store: wgpu::StoreOp::Discard }),
+                            depth_ops: Some(wgpu::Operations {
+                                load: wgpu::LoadOp::Clear(0.0),
+                                store: wgpu::StoreOp::Discard,
+                            }),
                             stencil_ops: None,
                         }),
                         timestamp_writes: None,
@@ -301,7 +314,9 @@ pub fn rasterize_tiles(
             let ids = if cw == tw && ch == th {
                 all.to_vec()
             } else {
-                (0..ch as usize).flat_map(|y| all[y * tw as usize..y * tw as usize + cw as usize].iter().copied()).collect()
+                (0..ch as usize)
+                    .flat_map(|y| all[y * tw as usize..y * tw as usize + cw as usize].iter().copied())
+                    .collect()
             };
             sink(Tile { x0, y0, width: cw, height: ch, ids })?;
         }
