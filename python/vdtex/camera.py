@@ -88,7 +88,7 @@ class Camera:
             raise _vdtex.CameraError(f"eye {e.tolist()} and target {g.tolist()} must be distinct finite points")
         z /= np.linalg.norm(z)
         x = np.cross(z, u)
-        if np.linalg.norm(x) < 1e-9 * max(np.linalg.norm(u), 1e-300):
+        if float(np.linalg.norm(x)) < 1e-9 * max(float(np.linalg.norm(u)), 1e-300):
             raise _vdtex.CameraError(f"up {u.tolist()} is parallel to the viewing direction; choose another up")
         x /= np.linalg.norm(x)
         y = np.cross(z, x)

@@ -25,7 +25,7 @@ def read_image(path: str | os.PathLike[str]) -> npt.NDArray[np.uint8] | npt.NDAr
     FormatError
         If it is not a decodable PNG or JPEG.
     """
-    return _vdtex.read_image(os.fspath(path))  # type: ignore[no-any-return]
+    return _vdtex.read_image(os.fspath(path))
 
 
 def save_image(path: str | os.PathLike[str], array: npt.ArrayLike) -> None:

@@ -42,7 +42,8 @@ class Raster:
         s = self.supersample
         h, w = self.cell.shape[0] // s, self.cell.shape[1] // s
         covered = (self.cell >= 0).reshape(h, s, w, s)
-        return covered.mean(axis=(1, 3), dtype=np.float32)
+        out: npt.NDArray[np.float32] = covered.mean(axis=(1, 3), dtype=np.float32)
+        return out
 
     def __repr__(self) -> str:
         h, w = self.cell.shape
