@@ -8,7 +8,9 @@
 pub mod camera;
 pub mod cells;
 pub mod error;
+pub mod fade;
 pub mod gpu;
+pub mod hemisphere;
 pub mod image;
 pub mod mesh;
 pub mod surface;

@@ -32,6 +32,32 @@ pub struct Neighbour {
     pub same_direction: bool,
 }
 
+/// How step directions (0: +u, 1: +v, 2: −u, 3: −v) carry over into a neighbouring chart.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct DirMap {
+    /// The charts have opposite orientation.
+    pub mirror: bool,
+    pub offset: u8,
+}
+
+impl DirMap {
+    pub const IDENTITY: DirMap = DirMap { mirror: false, offset: 0 };
+
+    #[inline]
+    pub fn apply(&self, d: u8) -> u8 {
+        if self.mirror { (self.offset + 4 - d) % 4 } else { (d + self.offset) % 4 }
+    }
+
+    /// This map followed by `next`.
+    #[inline]
+    pub fn then(&self, next: DirMap) -> DirMap {
+        let a0 = next.apply(self.apply(0));
+        let a1 = next.apply(self.apply(1));
+        let mirror = (a1 + 4 - a0) % 4 == 3;
+        DirMap { mirror, offset: a0 }
+    }
+}
+
 #[derive(Clone, Debug)]
 pub struct Surface {
     layers: u32,
@@ -259,6 +285,70 @@ impl Surface {
         Ok((verts.into_iter().flatten().collect(), quads))
     }
 
+    /// The layer-k cell next to `key` in direction `dir` (0: +u, 1: +v, 2: −u, 3: −v), crossing
+    /// into the neighbouring chart where the step leaves the layer-0 cell. Returns the key and how
+    /// directions map into the new cell's chart (identity inside a chart).
+    pub fn step(&self, key: u64, k: u32, dir: u8) -> Option<(u64, DirMap)> {
+        let (c, i, j) = cells::unkey(key, k);
+        let n = 1u32 << k;
+        let inside = match dir {
+            0 => (i + 1 < n).then(|| (i + 1, j)),
+            1 => (j + 1 < n).then(|| (i, j + 1)),
+            2 => (i > 0).then(|| (i - 1, j)),
+            _ => (j > 0).then(|| (i, j - 1)),
+        };
+        if let Some((i2, j2)) = inside {
+            return Some((cells::key(c, i2, j2, k), DirMap::IDENTITY));
+        }
+        // Leaving through edge e at position p along the edge's own direction.
+        let (edge, p) = match dir {
+            0 => (1u8, j),
+            1 => (2, n - 1 - i),
+            2 => (3, n - 1 - j),
+            _ => (0, i),
+        };
+        let nb = self.neighbour(c, edge)?;
+        let p2 = if nb.same_direction { p } else { n - 1 - p };
+        let (i2, j2) = match nb.edge {
+            0 => (p2, 0),
+            1 => (n - 1, p2),
+            2 => (n - 1 - p2, n - 1),
+            _ => (0, n - 1 - p2),
+        };
+        // Travelling inwards from edge e': e0 → +v, e1 → −u, e2 → −v, e3 → +u.
+        let arrived = [1u8, 2, 3, 0][nb.edge as usize];
+        let map = if nb.same_direction {
+            DirMap { mirror: true, offset: (dir + arrived) % 4 }
+        } else {
+            DirMap { mirror: false, offset: (arrived + 4 - dir) % 4 }
+        };
+        Some((cells::key(nb.cell, i2, j2, k), map))
+    }
+
+    /// Area of every layer-k cell, by key: exact on the two-triangle parameterisation (a cell
+    /// off the diagonal lies in one triangle; a diagonal cell is half in each).
+    pub fn cell_areas(&self, k: u32) -> Result<Vec<f32>> {
+        self.check_layer(k)?;
+        let jac: Vec<(f32, f32)> = (0..self.cells.len() as u32)
+            .map(|c| {
+                let [p00, p10, p11, p01] = self.corners(c);
+                ((p10 - p00).cross(p11 - p10).length(), (p11 - p01).cross(p01 - p00).length())
+            })
+            .collect();
+        let scale = 1.0 / cells::cells_per_base(k) as f32;
+        Ok(self.for_each_cell(k, |c, i, j| {
+            let (a, b) = jac[c as usize];
+            scale
+                * if i > j {
+                    a
+                } else if i < j {
+                    b
+                } else {
+                    0.5 * (a + b)
+                }
+        }))
+    }
+
     /// Maps a point on edge `edge` of `cell` at parameter t (along the edge's direction) to the
     /// neighbouring chart: (neighbour cell, its edge, parameter there).
     pub fn across(&self, cell: u32, edge: u8, t: f32) -> Option<(u32, u8, f32)> {
@@ -371,6 +461,41 @@ pub(crate) mod tests {
         let centres = cube.cell_centers(1).unwrap();
         assert_eq!(centres.len(), 24);
         assert!(centres[cells::key(1, 0, 0, 1) as usize].distance(Vec3::new(0.25, 0.25, 1.0)) < 1e-6);
+    }
+
+    #[test]
+    fn steps_cross_charts_and_come_back() {
+        for s in [cube(), tetra()] {
+            for k in 0..3 {
+                let cell_size = 1.0 / (1u32 << k) as f32;
+                for key in 0..s.num_cells(k) {
+                    let (c, i, j) = cells::unkey(key, k);
+                    let centre = s.point(c, Vec2::new((i as f32 + 0.5) * cell_size, (j as f32 + 0.5) * cell_size));
+                    for d in 0..4u8 {
+                        let (nk, map) = s.step(key, k, d).expect("closed mesh");
+                        // Stepping back (the opposite direction, mapped) returns to the cell.
+                        let back = map.apply((d + 2) % 4);
+                        assert_eq!(s.step(nk, k, back).map(|x| x.0), Some(key), "k={k} key={key} d={d}");
+                        // The neighbour is adjacent on the surface: its centre is about a cell away.
+                        let (c2, i2, j2) = cells::unkey(nk, k);
+                        let nc = s.point(c2, Vec2::new((i2 as f32 + 0.5) * cell_size, (j2 as f32 + 0.5) * cell_size));
+                        assert!(centre.distance(nc) < 1.5 * cell_size, "{centre} {nc}");
+                    }
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn cell_areas_sum_to_the_surface_area() {
+        let s = cube();
+        for k in 0..3 {
+            let total: f32 = s.cell_areas(k).unwrap().iter().sum();
+            assert!((total - 6.0).abs() < 1e-4, "{total}");
+        }
+        let t = tetra();
+        let want = 1.5 + 0.75f32.sqrt();
+        assert!((t.cell_areas(2).unwrap().iter().sum::<f32>() - want).abs() < 1e-4);
     }
 
     #[test]

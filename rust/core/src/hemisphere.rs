@@ -1,0 +1,138 @@
+//! The hemisphere mapping of Appendix B and the n×n arrays over it (DESIGN.md §4).
+//!
+//! A direction ω towards the camera, in a cell's frame (normal n on +y, tangent x = ∂P/∂u on +x,
+//! z = x × y), maps to (s, t) = −(x, z) / (1 + y): the upper hemisphere onto the unit disk, the
+//! normal to (0, 0), the horizon to the unit circle. (The report's "pixel minus camera" would
+//! divide by zero looking straight down; the direction towards the camera does not.)
+//! An n×n array covers [−1, 1]²; element (a, b) has its centre at
+//! (s, t) = (−1 + (2a + 1)/n, −1 + (2b + 1)/n) and is stored at index a·n + b. Element centres
+//! outside the disk hold the value of the nearest disk point.
+
+use glam::{Vec2, Vec3};
+
+/// Hemisphere array sizes allowed (`hemisphere=n`, default 8).
+pub const SIZE_RANGE: std::ops::RangeInclusive<u32> = 2..=32;
+pub const DEFAULT_SIZE: u32 = 8;
+
+/// A cell frame: normal and tangent, orthonormal.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Frame {
+    pub normal: Vec3,
+    pub tangent: Vec3,
+}
+
+impl Frame {
+    /// World direction → local (x, y, z) with y along the normal.
+    #[inline]
+    pub fn to_local(&self, w: Vec3) -> Vec3 {
+        Vec3::new(w.dot(self.tangent), w.dot(self.normal), w.dot(self.tangent.cross(self.normal)))
+    }
+    /// Local (x, y, z) → world direction.
+    #[inline]
+    pub fn to_world(&self, l: Vec3) -> Vec3 {
+        l.x * self.tangent + l.y * self.normal + l.z * self.tangent.cross(self.normal)
+    }
+}
+
+/// (s, t) of a unit local direction. Directions below the horizon (y ≤ 0) are moved onto it
+/// first, so the result is always in the closed unit disk and finite.
+#[inline]
+pub fn to_disk(l: Vec3) -> Vec2 {
+    let l = if l.y > 0.0 { l } else { horizon(l) };
+    -Vec2::new(l.x, l.z) / (1.0 + l.y)
+}
+
+/// The horizon direction nearest to `l` (its tangential part, normalised).
+fn horizon(l: Vec3) -> Vec3 {
+    let h = Vec2::new(l.x, l.z);
+    let h = if h.length_squared() > 0.0 { h.normalize() } else { Vec2::X };
+    Vec3::new(h.x, 0.0, h.y)
+}
+
+/// Unit local direction of a disk point; points outside the disk go to the nearest disk point.
+#[inline]
+pub fn from_disk(p: Vec2) -> Vec3 {
+    let p = clamp_to_disk(p);
+    let r2 = p.length_squared();
+    Vec3::new(-2.0 * p.x, 1.0 - r2, -2.0 * p.y) / (1.0 + r2)
+}
+
+#[inline]
+pub fn clamp_to_disk(p: Vec2) -> Vec2 {
+    let r2 = p.length_squared();
+    if r2 > 1.0 { p / r2.sqrt() } else { p }
+}
+
+/// Centre of element (a, b) of an n×n array.
+#[inline]
+pub fn element_centre(n: u32, a: u32, b: u32) -> Vec2 {
+    Vec2::new(-1.0 + (2 * a + 1) as f32 / n as f32, -1.0 + (2 * b + 1) as f32 / n as f32)
+}
+
+/// Bilinear weights of (s, t) in an n×n array, clamped at the borders: four (index, weight).
+#[inline]
+pub fn bilinear(n: u32, p: Vec2) -> [(usize, f32); 4] {
+    let f = |x: f32| ((x + 1.0) * 0.5 * n as f32 - 0.5).clamp(0.0, (n - 1) as f32);
+    let (fa, fb) = (f(p.x), f(p.y));
+    let (a0, b0) = (fa.floor() as u32, fb.floor() as u32);
+    let (a1, b1) = ((a0 + 1).min(n - 1), (b0 + 1).min(n - 1));
+    let (wa, wb) = (fa - a0 as f32, fb - b0 as f32);
+    let idx = |a: u32, b: u32| (a * n + b) as usize;
+    [
+        (idx(a0, b0), (1.0 - wa) * (1.0 - wb)),
+        (idx(a1, b0), wa * (1.0 - wb)),
+        (idx(a0, b1), (1.0 - wa) * wb),
+        (idx(a1, b1), wa * wb),
+    ]
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn normal_maps_to_the_centre_and_horizon_to_the_circle() {
+        assert_eq!(to_disk(Vec3::Y), Vec2::ZERO);
+        for k in 0..16 {
+            let a = k as f32 * std::f32::consts::TAU / 16.0;
+            let h = Vec3::new(a.cos(), 0.0, a.sin());
+            assert!((to_disk(h).length() - 1.0).abs() < 1e-6);
+            // Below the horizon clamps onto it rather than leaving the disk.
+            let below = Vec3::new(a.cos(), -0.5, a.sin()).normalize();
+            assert!((to_disk(below) - to_disk(h)).length() < 1e-6);
+        }
+        assert!(to_disk(-Vec3::Y).is_finite());
+    }
+
+    #[test]
+    fn mapping_round_trips() {
+        for i in 0..20 {
+            for j in 0..20 {
+                let p = Vec2::new(-1.0 + i as f32 / 9.5, -1.0 + j as f32 / 9.5);
+                if p.length() <= 1.0 {
+                    let l = from_disk(p);
+                    assert!((l.length() - 1.0).abs() < 1e-5 && l.y >= -1e-6);
+                    assert!((to_disk(l) - p).length() < 1e-5, "{p}");
+                }
+            }
+        }
+        let f = Frame { normal: Vec3::new(0.0, 0.0, 1.0), tangent: Vec3::X };
+        let w = Vec3::new(0.3, -0.4, 0.866).normalize();
+        assert!((f.to_world(f.to_local(w)) - w).length() < 1e-6);
+    }
+
+    #[test]
+    fn bilinear_hits_element_centres() {
+        let n = 8;
+        for a in 0..n {
+            for b in 0..n {
+                let w = bilinear(n, element_centre(n, a, b));
+                let (idx, wt) = w.iter().copied().fold((0, 0.0), |m, x| if x.1 > m.1 { x } else { m });
+                assert_eq!(idx, (a * n + b) as usize);
+                assert!((wt - 1.0).abs() < 1e-5);
+            }
+        }
+        let total: f32 = bilinear(n, Vec2::new(0.13, -0.71)).iter().map(|x| x.1).sum();
+        assert!((total - 1.0).abs() < 1e-6);
+    }
+}
