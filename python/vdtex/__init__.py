@@ -13,6 +13,7 @@ from .camera import Camera
 from .errors import CameraError, FormatError, GpuError, MeshError, MeshWarning, VdtexError
 from .gpu import gpu_info
 from .image import read_image, save_image
+from .model import Layer, Model, Provenance
 from .raster import Raster, rasterize
 from .surface import Surface
 from .view import View
@@ -22,8 +23,11 @@ __all__ = [
     "CameraError",
     "FormatError",
     "GpuError",
+    "Layer",
     "MeshError",
     "MeshWarning",
+    "Model",
+    "Provenance",
     "Raster",
     "Surface",
     "VdtexError",

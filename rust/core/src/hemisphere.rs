@@ -86,6 +86,25 @@ pub fn bilinear(n: u32, p: Vec2) -> [(usize, f32); 4] {
     ]
 }
 
+/// An n×n array expressed in `from`'s frame, resampled into `to`'s frame: each element of the
+/// result looks up, bilinearly, the direction its centre stands for. Used where data moves
+/// between cells (flood fill, filtering), whose frames differ, most of all across charts.
+pub fn resample(src: &[[f32; 4]], from: &Frame, to: &Frame, n: u32, out: &mut [[f32; 4]]) {
+    for a in 0..n {
+        for b in 0..n {
+            let w = to.to_world(from_disk(element_centre(n, a, b)));
+            let p = to_disk(from.to_local(w));
+            let mut v = [0.0f32; 4];
+            for (i, wt) in bilinear(n, p) {
+                for c in 0..4 {
+                    v[c] += wt * src[i][c];
+                }
+            }
+            out[(a * n + b) as usize] = v;
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -119,6 +138,33 @@ mod tests {
         let f = Frame { normal: Vec3::new(0.0, 0.0, 1.0), tangent: Vec3::X };
         let w = Vec3::new(0.3, -0.4, 0.866).normalize();
         assert!((f.to_world(f.to_local(w)) - w).length() < 1e-6);
+    }
+
+    #[test]
+    fn resampling_into_a_rotated_frame_rotates_the_array() {
+        let n = 8;
+        let from = Frame { normal: Vec3::Y, tangent: Vec3::X };
+        // The same hemisphere, tangent turned by 90° about the normal.
+        let to = Frame { normal: Vec3::Y, tangent: Vec3::Z };
+        let src: Vec<[f32; 4]> = (0..n * n).map(|i| [i as f32, 0.0, 0.0, 1.0]).collect();
+        let mut out = vec![[0.0; 4]; (n * n) as usize];
+        resample(&src, &from, &to, n, &mut out);
+        // Same frame: identity (up to the disk clamp of corner elements).
+        let mut same = vec![[0.0; 4]; (n * n) as usize];
+        resample(&src, &from, &from, n, &mut same);
+        for a in 0..n {
+            for b in 0..n {
+                let i = (a * n + b) as usize;
+                if element_centre(n, a, b).length() < 0.95 {
+                    assert!((same[i][0] - src[i][0]).abs() < 1e-3);
+                    // A direction at (s, t) in `to` is at a 90° rotated (s, t) in `from`.
+                    let w = to.to_world(from_disk(element_centre(n, a, b)));
+                    let p = to_disk(from.to_local(w));
+                    let want: f32 = bilinear(n, p).iter().map(|&(j, wt)| wt * src[j][0]).sum();
+                    assert!((out[i][0] - want).abs() < 1e-4);
+                }
+            }
+        }
     }
 
     #[test]

@@ -13,6 +13,8 @@ pub mod gpu;
 pub mod hemisphere;
 pub mod image;
 pub mod mesh;
+pub mod model;
+pub mod pyramid;
 pub mod surface;
 pub mod view;
 

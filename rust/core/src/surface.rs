@@ -325,28 +325,25 @@ impl Surface {
         Some((cells::key(nb.cell, i2, j2, k), map))
     }
 
-    /// Area of every layer-k cell, by key: exact on the two-triangle parameterisation (a cell
-    /// off the diagonal lies in one triangle; a diagonal cell is half in each).
+    /// Area of every layer-k cell, by key.
     pub fn cell_areas(&self, k: u32) -> Result<Vec<f32>> {
         self.check_layer(k)?;
-        let jac: Vec<(f32, f32)> = (0..self.cells.len() as u32)
-            .map(|c| {
-                let [p00, p10, p11, p01] = self.corners(c);
-                ((p10 - p00).cross(p11 - p10).length(), (p11 - p01).cross(p01 - p00).length())
-            })
-            .collect();
+        Ok(self.for_each_cell(k, |c, i, j| self.cell_area(c, i, j, k)))
+    }
+
+    /// Area of cell (c, i, j) at layer k, exact on the two-triangle parameterisation: a cell off
+    /// the diagonal lies in one triangle (constant Jacobian); a diagonal cell is half in each.
+    pub fn cell_area(&self, c: u32, i: u32, j: u32, k: u32) -> f32 {
+        let [p00, p10, p11, p01] = self.corners(c);
         let scale = 1.0 / cells::cells_per_base(k) as f32;
-        Ok(self.for_each_cell(k, |c, i, j| {
-            let (a, b) = jac[c as usize];
-            scale
-                * if i > j {
-                    a
-                } else if i < j {
-                    b
-                } else {
-                    0.5 * (a + b)
-                }
-        }))
+        let a = (p10 - p00).cross(p11 - p10).length();
+        let b = (p11 - p01).cross(p01 - p00).length();
+        let jacobian = match i.cmp(&j) {
+            std::cmp::Ordering::Greater => a,
+            std::cmp::Ordering::Less => b,
+            std::cmp::Ordering::Equal => 0.5 * (a + b),
+        };
+        scale * jacobian
     }
 
     /// Maps a point on edge `edge` of `cell` at parameter t (along the edge's direction) to the

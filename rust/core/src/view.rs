@@ -64,6 +64,10 @@ pub struct View {
     /// Image pixel index (y·W + x) under each id pixel, in the order of `keys`.
     pixels: Vec<u32>,
     depth: f64,
+    /// Mean camera z of the covered id pixels.
+    mean_z: f64,
+    /// Incremented by every `set_image`, so a model knows which views to redo.
+    generation: u64,
     image: Image,
 }
 
@@ -82,7 +86,10 @@ impl View {
         let layers = surface.layers();
         let (w, s) = (camera.size().0, supersample);
         let mut pairs: Vec<(u64, u32)> = Vec::new();
+        let mut z_sum = 0.0f64;
         rasterize_tiles(mesh, &camera, s, DEFAULT_MAX_TILE, |t| {
+            // Sequential: a parallel float sum would depend on the thread schedule.
+            z_sum += t.ids.iter().filter(|id| id[0] != 0).map(|id| f32::from_bits(id[3]) as f64).sum::<f64>();
             let rows: Vec<Vec<(u64, u32)>> = (0..t.height)
                 .into_par_iter()
                 .map(|y| {
@@ -108,7 +115,8 @@ impl View {
         let pixels: Vec<u32> = pairs.iter().map(|p| p.1).collect();
         drop(pairs);
         let depth = depth_of(&keys, layers, supersample);
-        Ok(View { camera, kind, supersample, layers, keys, pixels, depth, image })
+        let mean_z = if keys.is_empty() { 0.0 } else { z_sum / keys.len() as f64 };
+        Ok(View { camera, kind, supersample, layers, keys, pixels, depth, mean_z, generation: 0, image })
     }
 
     pub fn camera(&self) -> &Camera {
@@ -119,6 +127,9 @@ impl View {
     }
     pub fn supersample(&self) -> u32 {
         self.supersample
+    }
+    pub fn generation(&self) -> u64 {
+        self.generation
     }
     pub fn image(&self) -> &Image {
         &self.image
@@ -141,10 +152,27 @@ impl View {
         (i, i + 1)
     }
 
+    /// Depth shares (§5, with the report's erratum): weight 1 − f to layer i and f to layer
+    /// i + 1, where (i, i + 1) are the bracketing layers and f = d − i. An integer depth gives
+    /// all its weight to one layer.
+    pub fn depth_weights(&self) -> [(u32, f32); 2] {
+        let (i, j) = self.bracketing_layers();
+        let f = (self.depth - i as f64).clamp(0.0, 1.0) as f32;
+        if i == j { [(i, 1.0), (j, 0.0)] } else { [(i, 1.0 - f), (j, f)] }
+    }
+
+    /// The point the view looks at: on its optical axis at the mean depth of what it sees
+    /// (the centre of the extreme points' sphere, DESIGN.md §4).
+    pub fn at_point(&self) -> glam::DVec3 {
+        let axis = self.camera.rotation().transpose() * glam::DVec3::Z;
+        self.camera.position() + self.mean_z * axis
+    }
+
     /// Replaces the image (painting): colours are recomputed from the cache, without rasterising.
     pub fn set_image(&mut self, image: Image) -> Result<()> {
         check_size(&self.camera, &image)?;
         self.image = image;
+        self.generation += 1;
         Ok(())
     }
 

@@ -10,6 +10,7 @@ mod camera;
 mod errors;
 mod gpu;
 mod image;
+mod model;
 mod surface;
 mod view;
 
@@ -19,6 +20,8 @@ fn _vdtex(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<surface::PySurface>()?;
     m.add_class::<camera::PyCamera>()?;
     m.add_class::<view::PyView>()?;
+    m.add_class::<model::PyModel>()?;
+    m.add("DEPENDENT_BYTES_PER_CELL_N8", vdtex_core::pyramid::dependent_bytes_per_cell(8))?;
     m.add_function(wrap_pyfunction!(gpu::gpu_info, m)?)?;
     m.add_function(wrap_pyfunction!(gpu::rasterize, m)?)?;
     m.add_function(wrap_pyfunction!(image::read_image, m)?)?;

@@ -7,12 +7,13 @@ use numpy::ndarray::Array2;
 use numpy::{IntoPyArray, PyArray1, PyArray2, PyReadonlyArray3};
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
-use std::sync::RwLock;
+use std::sync::{Arc, RwLock};
 use vdtex_core::view::{Image, View, ViewKind};
 
 #[pyclass(module = "vdtex._vdtex", name = "View", frozen)]
 pub struct PyView {
-    inner: RwLock<View>,
+    /// Shared with the models the view was added to, so painting it reaches them.
+    pub inner: Arc<RwLock<View>>,
 }
 
 fn image_of(a: &PyReadonlyArray3<'_, f32>) -> PyResult<Image> {
@@ -61,7 +62,7 @@ impl PyView {
         let s = surface.inner.clone();
         let cam = camera.inner;
         let v = py.detach(move || View::new(&s, &mesh, cam, image, kind, supersample)).py_err()?;
-        Ok(PyView { inner: RwLock::new(v) })
+        Ok(PyView { inner: Arc::new(RwLock::new(v)) })
     }
     #[getter]
     fn depth(&self) -> PyResult<f64> {
@@ -81,6 +82,11 @@ impl PyView {
             ViewKind::Independent => "independent",
             ViewKind::Dependent => "dependent",
         })
+    }
+    /// The point the view looks at (its optical axis at the mean depth it sees), (3,) float64.
+    #[getter]
+    fn at_point(&self) -> PyResult<(f64, f64, f64)> {
+        Ok(self.read()?.at_point().into())
     }
     #[getter]
     fn supersample(&self) -> PyResult<u32> {

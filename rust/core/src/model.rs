@@ -1,0 +1,299 @@
+//! A model: a surface, its views and the intermediate data built from them (DESIGN.md §4).
+//!
+//! Views are rasterised once, when added. `build` recomputes the contributions only of views that
+//! are new, whose image changed (painting) or whose extreme points moved, then re-accumulates
+//! the pyramids and fills their gaps.
+
+use crate::error::{Error, Result};
+use crate::fade::FadeCurve;
+use crate::hemisphere::{self, Frame};
+use crate::pyramid::fill::{self, DependentPart, IndependentPart, Validity};
+use crate::pyramid::{Pyramid, filter, flood, upsample};
+use crate::surface::Surface;
+use crate::view::{View, ViewKind};
+use glam::{DVec3, Vec2};
+use std::collections::HashMap;
+use std::sync::{Arc, RwLock};
+
+/// Where a dependent view is valid.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Extreme {
+    /// The whole visible hemisphere, fade 1.
+    None,
+    /// Around the view direction at the angle of the nearest other dependent view.
+    Auto,
+    /// Camera positions (≥ 3) around the view's own, in order.
+    Points(Vec<DVec3>),
+}
+
+/// Extreme points placed by `Auto`.
+pub const AUTO_POINTS: usize = 8;
+
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Settings {
+    pub hemisphere: u32,
+    pub supersample: u32,
+    pub unseen_color: [f32; 3],
+}
+
+impl Settings {
+    pub fn check(&self) -> Result<()> {
+        if !hemisphere::SIZE_RANGE.contains(&self.hemisphere) {
+            return Err(Error::Value(format!("hemisphere must be in 2..=32, got {}", self.hemisphere)));
+        }
+        if !crate::gpu::raster::SUPERSAMPLE_RANGE.contains(&self.supersample) {
+            return Err(Error::Value(format!("supersample must be in 1..=4, got {}", self.supersample)));
+        }
+        if self.unseen_color.iter().any(|c| !c.is_finite()) {
+            return Err(Error::Value("unseen_color must be finite".into()));
+        }
+        Ok(())
+    }
+}
+
+pub struct ModelView {
+    pub id: u64,
+    pub view: Arc<RwLock<View>>,
+    pub extreme: Extreme,
+    pub fade: FadeCurve,
+}
+
+enum Parts {
+    Independent(Vec<IndependentPart>),
+    Dependent(Vec<DependentPart>),
+}
+
+struct Cached {
+    generation: u64,
+    extreme: Option<Vec<DVec3>>,
+    parts: Parts,
+}
+
+pub struct Model {
+    surface: Arc<Surface>,
+    settings: Settings,
+    views: Vec<ModelView>,
+    next_id: u64,
+    cache: HashMap<u64, Cached>,
+    pyramid: Option<Arc<Pyramid>>,
+}
+
+/// Build stages reported to a progress callback: (stage, done, total).
+pub type Progress<'a> = &'a mut dyn FnMut(&str, usize, usize);
+
+fn read(v: &RwLock<View>) -> Result<std::sync::RwLockReadGuard<'_, View>> {
+    v.read().map_err(|_| Error::Value("a view's lock is poisoned".into()))
+}
+
+impl Model {
+    pub fn new(surface: Arc<Surface>, settings: Settings) -> Result<Model> {
+        settings.check()?;
+        Ok(Model { surface, settings, views: Vec::new(), next_id: 0, cache: HashMap::new(), pyramid: None })
+    }
+
+    pub fn surface(&self) -> &Arc<Surface> {
+        &self.surface
+    }
+    pub fn settings(&self) -> &Settings {
+        &self.settings
+    }
+    pub fn views(&self) -> &[ModelView] {
+        &self.views
+    }
+    /// The last build, if any view or image changed since then it is stale.
+    pub fn pyramid(&self) -> Option<&Arc<Pyramid>> {
+        self.pyramid.as_ref()
+    }
+
+    /// Adds a rasterised view; returns its id. Explicit extreme points are checked here.
+    pub fn add_view(&mut self, view: Arc<RwLock<View>>, extreme: Extreme, fade: FadeCurve) -> Result<u64> {
+        {
+            let v = read(&view)?;
+            if v.supersample() != self.settings.supersample {
+                return Err(Error::Value(format!(
+                    "the view was rasterised at supersample {} but the model uses {}",
+                    v.supersample(),
+                    self.settings.supersample
+                )));
+            }
+            if v.kind() == ViewKind::Independent && extreme != Extreme::None {
+                return Err(Error::Value("extreme points apply to dependent views only".into()));
+            }
+            if let Extreme::Points(p) = &extreme {
+                check_extreme_points(&v, p)?;
+            }
+        }
+        let id = self.next_id;
+        self.next_id += 1;
+        self.views.push(ModelView { id, view, extreme, fade });
+        self.pyramid = None;
+        Ok(id)
+    }
+
+    pub fn remove_view(&mut self, id: u64) -> Result<()> {
+        let i = self
+            .views
+            .iter()
+            .position(|v| v.id == id)
+            .ok_or_else(|| Error::Value(format!("no view with id {id} in this model")))?;
+        self.views.remove(i);
+        self.cache.remove(&id);
+        self.pyramid = None;
+        Ok(())
+    }
+
+    /// Whether the last build is still current (no view added, removed or re-imaged since).
+    pub fn is_built(&self) -> Result<bool> {
+        if self.pyramid.is_none() {
+            return Ok(false);
+        }
+        for mv in &self.views {
+            let g = read(&mv.view)?.generation();
+            if self.cache.get(&mv.id).is_none_or(|c| c.generation != g) {
+                return Ok(false);
+            }
+        }
+        Ok(true)
+    }
+
+    /// Extreme points each dependent view uses (Auto resolved against the other dependent views).
+    fn resolve_extremes(&self) -> Result<Vec<Option<Vec<DVec3>>>> {
+        let mut dep: Vec<(DVec3, DVec3)> = Vec::new(); // (camera, at) of dependent views
+        for mv in &self.views {
+            let v = read(&mv.view)?;
+            if v.kind() == ViewKind::Dependent {
+                dep.push((v.camera().position(), v.at_point()));
+            }
+        }
+        self.views
+            .iter()
+            .map(|mv| {
+                Ok(match &mv.extreme {
+                    Extreme::None => None,
+                    Extreme::Points(p) => Some(p.clone()),
+                    Extreme::Auto => {
+                        let v = read(&mv.view)?;
+                        auto_extreme_points(v.camera().position(), v.at_point(), &dep)
+                    }
+                })
+            })
+            .collect()
+    }
+
+    /// Builds (or updates) the pyramids.
+    pub fn build(&mut self, progress: Progress<'_>) -> Result<Arc<Pyramid>> {
+        let surface = self.surface.clone();
+        let (n, layers) = (self.settings.hemisphere, surface.layers());
+        let extremes = self.resolve_extremes()?;
+        let total = self.views.len();
+        for (i, (mv, ext)) in self.views.iter().zip(&extremes).enumerate() {
+            progress("views", i, total);
+            let v = read(&mv.view)?;
+            let fresh = self.cache.get(&mv.id).is_some_and(|c| c.generation == v.generation() && &c.extreme == ext);
+            if fresh {
+                continue;
+            }
+            let parts = match v.kind() {
+                ViewKind::Independent => Parts::Independent(fill::independent_parts(&v)?),
+                ViewKind::Dependent => {
+                    let validity = Validity { extreme_points: ext.as_deref(), curve: &mv.fade };
+                    Parts::Dependent(fill::dependent_parts(&surface, &v, &validity, n)?)
+                }
+            };
+            self.cache.insert(mv.id, Cached { generation: v.generation(), extreme: ext.clone(), parts });
+        }
+        progress("views", total, total);
+        let (mut ind_parts, mut dep_parts): (Vec<&[IndependentPart]>, Vec<&[DependentPart]>) = (Vec::new(), Vec::new());
+        for mv in &self.views {
+            match &self.cache[&mv.id].parts {
+                Parts::Independent(p) => ind_parts.push(p),
+                Parts::Dependent(p) => dep_parts.push(p),
+            }
+        }
+        progress("independent", 0, 1);
+        let mut independent = fill::accumulate_independent(&ind_parts, layers);
+        for k in (0..=layers).rev() {
+            if k < layers {
+                let (lo, hi) = independent.split_at_mut(k as usize + 1);
+                // Flood first, then filter what is still missing (DESIGN.md §4 order).
+                flood::flood_independent(&surface, &mut lo[k as usize], k, flood::flood_rings(k, layers));
+                filter::filter_independent(&surface, &hi[0], &mut lo[k as usize], k);
+            } else {
+                flood::flood_independent(&surface, &mut independent[k as usize], k, flood::flood_rings(k, layers));
+            }
+        }
+        progress("dependent", 0, 1);
+        let mut dependent = fill::accumulate_dependent(&dep_parts, layers, n);
+        let unseen = self.settings.unseen_color;
+        for (k, layer) in dependent.iter_mut().enumerate() {
+            let colours = upsample::independent_at(&independent, &surface, k as u32, &layer.keys, unseen);
+            fill::normalise(layer, n, |key| colours[&key]);
+        }
+        for k in (0..=layers).rev() {
+            flood::flood_dependent(&surface, &mut dependent[k as usize], k, flood::flood_rings(k, layers), n);
+            if k < layers {
+                let (lo, hi) = dependent.split_at_mut(k as usize + 1);
+                let fine_parents: Vec<u64> = hi[0].keys.iter().map(|x| x >> 2).collect();
+                let colours = upsample::independent_at(&independent, &surface, k, &fine_parents, unseen);
+                filter::filter_dependent(&surface, &hi[0], &mut lo[k as usize], k, n, |key| colours[&key]);
+            }
+        }
+        progress("done", 1, 1);
+        let pyr = Arc::new(Pyramid { hemisphere: n, unseen_color: unseen, independent, dependent });
+        self.pyramid = Some(pyr.clone());
+        Ok(pyr)
+    }
+}
+
+/// The view's own direction must lie inside its extreme points' polygon, seen from its at point.
+fn check_extreme_points(view: &View, points: &[DVec3]) -> Result<()> {
+    if points.len() < 3 {
+        return Err(Error::Value(format!(
+            "extreme_points needs at least 3 camera positions (k, 3), got {}",
+            points.len()
+        )));
+    }
+    if points.iter().any(|p| !p.is_finite()) {
+        return Err(Error::Value("extreme_points contains NaN or infinite values".into()));
+    }
+    let (eye, at) = (view.camera().position(), view.at_point());
+    let d = (eye - at).normalize_or_zero();
+    let frame = Frame { normal: d.as_vec3(), tangent: d.any_orthonormal_vector().as_vec3() };
+    let poly: Vec<Vec2> = points.iter().map(|&p| fill::disk_towards(&frame, at.as_vec3(), p)).collect();
+    if !crate::fade::inside(&poly, Vec2::ZERO) {
+        return Err(Error::Value(
+            "extreme_points do not surround the view's own camera position (seen from the point it looks at); \
+             give camera positions around it, in order"
+                .into(),
+        ));
+    }
+    Ok(())
+}
+
+/// `Auto` extreme points: 8 positions on the sphere about `at` through `eye`, at the angle of the
+/// nearest other dependent view, so neighbouring views' fades overlap. None when there is no
+/// other dependent view (the whole hemisphere).
+fn auto_extreme_points(eye: DVec3, at: DVec3, dependent: &[(DVec3, DVec3)]) -> Option<Vec<DVec3>> {
+    let r = (eye - at).length();
+    let d = (eye - at).normalize_or_zero();
+    let angle = dependent
+        .iter()
+        .filter(|(e, _)| e.distance(eye) > 1e-9 * r.max(1.0))
+        .map(|(e, _)| d.angle_between((*e - at).normalize_or_zero()))
+        .filter(|a| *a > 1e-6)
+        .fold(f64::INFINITY, f64::min);
+    if !angle.is_finite() {
+        return None;
+    }
+    let angle = angle.min(std::f64::consts::FRAC_PI_2 * 0.95);
+    let a = d.any_orthonormal_vector();
+    let b = d.cross(a);
+    Some(
+        (0..AUTO_POINTS)
+            .map(|k| {
+                let phi = k as f64 * std::f64::consts::TAU / AUTO_POINTS as f64;
+                at + r * (angle.cos() * d + angle.sin() * (phi.cos() * a + phi.sin() * b))
+            })
+            .collect(),
+    )
+}

@@ -1,0 +1,248 @@
+//! Views fill the cells they see (§6.1): each view adds its masked cell colours at its two
+//! bracketing layers with its depth shares — to the independent pyramid, or, through its fade,
+//! to every element of the cell's hemisphere array.
+
+use super::{DependentLayer, IndependentLayer, cell_frame, provenance};
+use crate::error::Result;
+use crate::fade::{FadeCurve, fade};
+use crate::hemisphere::{self, Frame};
+use crate::surface::Surface;
+use crate::view::View;
+use glam::{DVec3, Vec2, Vec3};
+use rayon::prelude::*;
+
+/// One view's weighted colours at one layer: (key, [w·m·r, w·m·g, w·m·b, w·m]).
+pub type IndependentPart = (u32, Vec<(u64, [f32; 4])>);
+
+/// One view's hemisphere contributions at one layer: keys and n² elements per key
+/// ([w·m·f·r, w·m·f·g, w·m·f·b, w·m·f]).
+pub struct DependentPart {
+    pub layer: u32,
+    pub keys: Vec<u64>,
+    pub data: Vec<[f32; 4]>,
+}
+
+/// Independent contributions of a view at its bracketing layers (depth share 1 − f and f).
+pub fn independent_parts(view: &View) -> Result<Vec<IndependentPart>> {
+    let mut out = Vec::new();
+    for (k, w) in view.depth_weights() {
+        if w <= 0.0 {
+            continue;
+        }
+        let c = view.cell_colors(k)?;
+        let entries = c
+            .keys
+            .iter()
+            .zip(&c.rgb)
+            .zip(&c.mask)
+            .filter(|(_, m)| **m > 0.0)
+            .map(|((&key, rgb), &m)| {
+                let wm = w * m;
+                (key, [wm * rgb[0], wm * rgb[1], wm * rgb[2], wm])
+            })
+            .collect();
+        out.push((k, entries));
+    }
+    Ok(out)
+}
+
+/// Sums the parts of all views (in view order, so the result is deterministic) into one sparse
+/// layer per level, colour = Σ w·m·c / Σ w·m. Cells with zero total weight are not stored.
+pub fn accumulate_independent(parts: &[&[IndependentPart]], layers: u32) -> Vec<IndependentLayer> {
+    (0..=layers)
+        .into_par_iter()
+        .map(|k| {
+            let mut entries: Vec<(u64, [f32; 4])> = parts
+                .iter()
+                .flat_map(|p| p.iter().filter(|(l, _)| *l == k).flat_map(|(_, e)| e.iter().copied()))
+                .collect();
+            entries.sort_by_key(|e| e.0); // stable: equal keys keep view order
+            let mut layer = IndependentLayer::default();
+            let mut i = 0;
+            while i < entries.len() {
+                let key = entries[i].0;
+                let mut s = [0.0f64; 4];
+                while i < entries.len() && entries[i].0 == key {
+                    for c in 0..4 {
+                        s[c] += entries[i].1[c] as f64;
+                    }
+                    i += 1;
+                }
+                if s[3] > 0.0 {
+                    layer.keys.push(key);
+                    layer.rgb.push([(s[0] / s[3]) as f32, (s[1] / s[3]) as f32, (s[2] / s[3]) as f32]);
+                    layer.weight.push(s[3] as f32);
+                    layer.provenance.push(provenance::VIEW);
+                }
+            }
+            layer
+        })
+        .collect()
+}
+
+/// Where a dependent view is valid: its extreme points (camera positions) and fade curve.
+/// `None` means the whole visible hemisphere with fade 1.
+pub struct Validity<'a> {
+    pub extreme_points: Option<&'a [DVec3]>,
+    pub curve: &'a FadeCurve,
+}
+
+/// Disk position of the direction from `p` towards `target`, in `frame`.
+#[inline]
+pub fn disk_towards(frame: &Frame, p: Vec3, target: DVec3) -> Vec2 {
+    let d = (target - p.as_dvec3()).normalize_or_zero().as_vec3();
+    hemisphere::to_disk(frame.to_local(d))
+}
+
+/// Hemisphere contributions of a dependent view at its bracketing layers.
+pub fn dependent_parts(surface: &Surface, view: &View, validity: &Validity<'_>, n: u32) -> Result<Vec<DependentPart>> {
+    let n2 = (n * n) as usize;
+    let eye = view.camera().position();
+    let centres: Vec<Vec2> = (0..n)
+        .flat_map(|a| (0..n).map(move |b| hemisphere::clamp_to_disk(hemisphere::element_centre(n, a, b))))
+        .collect();
+    let mut out = Vec::new();
+    for (k, w) in view.depth_weights() {
+        if w <= 0.0 {
+            continue;
+        }
+        let c = view.cell_colors(k)?;
+        let cells: Vec<(u64, Vec<[f32; 4]>)> = (0..c.keys.len())
+            .into_par_iter()
+            .filter(|&i| c.mask[i] > 0.0)
+            .filter_map(|i| {
+                let key = c.keys[i];
+                let (cell, ci, cj) = crate::cells::unkey(key, k);
+                let p = surface.point(cell, super::centre_uv(k, ci, cj));
+                let frame = cell_frame(surface, key, k);
+                let q0 = disk_towards(&frame, p, eye);
+                let poly: Option<Vec<Vec2>> =
+                    validity.extreme_points.map(|e| e.iter().map(|&x| disk_towards(&frame, p, x)).collect());
+                let wm = w * c.mask[i];
+                let rgb = c.rgb[i];
+                let mut any = false;
+                let arr: Vec<[f32; 4]> = centres
+                    .iter()
+                    .map(|&e| {
+                        let f = match &poly {
+                            Some(poly) => fade(poly, q0, e, validity.curve),
+                            None => 1.0,
+                        };
+                        let a = wm * f;
+                        any |= a > 0.0;
+                        [a * rgb[0], a * rgb[1], a * rgb[2], a]
+                    })
+                    .collect();
+                any.then_some((key, arr))
+            })
+            .collect();
+        let mut part = DependentPart {
+            layer: k,
+            keys: Vec::with_capacity(cells.len()),
+            data: Vec::with_capacity(cells.len() * n2),
+        };
+        for (key, arr) in cells {
+            part.keys.push(key);
+            part.data.extend(arr);
+        }
+        out.push(part);
+    }
+    Ok(out)
+}
+
+/// Sums dependent parts per layer (view order kept). Values are still sums: [`normalise`] turns
+/// them into colours once the independent pyramid is complete.
+pub fn accumulate_dependent(parts: &[&[DependentPart]], layers: u32, n: u32) -> Vec<DependentLayer> {
+    let n2 = (n * n) as usize;
+    (0..=layers)
+        .into_par_iter()
+        .map(|k| {
+            // (key, view, index in that view's part), sorted by key then view.
+            let mut refs: Vec<(u64, usize, usize, usize)> = Vec::new();
+            for (v, vp) in parts.iter().enumerate() {
+                for (pi, p) in vp.iter().enumerate().filter(|(_, p)| p.layer == k) {
+                    refs.extend(p.keys.iter().enumerate().map(|(i, &key)| (key, v, pi, i)));
+                }
+            }
+            refs.sort_unstable();
+            let mut layer = DependentLayer::default();
+            let mut i = 0;
+            while i < refs.len() {
+                let key = refs[i].0;
+                let mut acc = vec![[0.0f32; 4]; n2];
+                while i < refs.len() && refs[i].0 == key {
+                    let (_, v, pi, idx) = refs[i];
+                    let src = &parts[v][pi].data[idx * n2..(idx + 1) * n2];
+                    for (a, s) in acc.iter_mut().zip(src) {
+                        for c in 0..4 {
+                            a[c] += s[c];
+                        }
+                    }
+                    i += 1;
+                }
+                layer.keys.push(key);
+                layer.data.extend(acc);
+                layer.provenance.push(provenance::VIEW);
+            }
+            layer
+        })
+        .collect()
+}
+
+/// The α rule of §6.1: where the summed weight α ≥ 1 the element is normalised; where α < 1 it
+/// takes (1 − α) of the cell's independent colour `indep(key)`.
+pub fn normalise(layer: &mut DependentLayer, n: u32, indep: impl Fn(u64) -> [f32; 3] + Sync) {
+    let n2 = (n * n) as usize;
+    let keys = &layer.keys;
+    layer.data.par_chunks_mut(n2).zip(keys.par_iter()).for_each(|(arr, &key)| {
+        let ic = indep(key);
+        for e in arr.iter_mut() {
+            let alpha = e[3];
+            if alpha >= 1.0 {
+                for c in 0..3 {
+                    e[c] /= alpha;
+                }
+            } else {
+                for c in 0..3 {
+                    e[c] += (1.0 - alpha) * ic[c];
+                }
+            }
+        }
+    });
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn worked_example_shares_of_the_report() {
+        // Views at depths 2.3 and 2.9 both give to layer 3 with shares 0.3 and 0.9: the cell's
+        // colour is 0.3/1.2 of the first and 0.9/1.2 of the second.
+        let a: Vec<IndependentPart> = vec![(2, vec![(7, [0.7, 0.0, 0.0, 0.7])]), (3, vec![(7, [0.3, 0.0, 0.0, 0.3])])];
+        let b: Vec<IndependentPart> = vec![(2, vec![(7, [0.0, 0.1, 0.0, 0.1])]), (3, vec![(7, [0.0, 0.9, 0.0, 0.9])])];
+        let layers = accumulate_independent(&[&a, &b], 3);
+        let l3 = &layers[3];
+        assert_eq!(l3.keys, vec![7]);
+        assert!((l3.rgb[0][0] - 0.3 / 1.2).abs() < 1e-6 && (l3.rgb[0][1] - 0.9 / 1.2).abs() < 1e-6);
+        assert!((l3.weight[0] - 1.2).abs() < 1e-6);
+        assert!(layers[0].keys.is_empty() && layers[1].keys.is_empty());
+    }
+
+    #[test]
+    fn alpha_below_one_blends_in_the_rest_of_the_independent_colour() {
+        // Two cells with 1×1 arrays: α = 0.4 and α = 3.
+        let mut l = DependentLayer {
+            keys: vec![3, 4],
+            data: vec![[0.2, 0.0, 0.0, 0.4], [1.5, 0.0, 3.0, 3.0]],
+            provenance: vec![1, 1],
+        };
+        normalise(&mut l, 1, |_| [0.0, 1.0, 0.5]);
+        // α = 0.4 with colour (0.5, 0, 0): 0.4·(0.5, 0, 0) + 0.6·(0, 1, 0.5).
+        let e = l.data[0];
+        assert!((e[0] - 0.2).abs() < 1e-6 && (e[1] - 0.6).abs() < 1e-6 && (e[2] - 0.3).abs() < 1e-6);
+        assert_eq!(e[3], 0.4);
+        // α ≥ 1: normalised, the independent colour plays no part.
+        assert_eq!(l.data[1], [0.5, 0.0, 1.0, 3.0]);
+    }
+}

@@ -1,0 +1,175 @@
+//! Filtering (§6.2, step 3): a cell still missing at layer k takes the area-weighted mean of its
+//! children at layer k + 1 that have data. Dependent data is filtered only where the filtered
+//! weight is positive (so independent colour is not copied down the dependent layers); the
+//! remaining elements take the cell's independent colour, with weight 0.
+
+use super::flood::{sort_dependent, sort_independent};
+use super::{DependentLayer, IndependentLayer, cell_area, cell_frame, provenance};
+use crate::hemisphere::resample;
+use crate::surface::Surface;
+use rayon::prelude::*;
+
+/// Parents (at layer k) of `fine_keys` that `coarse` lacks.
+fn missing_parents(fine_keys: &[u64], has: impl Fn(u64) -> bool) -> Vec<u64> {
+    let mut p: Vec<u64> = fine_keys.iter().map(|k| k >> 2).collect();
+    p.dedup(); // fine keys are sorted, so their parents are too
+    p.retain(|&k| !has(k));
+    p
+}
+
+/// Fills cells of `coarse` (layer k) that are missing from the children in `fine` (layer k + 1).
+pub fn filter_independent(surface: &Surface, fine: &IndependentLayer, coarse: &mut IndependentLayer, k: u32) {
+    let parents = missing_parents(&fine.keys, |p| coarse.find(p).is_some());
+    let vals: Vec<([f32; 3], f32)> = parents
+        .par_iter()
+        .map(|&p| {
+            let (mut rgb, mut w, mut area_data, mut area_all) = ([0.0f32; 3], 0.0f32, 0.0f32, 0.0f32);
+            for q in 0..4 {
+                let child = (p << 2) | q;
+                let a = cell_area(surface, child, k + 1);
+                area_all += a;
+                if let Some(i) = fine.find(child) {
+                    for c in 0..3 {
+                        rgb[c] += a * fine.rgb[i][c];
+                    }
+                    w += a * fine.weight[i];
+                    area_data += a;
+                }
+            }
+            let area_data = area_data.max(f32::MIN_POSITIVE);
+            (rgb.map(|v| v / area_data), w / area_all.max(f32::MIN_POSITIVE))
+        })
+        .collect();
+    for (p, (rgb, w)) in parents.into_iter().zip(vals) {
+        coarse.keys.push(p);
+        coarse.rgb.push(rgb);
+        coarse.weight.push(w);
+        coarse.provenance.push(provenance::FILTERED);
+    }
+    sort_independent(coarse);
+}
+
+/// Fills cells of the dependent `coarse` layer (k) from `fine` (k + 1), each child's array
+/// resampled into the parent's frame. `indep(key)` is the cell's independent colour at layer k.
+pub fn filter_dependent(
+    surface: &Surface,
+    fine: &DependentLayer,
+    coarse: &mut DependentLayer,
+    k: u32,
+    n: u32,
+    indep: impl Fn(u64) -> [f32; 3] + Sync,
+) {
+    let n2 = (n * n) as usize;
+    let parents = missing_parents(&fine.keys, |p| coarse.find(p).is_some());
+    let arrays: Vec<Vec<[f32; 4]>> = parents
+        .par_iter()
+        .map(|&p| {
+            let to = cell_frame(surface, p, k);
+            let mut num = vec![[0.0f32; 4]; n2]; // Σ a·α·rgb, Σ a·α
+            let mut pre = vec![[0.0f32; 4]; n2];
+            let mut tmp = vec![[0.0f32; 4]; n2];
+            let mut area_all = 0.0f32;
+            for q in 0..4 {
+                let child = (p << 2) | q;
+                let a = cell_area(surface, child, k + 1);
+                area_all += a;
+                if let Some(i) = fine.find(child) {
+                    // Resample α-premultiplied colour, so weightless elements add nothing.
+                    for (p, e) in pre.iter_mut().zip(fine.array(i, n2)) {
+                        *p = [e[3] * e[0], e[3] * e[1], e[3] * e[2], e[3]];
+                    }
+                    resample(&pre, &cell_frame(surface, child, k + 1), &to, n, &mut tmp);
+                    for (s, t) in num.iter_mut().zip(&tmp) {
+                        for c in 0..4 {
+                            s[c] += a * t[c];
+                        }
+                    }
+                }
+            }
+            let ic = indep(p);
+            num.iter()
+                .map(|s| {
+                    if s[3] > 0.0 {
+                        [s[0] / s[3], s[1] / s[3], s[2] / s[3], s[3] / area_all.max(f32::MIN_POSITIVE)]
+                    } else {
+                        [ic[0], ic[1], ic[2], 0.0]
+                    }
+                })
+                .collect()
+        })
+        .collect();
+    for (p, arr) in parents.into_iter().zip(arrays) {
+        coarse.keys.push(p);
+        coarse.data.extend(arr);
+        coarse.provenance.push(provenance::FILTERED);
+    }
+    sort_dependent(coarse, n2);
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::surface::tests::cube;
+
+    #[test]
+    fn filtering_a_fully_covered_layer_preserves_the_area_weighted_mean() {
+        // A non-uniform quad mesh so cell areas differ.
+        let p = [[0., 0., 0.], [3., 0., 0.], [2.5, 1.0, 0.], [0.0, 2.0, 0.]];
+        let (m, r) =
+            crate::Mesh::new(p.iter().map(|v| glam::Vec3::from(*v)).collect(), &[0, 4], &[0, 1, 2, 3], "q").unwrap();
+        let s = Surface::new(&m, r, 3).unwrap();
+        for k in 0..3u32 {
+            let nf = s.num_cells(k + 1);
+            let mut fine = IndependentLayer::default();
+            for key in 0..nf {
+                let x = (key as f32 * 0.37).sin().abs();
+                fine.keys.push(key);
+                fine.rgb.push([x, 1.0 - x, 0.5 * x]);
+                fine.weight.push(1.0);
+                fine.provenance.push(provenance::VIEW);
+            }
+            let mut coarse = IndependentLayer::default();
+            filter_independent(&s, &fine, &mut coarse, k);
+            assert_eq!(coarse.len() as u64, s.num_cells(k));
+            let mean = |l: &IndependentLayer, k: u32| {
+                let areas = s.cell_areas(k).unwrap();
+                let mut acc = [0.0f64; 3];
+                for (i, &key) in l.keys.iter().enumerate() {
+                    for c in 0..3 {
+                        acc[c] += areas[key as usize] as f64 * l.rgb[i][c] as f64;
+                    }
+                }
+                acc
+            };
+            let (a, b) = (mean(&fine, k + 1), mean(&coarse, k));
+            for c in 0..3 {
+                assert!((a[c] - b[c]).abs() < 1e-4 * a[c].abs().max(1.0), "{a:?} vs {b:?}");
+            }
+            assert!(coarse.provenance.iter().all(|&p| p == provenance::FILTERED));
+        }
+    }
+
+    #[test]
+    fn dependent_filtering_keeps_independent_colour_where_no_child_has_weight() {
+        let s = cube();
+        let n = 2;
+        let child = crate::cells::key(2, 1, 1, 2);
+        // The child has weight only in element 0.
+        let mut arr = vec![[0.0f32; 4]; 4];
+        arr[0] = [1.0, 0.0, 0.0, 1.0];
+        let fine = DependentLayer { keys: vec![child], data: arr, provenance: vec![provenance::VIEW] };
+        let mut coarse = DependentLayer::default();
+        filter_dependent(&s, &fine, &mut coarse, 1, n, |_| [0.0, 0.0, 1.0]);
+        assert_eq!(coarse.keys, vec![child >> 2]);
+        let has = coarse.data.iter().filter(|e| e[3] > 0.0).count();
+        assert!(has >= 1);
+        for e in &coarse.data {
+            if e[3] > 0.0 {
+                assert!((e[0] - 1.0).abs() < 1e-5 && e[2].abs() < 1e-5);
+                assert!(e[3] <= 0.25 + 1e-5); // one child of four by area, cube cells equal
+            } else {
+                assert_eq!(*e, [0.0, 0.0, 1.0, 0.0]);
+            }
+        }
+    }
+}

@@ -1,0 +1,203 @@
+//! Flood fill (§6.2, step 2): missing cells next to filled ones take the mean of their filled
+//! 4-neighbours, ring by ring, across cell edges and charts, up to a distance limit — half a
+//! layer-0 cell (2^(L−1) cells) at the finest layer, one cell below.
+
+use super::{DependentLayer, IndependentLayer, cell_frame, provenance};
+use crate::hemisphere::resample;
+use crate::surface::Surface;
+use rayon::prelude::*;
+use std::collections::HashMap;
+
+/// How many rings flood fill reaches at layer k of L.
+pub fn flood_rings(k: u32, layers: u32) -> u32 {
+    if k == layers && layers > 0 { 1 << (layers - 1) } else { 1 }
+}
+
+/// Next ring: cells adjacent to `frontier` that are not in `index`, sorted, each with its filled
+/// neighbours.
+fn ring(surface: &Surface, k: u32, frontier: &[u64], index: &HashMap<u64, usize>) -> Vec<(u64, Vec<usize>)> {
+    let mut cand: Vec<u64> = frontier
+        .par_iter()
+        .flat_map_iter(|&key| (0..4u8).filter_map(move |d| surface.step(key, k, d).map(|x| x.0)))
+        .filter(|nk| !index.contains_key(nk))
+        .collect();
+    cand.par_sort_unstable();
+    cand.dedup();
+    cand.into_par_iter()
+        .map(|key| {
+            let nbrs = (0..4u8)
+                .filter_map(|d| surface.step(key, k, d))
+                .filter_map(|(nk, _)| index.get(&nk).copied())
+                .collect();
+            (key, nbrs)
+        })
+        .collect()
+}
+
+/// Floods an independent layer in place (its cells end sorted by key again).
+pub fn flood_independent(surface: &Surface, layer: &mut IndependentLayer, k: u32, rings: u32) {
+    let mut index: HashMap<u64, usize> = layer.keys.iter().enumerate().map(|(i, &k)| (k, i)).collect();
+    let mut frontier = layer.keys.clone();
+    for _ in 0..rings {
+        let next = ring(surface, k, &frontier, &index);
+        if next.is_empty() {
+            break;
+        }
+        let vals: Vec<([f32; 3], f32)> = next
+            .par_iter()
+            .map(|(_, nb)| {
+                let mut rgb = [0.0f32; 3];
+                let mut w = 0.0;
+                for &i in nb {
+                    for c in 0..3 {
+                        rgb[c] += layer.rgb[i][c];
+                    }
+                    w += layer.weight[i];
+                }
+                let m = nb.len() as f32;
+                (rgb.map(|v| v / m), w / m)
+            })
+            .collect();
+        frontier.clear();
+        for ((key, _), (rgb, w)) in next.into_iter().zip(vals) {
+            index.insert(key, layer.keys.len());
+            layer.keys.push(key);
+            layer.rgb.push(rgb);
+            layer.weight.push(w);
+            layer.provenance.push(provenance::FLOOD);
+            frontier.push(key);
+        }
+    }
+    sort_independent(layer);
+}
+
+/// Floods a dependent layer in place; each neighbour's array is resampled into the new cell's
+/// frame before averaging.
+pub fn flood_dependent(surface: &Surface, layer: &mut DependentLayer, k: u32, rings: u32, n: u32) {
+    let n2 = (n * n) as usize;
+    let mut index: HashMap<u64, usize> = layer.keys.iter().enumerate().map(|(i, &k)| (k, i)).collect();
+    let mut frontier = layer.keys.clone();
+    for _ in 0..rings {
+        let next = ring(surface, k, &frontier, &index);
+        if next.is_empty() {
+            break;
+        }
+        let arrays: Vec<Vec<[f32; 4]>> = next
+            .par_iter()
+            .map(|(key, nb)| {
+                let to = cell_frame(surface, *key, k);
+                let mut acc = vec![[0.0f32; 4]; n2];
+                let mut tmp = vec![[0.0f32; 4]; n2];
+                for &i in nb {
+                    let from = cell_frame(surface, layer.keys[i], k);
+                    resample(layer.array(i, n2), &from, &to, n, &mut tmp);
+                    for (a, t) in acc.iter_mut().zip(&tmp) {
+                        for c in 0..4 {
+                            a[c] += t[c] / nb.len() as f32;
+                        }
+                    }
+                }
+                acc
+            })
+            .collect();
+        frontier.clear();
+        for ((key, _), arr) in next.into_iter().zip(arrays) {
+            index.insert(key, layer.keys.len());
+            layer.keys.push(key);
+            layer.data.extend(arr);
+            layer.provenance.push(provenance::FLOOD);
+            frontier.push(key);
+        }
+    }
+    sort_dependent(layer, n2);
+}
+
+pub(super) fn sort_independent(layer: &mut IndependentLayer) {
+    let mut order: Vec<usize> = (0..layer.keys.len()).collect();
+    order.sort_unstable_by_key(|&i| layer.keys[i]);
+    layer.keys = order.iter().map(|&i| layer.keys[i]).collect();
+    layer.rgb = order.iter().map(|&i| layer.rgb[i]).collect();
+    layer.weight = order.iter().map(|&i| layer.weight[i]).collect();
+    layer.provenance = order.iter().map(|&i| layer.provenance[i]).collect();
+}
+
+pub(super) fn sort_dependent(layer: &mut DependentLayer, n2: usize) {
+    let mut order: Vec<usize> = (0..layer.keys.len()).collect();
+    order.sort_unstable_by_key(|&i| layer.keys[i]);
+    layer.keys = order.iter().map(|&i| layer.keys[i]).collect();
+    layer.provenance = order.iter().map(|&i| layer.provenance[i]).collect();
+    layer.data = order.iter().flat_map(|&i| layer.data[i * n2..(i + 1) * n2].iter().copied()).collect();
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::surface::tests::cube;
+
+    /// BFS distance in cell steps from `seed` at layer k.
+    fn distances(s: &Surface, seed: u64, k: u32) -> HashMap<u64, u32> {
+        let mut d = HashMap::from([(seed, 0)]);
+        let mut frontier = vec![seed];
+        let mut r = 0;
+        while !frontier.is_empty() {
+            r += 1;
+            let mut next = Vec::new();
+            for &c in &frontier {
+                for dir in 0..4 {
+                    if let Some((n, _)) = s.step(c, k, dir) {
+                        if let std::collections::hash_map::Entry::Vacant(e) = d.entry(n) {
+                            e.insert(r);
+                            next.push(n);
+                        }
+                    }
+                }
+            }
+            frontier = next;
+        }
+        d
+    }
+
+    #[test]
+    fn flood_fill_stops_at_its_distance_limit() {
+        let s = cube(); // layers 0..=3
+        let l = s.layers();
+        let rings = flood_rings(l, l);
+        assert_eq!(rings, 4);
+        assert_eq!(flood_rings(1, l), 1);
+        let seed = crate::cells::key(1, 3, 3, l);
+        let mut layer = IndependentLayer {
+            keys: vec![seed],
+            rgb: vec![[1.0, 0.5, 0.25]],
+            weight: vec![2.0],
+            provenance: vec![provenance::VIEW],
+        };
+        flood_independent(&s, &mut layer, l, rings);
+        let dist = distances(&s, seed, l);
+        for (key, d) in &dist {
+            assert_eq!(layer.find(*key).is_some(), *d <= rings, "cell {key} at distance {d}");
+        }
+        assert!(layer.keys.windows(2).all(|w| w[0] < w[1]));
+        // Everything flooded from one cell carries its colour, and crossed onto other faces.
+        assert!(layer.rgb.iter().all(|c| *c == [1.0, 0.5, 0.25]));
+        assert!(layer.keys.iter().any(|&k| crate::cells::unkey(k, l).0 != 1));
+        let i = layer.find(seed).unwrap();
+        assert_eq!(layer.provenance[i], provenance::VIEW);
+        assert_eq!(layer.provenance.iter().filter(|&&p| p == provenance::FLOOD).count(), layer.len() - 1);
+    }
+
+    #[test]
+    fn dependent_flood_resamples_into_each_cells_frame() {
+        let s = cube();
+        let n = 4;
+        let seed = crate::cells::key(0, 0, 0, 1);
+        // A constant array stays constant whatever the frames.
+        let mut layer = DependentLayer {
+            keys: vec![seed],
+            data: vec![[0.3, 0.6, 0.9, 1.0]; 16],
+            provenance: vec![provenance::VIEW],
+        };
+        flood_dependent(&s, &mut layer, 1, 1, n);
+        assert_eq!(layer.keys.len(), 5);
+        assert!(layer.data.iter().all(|e| (e[0] - 0.3).abs() < 1e-5 && (e[3] - 1.0).abs() < 1e-5));
+    }
+}

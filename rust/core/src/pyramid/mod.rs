@@ -1,0 +1,136 @@
+//! The intermediate data of §5–§6 (DESIGN.md §4): per layer, a view-independent colour per cell
+//! and a view-dependent n×n hemisphere array per cell, stored sparsely — only cells that views,
+//! flood fill or filtering reached. Cells above those (finer layers) read the hat-reconstructed
+//! value of the layer below ("upsampled"), materialised only when asked.
+//!
+//! Build order (top-down, L → 0): views fill the cells they see ([`fill`]), flood fill reaches
+//! missing neighbours within a distance limit ([`flood`]), filtering brings layer k + 1 down to
+//! still-missing cells ([`filter`]); then bottom-up, cells still missing take the upsampled value
+//! ([`upsample`]). Every cell records its [`provenance`].
+
+pub mod fill;
+pub mod filter;
+pub mod flood;
+pub mod upsample;
+
+use crate::hemisphere::Frame;
+use crate::surface::Surface;
+use glam::Vec2;
+
+/// Where a cell's value came from.
+pub mod provenance {
+    /// No view reached the cell at any layer: it holds `unseen_color`.
+    pub const UNSEEN: u8 = 0;
+    /// A view saw the cell.
+    pub const VIEW: u8 = 1;
+    /// Flood fill from neighbouring cells of the same layer.
+    pub const FLOOD: u8 = 2;
+    /// Filtered (area-weighted mean) from the four children at the next finer layer.
+    pub const FILTERED: u8 = 3;
+    /// Hat-reconstructed from the next coarser layer.
+    pub const UPSAMPLED: u8 = 4;
+    pub const NAMES: [&str; 5] = ["unseen", "view", "flood", "filtered", "upsampled"];
+}
+
+/// One layer of independent colours, sparse: `keys` ascending, values parallel to them.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct IndependentLayer {
+    pub keys: Vec<u64>,
+    pub rgb: Vec<[f32; 3]>,
+    /// Total view weight behind the value (Σ depth share × mask for view cells; the same
+    /// average as the colour for flood, filtered and upsampled cells).
+    pub weight: Vec<f32>,
+    pub provenance: Vec<u8>,
+}
+
+impl IndependentLayer {
+    pub fn find(&self, key: u64) -> Option<usize> {
+        self.keys.binary_search(&key).ok()
+    }
+    pub fn len(&self) -> usize {
+        self.keys.len()
+    }
+    pub fn is_empty(&self) -> bool {
+        self.keys.is_empty()
+    }
+}
+
+/// One layer of hemisphere arrays, sparse: cell `i` holds `data[i·n²..(i+1)·n²]`, each element
+/// RGB + weight (α), element (a, b) at index a·n + b (see [`crate::hemisphere`]).
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct DependentLayer {
+    pub keys: Vec<u64>,
+    pub data: Vec<[f32; 4]>,
+    pub provenance: Vec<u8>,
+}
+
+impl DependentLayer {
+    pub fn find(&self, key: u64) -> Option<usize> {
+        self.keys.binary_search(&key).ok()
+    }
+    pub fn array(&self, i: usize, n2: usize) -> &[[f32; 4]] {
+        &self.data[i * n2..(i + 1) * n2]
+    }
+}
+
+/// Bytes one stored dependent cell takes: n² elements of 4 f32, its key and provenance.
+pub fn dependent_bytes_per_cell(n: u32) -> usize {
+    (n * n) as usize * 16 + 8 + 1
+}
+
+/// The built intermediate data.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Pyramid {
+    pub hemisphere: u32,
+    pub unseen_color: [f32; 3],
+    pub independent: Vec<IndependentLayer>,
+    pub dependent: Vec<DependentLayer>,
+}
+
+/// Centre (u, v) of a layer-k cell (i, j).
+#[inline]
+pub fn centre_uv(k: u32, i: u32, j: u32) -> Vec2 {
+    let s = 1.0 / (1u32 << k) as f32;
+    Vec2::new((i as f32 + 0.5) * s, (j as f32 + 0.5) * s)
+}
+
+/// The frame at the centre of a layer-k cell: the frame its hemisphere array is expressed in.
+pub fn cell_frame(surface: &Surface, key: u64, k: u32) -> Frame {
+    let (c, i, j) = crate::cells::unkey(key, k);
+    let (normal, tangent) = surface.frame(c, centre_uv(k, i, j));
+    Frame { normal, tangent }
+}
+
+/// Area of one layer-k cell (see [`Surface::cell_areas`]).
+pub fn cell_area(surface: &Surface, key: u64, k: u32) -> f32 {
+    let (c, i, j) = crate::cells::unkey(key, k);
+    surface.cell_area(c, i, j, k)
+}
+
+impl Pyramid {
+    pub fn layers(&self) -> u32 {
+        self.independent.len() as u32 - 1
+    }
+
+    /// Stored cells at layer k by provenance, plus the upsampled and unseen counts implied by
+    /// the layer-0 coverage, without materialising the layer: [unseen, view, flood, filtered,
+    /// upsampled].
+    pub fn provenance_counts(&self, surface: &Surface, k: u32) -> [u64; 5] {
+        let mut out = [0u64; 5];
+        for &p in &self.independent[k as usize].provenance {
+            out[p as usize] += 1;
+        }
+        let reached = self.independent[0].len() as u64 * crate::cells::cells_per_base(k);
+        let stored: u64 = out.iter().sum();
+        out[provenance::UPSAMPLED as usize] = reached - stored;
+        out[provenance::UNSEEN as usize] = surface.num_cells(k) - reached;
+        out
+    }
+
+    /// Bytes held by the stored data.
+    pub fn bytes(&self) -> usize {
+        let i: usize = self.independent.iter().map(|l| l.len() * (8 + 12 + 4 + 1)).sum();
+        let d: usize = self.dependent.iter().map(|l| l.keys.len() * 9 + l.data.len() * 16).sum();
+        i + d
+    }
+}
