@@ -125,7 +125,7 @@ class Model:
         *,
         kind: Kind = "independent",
         mask: npt.ArrayLike | None = None,
-        extreme_points: None | Literal["auto"] | npt.ArrayLike = None,
+        extreme_points: Literal["auto"] | npt.ArrayLike | None = None,
         fade: Literal["linear", "smoothstep"] | npt.ArrayLike = "smoothstep",
     ) -> View:
         """Rasterise and add a view.

@@ -1,0 +1,227 @@
+"""Models (DESIGN.md §4): depth shares, the independent and dependent pyramids, fades, the α rule,
+gap filling and provenance, incremental rebuilds, bad input."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from conftest import sphere_mesh
+
+import vdtex
+from vdtex import Provenance
+
+RED, GREEN, BLUE = (1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0)
+
+
+@pytest.fixture(scope="module")
+def surface() -> vdtex.Surface:
+    return vdtex.Surface(*sphere_mesh(16, 24), layers=5)
+
+
+def flat(colour, size=(160, 120), alpha=None) -> np.ndarray:
+    img = np.empty((size[1], size[0], 4 if alpha is not None else 3), np.float32)
+    img[..., :3] = colour
+    if alpha is not None:
+        img[..., 3] = alpha
+    return img
+
+
+def cam(dist: float, azimuth: float = 0.0, size=(160, 120), fov=40.0) -> vdtex.Camera:
+    a = np.radians(azimuth)
+    return vdtex.Camera.look_at((dist * np.sin(a), 0.3, dist * np.cos(a)), (0, 0, 0), fov_y_deg=fov, size=size)
+
+
+def shares(view: vdtex.View) -> dict[int, float]:
+    i, j = view.bracketing_layers
+    f = view.depth - i
+    return {i: 1 - f, j: f}
+
+
+def test_views_blend_by_depth_share_and_mask(surface) -> None:
+    """The report's rule end to end: colour = Σ w·m·c / Σ w·m over the views bracketing a layer."""
+    m = vdtex.Model(surface)
+    a = m.add_view(flat(RED), cam(3.0))
+    b = m.add_view(flat(GREEN), cam(3.6, azimuth=8))
+    m.build()
+    common = set(shares(a)) & set(shares(b))
+    assert common, (a.depth, b.depth)
+    for k in common:
+        layer = m.layer(k)
+        ka, _, ma = a.cell_colors(k)
+        kb, _, mb = b.cell_colors(k)
+        both, ia, ib = np.intersect1d(ka, kb, return_indices=True)
+        wa, wb = shares(a)[k] * ma[ia], shares(b)[k] * mb[ib]
+        keep = (wa > 0) & (wb > 0)
+        want_g = wb[keep] / (wa[keep] + wb[keep])
+        got = layer.independent[both[keep]]
+        assert (layer.provenance[both[keep]] == Provenance.VIEW).all()
+        assert np.allclose(got[:, 1], want_g, atol=1e-5) and np.allclose(got[:, 0], 1 - want_g, atol=1e-5)
+        assert np.allclose(layer.weight[both[keep]], wa[keep] + wb[keep], rtol=1e-5)
+
+
+def test_a_view_at_an_integer_depth_touches_one_layer(surface) -> None:
+    close = vdtex.Model(surface)
+    v = close.add_view(flat(RED, (640, 480)), cam(1.15, fov=90, size=(640, 480)))
+    close.build()
+    assert v.depth == surface.layers
+    assert (close.layer(surface.layers).provenance == Provenance.VIEW).any()
+    assert not (close.layer(surface.layers - 1).provenance == Provenance.VIEW).any()
+    far = vdtex.Model(surface)
+    v = far.add_view(flat(RED, (32, 24)), cam(300.0, fov=1, size=(32, 24)))
+    far.build()
+    assert v.depth == 0
+    assert (far.layer(0).provenance == Provenance.VIEW).any()
+    assert not (far.layer(1).provenance == Provenance.VIEW).any()
+
+
+def test_alpha_below_one_blends_exactly_the_rest_of_the_independent_colour(surface) -> None:
+    m = vdtex.Model(surface, hemisphere=4)
+    c = cam(3.0)
+    m.add_view(flat(BLUE), c)
+    dep = m.add_view(flat(RED, alpha=0.5), c, kind="dependent")  # α = share × 0.5 < 1
+    m.build()
+    for k, w in shares(dep).items():
+        if w == 0:
+            continue
+        layer = m.layer(k)
+        keys, _, mask = dep.cell_colors(k)
+        inner = keys[mask == 0.5]  # cells wholly inside the image: mask exactly 0.5
+        rows = np.searchsorted(layer.dependent_cells, inner)
+        assert (layer.dependent_cells[rows] == inner).all()
+        arr = layer.dependent[rows]  # (m, n, n, 4), fade 1 everywhere (no extreme points)
+        alpha = arr[..., 3]
+        assert np.allclose(alpha, 0.5 * w, atol=1e-6)
+        indep = layer.independent[inner][:, None, None, :]
+        want = alpha[..., None] * np.array(RED) + (1 - alpha[..., None]) * indep
+        assert np.allclose(arr[..., :3], want, atol=1e-5)
+
+
+def test_fade_is_full_at_the_view_and_zero_outside_its_extreme_points(surface) -> None:
+    m = vdtex.Model(surface, hemisphere=16)
+    c = cam(3.0)
+    m.add_view(flat(BLUE), c)
+    at = np.zeros(3)
+    eye = c.position
+    # Four camera positions 25° around the view's own, on its sphere about the origin.
+    r = np.linalg.norm(eye)
+    d = eye / r
+    u = np.cross(d, (0, 1, 0))
+    u /= np.linalg.norm(u)
+    v = np.cross(d, u)
+    ang = np.radians(25)
+    pts = [at + r * (np.cos(ang) * d + np.sin(ang) * (np.cos(p) * u + np.sin(p) * v)) for p in np.arange(4) * np.pi / 2]
+    dep = m.add_view(flat(RED), c, kind="dependent", extreme_points=np.array(pts), fade="linear")
+    m.build()
+    k = max(shares(dep), key=shares(dep).get)
+    layer = m.layer(k)
+    keys, _, mask = dep.cell_colors(k)
+    rows = np.searchsorted(layer.dependent_cells, keys[mask == 1])
+    alpha = layer.dependent[rows][..., 3]
+    w = shares(dep)[k]
+    peak = alpha.reshape(len(rows), -1).max(axis=1)
+    assert (peak <= w + 1e-6).all() and np.median(peak) > 0.8 * w  # ~1 next to the view's direction
+    # The disk's corners lie at the horizon, far outside a 25° polygon: no weight there.
+    assert (alpha[:, 0, 0] == 0).all() and (alpha[:, -1, -1] == 0).all()
+    # Where the weight is zero the element holds the independent colour.
+    zero = alpha == 0
+    assert np.allclose(layer.dependent[rows][..., :3][zero], BLUE, atol=1e-5)
+
+
+def test_far_views_fill_the_fine_layers_by_upsampling_not_grey(surface) -> None:
+    m = vdtex.Model(surface)
+    views = [m.add_view(flat(RED, (48, 36)), cam(12.0, az, size=(48, 36))) for az in (0, 120, 240)]
+    m.build()
+    assert all(v.depth < 2 for v in views)
+    for k in (3, 4, 5):
+        layer = m.layer(k)
+        seen = layer.provenance != Provenance.UNSEEN
+        assert seen.mean() > 0.5
+        assert (layer.provenance[seen] == Provenance.UPSAMPLED).all()
+        assert np.allclose(layer.independent[seen], RED, atol=1e-5)
+        assert np.allclose(layer.independent[~seen], 0.5)
+
+
+def test_cells_no_view_sees_are_unseen(surface) -> None:
+    m = vdtex.Model(surface, unseen_color=(1.0, 0.0, 1.0))
+    m.add_view(flat(GREEN), cam(3.0))
+    m.build()
+    for k in range(surface.layers + 1):
+        layer = m.layer(k)
+        normals = surface.cell_normals(k)
+        back = normals[:, 2] < -0.5  # facing away from the camera on +z
+        assert (layer.provenance[back] == Provenance.UNSEEN).all()
+        assert np.allclose(layer.independent[back], (1, 0, 1))
+        counts = m.provenance_counts(k)
+        assert counts == {p.name.lower(): int((layer.provenance == p).sum()) for p in Provenance}
+        assert sum(counts.values()) == surface.num_cells(k)
+
+
+def test_repainting_a_view_equals_building_from_scratch(surface) -> None:
+    rng = np.random.default_rng(0)
+    paint = rng.random((120, 160, 3)).astype(np.float32)
+    m = vdtex.Model(surface, hemisphere=4)
+    m.add_view(flat(BLUE), cam(3.0))
+    dep = m.add_view(flat(RED), cam(3.2, 20), kind="dependent", extreme_points="auto")
+    m.add_view(flat(GREEN), cam(3.2, -20), kind="dependent", extreme_points="auto")
+    m.build()
+    assert m.is_built
+    dep.image = paint
+    assert not m.is_built
+    with pytest.raises(ValueError, match=r"call model.build\(\)"):
+        m.layer(2)
+    m.build()
+    fresh = vdtex.Model(surface, hemisphere=4)
+    fresh.add_view(flat(BLUE), cam(3.0))
+    fresh.add_view(paint, cam(3.2, 20), kind="dependent", extreme_points="auto")
+    fresh.add_view(flat(GREEN), cam(3.2, -20), kind="dependent", extreme_points="auto")
+    fresh.build()
+    for k in range(surface.layers + 1):
+        a, b = m.layer(k), fresh.layer(k)
+        for name in ("independent", "weight", "provenance", "dependent_cells", "dependent"):
+            assert np.array_equal(getattr(a, name), getattr(b, name)), (k, name)
+    # Removing a view is the same as never adding it.
+    m.remove_view(dep)
+    m.build()
+    fewer = vdtex.Model(surface, hemisphere=4)
+    fewer.add_view(flat(BLUE), cam(3.0))
+    fewer.add_view(flat(GREEN), cam(3.2, -20), kind="dependent", extreme_points="auto")
+    fewer.build()
+    assert np.array_equal(m.layer(3).dependent, fewer.layer(3).dependent)
+    assert len(m.views) == 2 and "2 views" not in repr(m) and "1 dependent" in repr(m)
+
+
+def test_progress_is_reported(surface) -> None:
+    m = vdtex.Model(surface)
+    m.add_view(flat(RED), cam(3.0))
+    seen: list[tuple[str, int, int]] = []
+    m.build(progress=lambda *a: seen.append(a))
+    assert seen[0] == ("views", 0, 1) and seen[-1] == ("done", 1, 1)
+
+
+def test_bad_model_input(surface) -> None:
+    with pytest.raises(ValueError, match="hemisphere must be in 2..=32"):
+        vdtex.Model(surface, hemisphere=1)
+    with pytest.raises(ValueError, match="supersample must be in 1..=4"):
+        vdtex.Model(surface, supersample=5)
+    m = vdtex.Model(surface)
+    c = cam(3.0)
+    img = flat(RED)
+    with pytest.raises(ValueError, match="dependent views only"):
+        m.add_view(img, c, extreme_points="auto")
+    with pytest.raises(ValueError, match="at least 3 camera positions"):
+        m.add_view(img, c, kind="dependent", extreme_points=[[0, 0, 3], [1, 0, 3]])
+    with pytest.raises(ValueError, match="do not surround the view's own camera"):
+        m.add_view(img, c, kind="dependent", extreme_points=[[3, 0, 0], [3, 1, 0], [3, 1, 1]])
+    with pytest.raises(ValueError, match="NaN"):
+        m.add_view(img, c, kind="dependent", extreme_points=[[0, 0, 3], [1, 0, np.nan], [0, 1, 3]])
+    with pytest.raises(ValueError, match='fade must be "linear", "smoothstep"'):
+        m.add_view(img, c, kind="dependent", fade="cubic")
+    with pytest.raises(ValueError, match="must start at"):
+        m.add_view(img, c, kind="dependent", fade=[[0.1, 0.0], [1.0, 1.0]])
+    with pytest.raises(ValueError, match="extreme_points must be None"):
+        m.add_view(img, c, kind="dependent", extreme_points="everywhere")
+    assert m.views == []  # nothing half-added
+    with pytest.raises(ValueError, match="not a view of this model"):
+        m.remove_view(vdtex.View(surface, img, c))
+    with pytest.raises(ValueError, match=r"call model.build\(\)"):
+        m.layer(0)
