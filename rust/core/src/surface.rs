@@ -73,6 +73,10 @@ pub struct Surface {
     vertex_valence: Vec<u32>,
     /// Per cell-mesh vertex, whether it lies on a boundary (or non-manifold) edge.
     vertex_on_boundary: Vec<bool>,
+    /// When every input face is a triangle: the triangles, whose corner k is cell 3·t + k.
+    /// The rasteriser then draws these (a sixth of the cell triangles) and finds the cell and
+    /// (u, v) per pixel from barycentrics.
+    triangles: Option<Vec<[u32; 3]>>,
     report: MeshReport,
 }
 
@@ -143,6 +147,15 @@ impl Surface {
                 cells_out.len()
             )));
         }
+        let all_triangles = (0..nf).all(|f| mesh.face(f).len() == 3);
+        let triangles = all_triangles.then(|| {
+            (0..nf)
+                .map(|f| {
+                    let t = mesh.face(f);
+                    [t[0], t[1], t[2]]
+                })
+                .collect()
+        });
         let (neighbours, vertex_on_boundary) = adjacency(&cells_out, positions.len());
         let mut vertex_valence = vec![0u32; positions.len()];
         for c in &cells_out {
@@ -158,6 +171,7 @@ impl Surface {
             neighbours,
             vertex_valence,
             vertex_on_boundary,
+            triangles,
             report,
         })
     }
@@ -185,6 +199,10 @@ impl Surface {
     }
     pub fn cells(&self) -> &[[u32; 4]] {
         &self.cells
+    }
+    /// The input triangles when every face was one (cell 3·t + k is corner k of triangle t).
+    pub fn triangles(&self) -> Option<&[[u32; 3]]> {
+        self.triangles.as_deref()
     }
     pub fn report(&self) -> &MeshReport {
         &self.report

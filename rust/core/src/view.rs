@@ -6,8 +6,9 @@
 use crate::camera::Camera;
 use crate::cells;
 use crate::error::{Error, Result};
-use crate::gpu::raster::DEFAULT_MAX_TILE;
+use crate::gpu::raster::{DEFAULT_MAX_TILE, decode_compact};
 use crate::gpu::{GpuMesh, rasterize_tiles};
+use crate::gpu::{Ids, Output};
 use crate::surface::Surface;
 use rayon::prelude::*;
 
@@ -64,7 +65,7 @@ pub struct View {
     /// Image pixel index (y·W + x) under each id pixel, in the order of `keys`.
     pixels: Vec<u32>,
     depth: f64,
-    /// Mean camera z of the covered id pixels.
+    /// Mean camera z of what the view sees.
     mean_z: f64,
     /// Incremented by every `set_image`, so a model knows which views to redo.
     generation: u64,
@@ -86,22 +87,19 @@ impl View {
         let layers = surface.layers();
         let (w, s) = (camera.size().0, supersample);
         let mut pairs: Vec<(u64, u32)> = Vec::new();
-        let mut z_sum = 0.0f64;
-        rasterize_tiles(mesh, &camera, s, DEFAULT_MAX_TILE, |t| {
-            // Sequential: a parallel float sum would depend on the thread schedule.
-            z_sum += t.ids.iter().filter(|id| id[0] != 0).map(|id| f32::from_bits(id[3]) as f64).sum::<f64>();
+        rasterize_tiles(mesh, &camera, s, DEFAULT_MAX_TILE, Output::Compact, |t| {
+            let Ids::Compact(ids) = &t.ids else { return Err(Error::Gpu("expected compact id pixels".into())) };
             let rows: Vec<Vec<(u64, u32)>> = (0..t.height)
                 .into_par_iter()
                 .map(|y| {
                     let yy = t.y0 + y;
-                    let row = &t.ids[(y * t.width) as usize..((y + 1) * t.width) as usize];
+                    let row = &ids[(y * t.width) as usize..((y + 1) * t.width) as usize];
                     row.iter()
                         .enumerate()
-                        .filter(|(_, id)| id[0] != 0)
-                        .map(|(x, id)| {
+                        .filter_map(|(x, &id)| {
+                            let (c, u, v) = decode_compact(id)?;
                             let xx = t.x0 + x as u32;
-                            let key = cells::key_at(id[0] - 1, f32::from_bits(id[1]), f32::from_bits(id[2]), layers);
-                            (key, (yy / s) * w + xx / s)
+                            Some((cells::key_at(c, u, v, layers), (yy / s) * w + xx / s))
                         })
                         .collect()
                 })
@@ -115,7 +113,7 @@ impl View {
         let pixels: Vec<u32> = pairs.iter().map(|p| p.1).collect();
         drop(pairs);
         let depth = depth_of(&keys, layers, supersample);
-        let mean_z = if keys.is_empty() { 0.0 } else { z_sum / keys.len() as f64 };
+        let mean_z = mean_depth(surface, &camera, &keys, layers);
         Ok(View { camera, kind, supersample, layers, keys, pixels, depth, mean_z, generation: 0, image })
     }
 
@@ -225,6 +223,19 @@ fn check_size(camera: &Camera, image: &Image) -> Result<()> {
         )));
     }
     Ok(())
+}
+
+/// Mean camera z of what the view sees: each layer-0 cell's centre, weighted by its id pixels.
+fn mean_depth(surface: &Surface, camera: &Camera, keys: &[u64], layers: u32) -> f64 {
+    let r = runs(keys, 2 * layers);
+    let (mut sum, mut n) = (0.0f64, 0usize);
+    for w in r.windows(2) {
+        let c = (keys[w[0]] >> (2 * layers)) as u32;
+        let z = camera.to_camera(surface.point(c, glam::Vec2::splat(0.5)).as_dvec3()).z;
+        sum += z * (w[1] - w[0]) as f64;
+        n += w[1] - w[0];
+    }
+    if n == 0 { 0.0 } else { sum / n as f64 }
 }
 
 /// Start indices of the runs of equal `key >> shift` in sorted `keys`, with `keys.len()` appended.

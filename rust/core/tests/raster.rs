@@ -6,8 +6,10 @@ use vdtex_core::camera::Camera;
 use vdtex_core::gpu::{GpuMesh, gpu, rasterize};
 use vdtex_core::{Mesh, Surface};
 
-/// A UV sphere of quads (with triangle fans at the poles): a mixed mesh, so every face is split.
-fn sphere(n_lat: u32, n_lon: u32) -> Surface {
+/// A UV sphere of quads (with triangle fans at the poles): a mixed mesh, so every face is split
+/// and the cells are drawn as their own triangles. `triangulate` splits the quads, so the mesh is
+/// all triangles and is drawn through its triangles and barycentrics.
+fn sphere(n_lat: u32, n_lon: u32, triangulate: bool) -> Surface {
     let mut pos = vec![Vec3::new(0.0, 1.0, 0.0)];
     for i in 1..n_lat {
         let th = std::f32::consts::PI * i as f32 / n_lat as f32;
@@ -29,7 +31,13 @@ fn sphere(n_lat: u32, n_lon: u32) -> Surface {
     }
     for i in 1..n_lat - 1 {
         for j in 0..n_lon {
-            push(&[ring(i, j), ring(i, j + 1), ring(i + 1, j + 1), ring(i + 1, j)]);
+            let q = [ring(i, j), ring(i, j + 1), ring(i + 1, j + 1), ring(i + 1, j)];
+            if triangulate {
+                push(&[q[0], q[1], q[2]]);
+                push(&[q[0], q[2], q[3]]);
+            } else {
+                push(&q);
+            }
         }
     }
     let last = pos.len() as u32 - 1;
@@ -37,7 +45,9 @@ fn sphere(n_lat: u32, n_lon: u32) -> Surface {
         push(&[last, ring(n_lat - 1, j), ring(n_lat - 1, j + 1)]);
     }
     let (m, r) = Mesh::new(pos, &off, &idx, "sphere").unwrap();
-    Surface::new(&m, r, 3).unwrap()
+    let s = Surface::new(&m, r, 3).unwrap();
+    assert_eq!(s.triangles().is_some(), triangulate);
+    s
 }
 
 fn look_at(eye: DVec3, size: (u32, u32), f: f64) -> Camera {
@@ -85,10 +95,12 @@ fn cast(s: &Surface, o: DVec3, d: DVec3) -> Option<(f64, u32, f64, f64)> {
 #[test]
 fn gpu_ids_agree_with_a_cpu_ray_cast() {
     println!("adapter: {:?}", gpu().unwrap().info);
-    let s = sphere(12, 16);
-    let mesh = GpuMesh::new(&s).unwrap();
-    let cam = look_at(DVec3::new(0.4, 0.8, 3.0), (48, 40), 40.0);
-    for (s_factor, tile) in [(1u32, 2048u32), (2, 2048), (2, 32)] {
+    for (triangulate, s_factor, tile) in
+        [(false, 1u32, 2048u32), (false, 2, 2048), (false, 2, 32), (true, 1, 2048), (true, 2, 32)]
+    {
+        let s = sphere(12, 16, triangulate);
+        let mesh = GpuMesh::new(&s).unwrap();
+        let cam = look_at(DVec3::new(0.4, 0.8, 3.0), (48, 40), 40.0);
         let r = rasterize(&mesh, &cam, s_factor, tile).unwrap();
         let (mut covered, mut agree, mut uv_err) = (0, 0, 0.0f64);
         let centre = cam.position();
@@ -114,7 +126,9 @@ fn gpu_ids_agree_with_a_cpu_ray_cast() {
             }
         }
         let frac = agree as f64 / covered as f64;
-        println!("s={s_factor} tile={tile}: {agree}/{covered} agree ({frac:.4}), max uv error {uv_err:.2e}");
+        println!(
+            "triangles={triangulate} s={s_factor} tile={tile}: {agree}/{covered} agree ({frac:.4}), max uv error {uv_err:.2e}"
+        );
         assert!(covered > 500);
         assert!(frac >= 0.995, "only {frac} of covered pixels agree");
         assert!(uv_err < 1e-3);
@@ -123,11 +137,13 @@ fn gpu_ids_agree_with_a_cpu_ray_cast() {
 
 #[test]
 fn tiles_reproduce_the_untiled_id_buffer() {
-    let s = sphere(8, 12);
-    let mesh = GpuMesh::new(&s).unwrap();
-    let cam = look_at(DVec3::new(-1.0, 0.5, 2.5), (70, 50), 60.0);
-    let whole = rasterize(&mesh, &cam, 2, 4096).unwrap();
-    let tiled = rasterize(&mesh, &cam, 2, 24).unwrap();
-    let same = whole.ids.iter().zip(&tiled.ids).filter(|(a, b)| a[0] == b[0]).count();
-    assert!(same as f64 >= 0.999 * whole.ids.len() as f64, "{same} of {}", whole.ids.len());
+    for triangulate in [false, true] {
+        let s = sphere(8, 12, triangulate);
+        let mesh = GpuMesh::new(&s).unwrap();
+        let cam = look_at(DVec3::new(-1.0, 0.5, 2.5), (70, 50), 60.0);
+        let whole = rasterize(&mesh, &cam, 2, 4096).unwrap();
+        let tiled = rasterize(&mesh, &cam, 2, 24).unwrap();
+        let same = whole.ids.iter().zip(&tiled.ids).filter(|(a, b)| a[0] == b[0]).count();
+        assert!(same as f64 >= 0.999 * whole.ids.len() as f64, "{same} of {}", whole.ids.len());
+    }
 }

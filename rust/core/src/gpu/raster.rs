@@ -10,7 +10,8 @@ use crate::camera::Camera;
 use crate::error::{Error, Result};
 use crate::surface::Surface;
 use glam::{DMat4, DVec3, DVec4, Vec4};
-use std::sync::OnceLock;
+use std::collections::HashMap;
+use std::sync::{Arc, Mutex, OnceLock};
 
 /// Supersampling factors allowed (the report uses 2).
 pub const SUPERSAMPLE_RANGE: std::ops::RangeInclusive<u32> = 1..=4;
@@ -18,98 +19,153 @@ pub const SUPERSAMPLE_RANGE: std::ops::RangeInclusive<u32> = 1..=4;
 /// Largest tile drawn at once: 2048² Rgba32Uint is 64 MiB on the GPU and as much to read back.
 pub const DEFAULT_MAX_TILE: u32 = 2048;
 
-const ID_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba32Uint;
 const DEPTH_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Depth32Float;
+
+/// What each id pixel records.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum Output {
+    /// (cell + 1, u bits, v bits, camera z bits): 16 bytes per id pixel.
+    Full,
+    /// (cell + 1, u and v as 16-bit unorm): 8 bytes, all a view needs.
+    Compact,
+}
+
+impl Output {
+    fn format(self) -> wgpu::TextureFormat {
+        match self {
+            Output::Full => wgpu::TextureFormat::Rgba32Uint,
+            Output::Compact => wgpu::TextureFormat::Rg32Uint,
+        }
+    }
+    fn bytes(self) -> u32 {
+        match self {
+            Output::Full => 16,
+            Output::Compact => 8,
+        }
+    }
+    fn entry(self) -> &'static str {
+        match self {
+            Output::Full => "fs_full",
+            Output::Compact => "fs_ids",
+        }
+    }
+}
+
+/// How the cells are drawn.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+enum Geometry {
+    /// Each cell as its own two triangles (any mesh).
+    Cells,
+    /// The input triangles, cells found from barycentrics (triangle meshes).
+    Triangles,
+}
 
 struct Pipeline {
     pipeline: wgpu::RenderPipeline,
     layout: wgpu::BindGroupLayout,
 }
 
-static PIPELINE: OnceLock<Pipeline> = OnceLock::new();
+type PipelineCache = Mutex<HashMap<(Geometry, Output), Arc<Pipeline>>>;
+static PIPELINES: OnceLock<PipelineCache> = OnceLock::new();
 
-fn pipeline(gpu: &Gpu) -> &'static Pipeline {
-    PIPELINE.get_or_init(|| {
-        let device = &gpu.device;
-        let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
-            label: Some("vdtex raster"),
-            source: wgpu::ShaderSource::Wgsl(include_str!("raster.wgsl").into()),
-        });
-        let storage = |binding| wgpu::BindGroupLayoutEntry {
-            binding,
-            visibility: wgpu::ShaderStages::VERTEX,
-            ty: wgpu::BindingType::Buffer {
-                ty: wgpu::BufferBindingType::Storage { read_only: true },
-                has_dynamic_offset: false,
-                min_binding_size: None,
-            },
-            count: None,
-        };
-        let layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
-            label: Some("vdtex raster"),
-            entries: &[
-                wgpu::BindGroupLayoutEntry {
-                    binding: 0,
-                    visibility: wgpu::ShaderStages::VERTEX,
-                    ty: wgpu::BindingType::Buffer {
-                        ty: wgpu::BufferBindingType::Uniform,
-                        has_dynamic_offset: false,
-                        min_binding_size: None,
-                    },
-                    count: None,
+fn pipeline(gpu: &Gpu, geometry: Geometry, output: Output) -> Result<Arc<Pipeline>> {
+    let cache = PIPELINES.get_or_init(|| Mutex::new(HashMap::new()));
+    let mut cache = cache.lock().map_err(|_| Error::Gpu("pipeline cache lock poisoned".into()))?;
+    if let Some(p) = cache.get(&(geometry, output)) {
+        return Ok(p.clone());
+    }
+    let p = gpu.scoped("creating the id pipeline", || Ok(Arc::new(create_pipeline(gpu, geometry, output))))?;
+    cache.insert((geometry, output), p.clone());
+    Ok(p)
+}
+
+fn create_pipeline(gpu: &Gpu, geometry: Geometry, output: Output) -> Pipeline {
+    let device = &gpu.device;
+    let source = match geometry {
+        Geometry::Cells => include_str!("raster.wgsl"),
+        Geometry::Triangles => include_str!("raster_triangles.wgsl"),
+    };
+    let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
+        label: Some("vdtex raster"),
+        source: wgpu::ShaderSource::Wgsl(source.into()),
+    });
+    let storage = |binding| wgpu::BindGroupLayoutEntry {
+        binding,
+        visibility: wgpu::ShaderStages::VERTEX,
+        ty: wgpu::BindingType::Buffer {
+            ty: wgpu::BufferBindingType::Storage { read_only: true },
+            has_dynamic_offset: false,
+            min_binding_size: None,
+        },
+        count: None,
+    };
+    let layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+        label: Some("vdtex raster"),
+        entries: &[
+            wgpu::BindGroupLayoutEntry {
+                binding: 0,
+                visibility: wgpu::ShaderStages::VERTEX,
+                ty: wgpu::BindingType::Buffer {
+                    ty: wgpu::BufferBindingType::Uniform,
+                    has_dynamic_offset: false,
+                    min_binding_size: None,
                 },
-                storage(1),
-                storage(2),
-            ],
-        });
-        let pl = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
-            label: Some("vdtex raster"),
-            bind_group_layouts: &[Some(&layout)],
-            immediate_size: 0,
-        });
-        let pipeline = device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
-            label: Some("vdtex raster"),
-            layout: Some(&pl),
-            vertex: wgpu::VertexState {
-                module: &module,
-                entry_point: Some("vs_main"),
-                compilation_options: Default::default(),
-                buffers: &[],
+                count: None,
             },
-            // No culling: open meshes are seen from both sides, and orientation may be inconsistent.
-            primitive: wgpu::PrimitiveState { cull_mode: None, ..Default::default() },
-            depth_stencil: Some(wgpu::DepthStencilState {
-                format: DEPTH_FORMAT,
-                depth_write_enabled: Some(true),
-                // Reversed z (depth = near / z): larger is closer, precise at every distance.
-                depth_compare: Some(wgpu::CompareFunction::Greater),
-                stencil: Default::default(),
-                bias: Default::default(),
-            }),
-            multisample: Default::default(),
-            fragment: Some(wgpu::FragmentState {
-                module: &module,
-                entry_point: Some("fs_main"),
-                compilation_options: Default::default(),
-                targets: &[Some(wgpu::ColorTargetState {
-                    format: ID_FORMAT,
-                    blend: None,
-                    write_mask: wgpu::ColorWrites::ALL,
-                })],
-            }),
-            multiview_mask: None,
-            cache: None,
-        });
-        Pipeline { pipeline, layout }
-    })
+            storage(1),
+            storage(2),
+        ],
+    });
+    let pl = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+        label: Some("vdtex raster"),
+        bind_group_layouts: &[Some(&layout)],
+        immediate_size: 0,
+    });
+    let pipeline = device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
+        label: Some("vdtex raster"),
+        layout: Some(&pl),
+        vertex: wgpu::VertexState {
+            module: &module,
+            entry_point: Some("vs_main"),
+            compilation_options: Default::default(),
+            buffers: &[],
+        },
+        // No culling: open meshes are seen from both sides, and orientation may be inconsistent.
+        primitive: wgpu::PrimitiveState { cull_mode: None, ..Default::default() },
+        depth_stencil: Some(wgpu::DepthStencilState {
+            format: DEPTH_FORMAT,
+            depth_write_enabled: Some(true),
+            // Reversed z (depth = near / z): larger is closer, precise at every distance.
+            depth_compare: Some(wgpu::CompareFunction::Greater),
+            stencil: Default::default(),
+            bias: Default::default(),
+        }),
+        multisample: Default::default(),
+        fragment: Some(wgpu::FragmentState {
+            module: &module,
+            entry_point: Some(output.entry()),
+            compilation_options: Default::default(),
+            targets: &[Some(wgpu::ColorTargetState {
+                format: output.format(),
+                blend: None,
+                write_mask: wgpu::ColorWrites::ALL,
+            })],
+        }),
+        multiview_mask: None,
+        cache: None,
+    });
+    Pipeline { pipeline, layout }
 }
 
 /// A surface's cells uploaded to the GPU. Positions are stored relative to `origin` so that f32
 /// keeps its precision for meshes far from the world origin (DTU is in millimetres at z ≈ 640).
 pub struct GpuMesh {
     positions: wgpu::Buffer,
-    cells: wgpu::Buffer,
-    num_cells: u32,
+    /// Cells (4 corner indices each), or triangles (3 indices and padding) for triangle meshes.
+    primitives: wgpu::Buffer,
+    geometry: Geometry,
+    /// Vertices drawn: 6 per cell or 3 per triangle.
+    vertices: u32,
     origin: DVec3,
     near: f64,
 }
@@ -124,9 +180,12 @@ impl GpuMesh {
         let origin = 0.5 * (lo + hi);
         let pos: Vec<Vec4> =
             surface.positions().iter().map(|p| (p.as_dvec3() - origin).as_vec3().extend(1.0)).collect();
-        let cells: Vec<[u32; 4]> = surface.cells().to_vec();
+        let (geometry, prims, vertices): (Geometry, Vec<[u32; 4]>, u32) = match surface.triangles() {
+            Some(t) => (Geometry::Triangles, t.iter().map(|t| [t[0], t[1], t[2], 0]).collect(), 3 * t.len() as u32),
+            None => (Geometry::Cells, surface.cells().to_vec(), 6 * surface.num_base_cells() as u32),
+        };
         let max = gpu.limits.max_storage_buffer_binding_size as u64;
-        let bytes = (pos.len().max(cells.len()) * 16) as u64;
+        let bytes = (pos.len().max(prims.len()) * 16) as u64;
         if bytes > max {
             return Err(Error::Gpu(format!(
                 "the surface needs a {bytes}-byte GPU buffer but the adapter allows {max}"
@@ -145,8 +204,9 @@ impl GpuMesh {
             };
             Ok(GpuMesh {
                 positions: make("vdtex positions", bytemuck::cast_slice(&pos)),
-                cells: make("vdtex cells", bytemuck::cast_slice(&cells)),
-                num_cells: cells.len() as u32,
+                primitives: make("vdtex cells", bytemuck::cast_slice(&prims)),
+                geometry,
+                vertices,
                 origin,
                 near: 1e-5 * (hi - lo).length().max(f64::MIN_POSITIVE),
             })
@@ -154,14 +214,28 @@ impl GpuMesh {
     }
 }
 
-/// One rendered tile of the id buffer: `ids[y * width + x]` is (cell + 1 or 0, u bits, v bits,
-/// camera z bits) for id pixel (x0 + x, y0 + y).
+/// Id pixels in one of the [`Output`] packings, row-major.
+pub enum Ids {
+    /// (cell + 1 or 0, u bits, v bits, camera z bits).
+    Full(Vec<[u32; 4]>),
+    /// (cell + 1 or 0, u | v << 16 as 16-bit unorm).
+    Compact(Vec<[u32; 2]>),
+}
+
+/// Decodes a compact id pixel into (cell, u, v).
+#[inline]
+pub fn decode_compact(id: [u32; 2]) -> Option<(u32, f32, f32)> {
+    let c = id[0].checked_sub(1)?;
+    Some((c, (id[1] & 0xffff) as f32 / 65535.0, (id[1] >> 16) as f32 / 65535.0))
+}
+
+/// One rendered tile of the id buffer: id pixel (x0 + x, y0 + y) is element y·width + x.
 pub struct Tile {
     pub x0: u32,
     pub y0: u32,
     pub width: u32,
     pub height: u32,
-    pub ids: Vec<[u32; 4]>,
+    pub ids: Ids,
 }
 
 /// A whole id buffer of (W·s) × (H·s) id pixels, row-major, in the packing of [`Tile`].
@@ -223,11 +297,12 @@ pub fn rasterize_tiles(
     camera: &Camera,
     s: u32,
     max_tile: u32,
+    output: Output,
     mut sink: impl FnMut(Tile) -> Result<()>,
 ) -> Result<()> {
     check_supersample(s)?;
     let gpu = gpu()?;
-    let p = pipeline(gpu);
+    let p = pipeline(gpu, mesh.geometry, output)?;
     let (w, h) = camera.size();
     let (w, h) = (w as u64 * s as u64, h as u64 * s as u64);
     if w > u32::MAX as u64 || h > u32::MAX as u64 {
@@ -250,7 +325,7 @@ pub fn rasterize_tiles(
             })
         };
         let id_tex =
-            tex("vdtex ids", ID_FORMAT, wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::COPY_SRC);
+            tex("vdtex ids", output.format(), wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::COPY_SRC);
         let depth_tex = tex("vdtex depth", DEPTH_FORMAT, wgpu::TextureUsages::RENDER_ATTACHMENT);
         let uniforms = gpu.device.create_buffer(&wgpu::BufferDescriptor {
             label: Some("vdtex raster uniforms"),
@@ -264,7 +339,7 @@ pub fn rasterize_tiles(
             entries: &[
                 wgpu::BindGroupEntry { binding: 0, resource: uniforms.as_entire_binding() },
                 wgpu::BindGroupEntry { binding: 1, resource: mesh.positions.as_entire_binding() },
-                wgpu::BindGroupEntry { binding: 2, resource: mesh.cells.as_entire_binding() },
+                wgpu::BindGroupEntry { binding: 2, resource: mesh.primitives.as_entire_binding() },
             ],
         });
         Ok((id_tex, depth_tex, uniforms, bind))
@@ -303,20 +378,16 @@ pub fn rasterize_tiles(
                     });
                     pass.set_pipeline(&p.pipeline);
                     pass.set_bind_group(0, &bind, &[]);
-                    pass.draw(0..mesh.num_cells * 6, 0..1);
+                    pass.draw(0..mesh.vertices, 0..1);
                 }
                 gpu.queue.submit([enc.finish()]);
-                read_texture(gpu, &id_tex, 16)
+                read_texture(gpu, &id_tex, output.bytes())
             })?;
-            let all: &[[u32; 4]] = bytemuck::cast_slice(&bytes);
             // Crop the tile where it runs past the id buffer's right or bottom edge.
             let (cw, ch) = ((w - x0).min(tw), (h - y0).min(th));
-            let ids = if cw == tw && ch == th {
-                all.to_vec()
-            } else {
-                (0..ch as usize)
-                    .flat_map(|y| all[y * tw as usize..y * tw as usize + cw as usize].iter().copied())
-                    .collect()
+            let ids = match output {
+                Output::Full => Ids::Full(crop(bytemuck::cast_slice(&bytes), tw, cw, ch)),
+                Output::Compact => Ids::Compact(crop(bytemuck::cast_slice(&bytes), tw, cw, ch)),
             };
             sink(Tile { x0, y0, width: cw, height: ch, ids })?;
         }
@@ -324,15 +395,23 @@ pub fn rasterize_tiles(
     Ok(())
 }
 
+fn crop<T: Copy>(all: &[T], tw: u32, cw: u32, ch: u32) -> Vec<T> {
+    if cw == tw && all.len() == (cw * ch) as usize {
+        return all.to_vec();
+    }
+    (0..ch as usize).flat_map(|y| all[y * tw as usize..y * tw as usize + cw as usize].iter().copied()).collect()
+}
+
 /// Rasterises into one id buffer of (W·s) × (H·s) pixels.
 pub fn rasterize(mesh: &GpuMesh, camera: &Camera, s: u32, max_tile: u32) -> Result<Raster> {
     check_supersample(s)?;
     let (w, h) = (camera.size().0 * s, camera.size().1 * s);
     let mut ids = vec![[0u32; 4]; w as usize * h as usize];
-    rasterize_tiles(mesh, camera, s, max_tile, |t| {
+    rasterize_tiles(mesh, camera, s, max_tile, Output::Full, |t| {
+        let Ids::Full(tile) = t.ids else { return Err(Error::Gpu("expected full id pixels".into())) };
         for y in 0..t.height as usize {
             let dst = (t.y0 as usize + y) * w as usize + t.x0 as usize;
-            ids[dst..dst + t.width as usize].copy_from_slice(&t.ids[y * t.width as usize..(y + 1) * t.width as usize]);
+            ids[dst..dst + t.width as usize].copy_from_slice(&tile[y * t.width as usize..(y + 1) * t.width as usize]);
         }
         Ok(())
     })?;

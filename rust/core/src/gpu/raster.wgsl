@@ -34,7 +34,14 @@ fn vs_main(@builtin(vertex_index) vertex: u32) -> VertexOut {
     return out;
 }
 
+// Full output: (cell + 1, u bits, v bits, z bits).
 @fragment
-fn fs_main(in: VertexOut) -> @location(0) vec4<u32> {
+fn fs_full(in: VertexOut) -> @location(0) vec4<u32> {
     return vec4(in.cell + 1u, bitcast<u32>(in.uv.x), bitcast<u32>(in.uv.y), bitcast<u32>(in.z));
+}
+
+// Compact output for views: (cell + 1, u and v as 16-bit unorm), half the readback.
+@fragment
+fn fs_ids(in: VertexOut) -> @location(0) vec2<u32> {
+    return vec2(in.cell + 1u, pack2x16unorm(clamp(in.uv, vec2(0.0), vec2(1.0))));
 }
