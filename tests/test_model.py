@@ -195,7 +195,7 @@ def test_progress_is_reported(surface) -> None:
     m.add_view(flat(RED), cam(3.0))
     seen: list[tuple[str, int, int]] = []
     m.build(progress=lambda *a: seen.append(a))
-    assert seen[0] == ("views", 0, 1) and seen[-1] == ("done", 1, 1)
+    assert seen[0] == ("views", 0, 1) and ("views", 1, 1) in seen and seen[-1] == ("done", 1, 1)
 
 
 def test_bad_model_input(surface) -> None:

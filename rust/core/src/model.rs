@@ -12,6 +12,7 @@ use crate::pyramid::{Pyramid, filter, flood, upsample};
 use crate::surface::Surface;
 use crate::view::{View, ViewKind};
 use glam::{DVec3, Vec2};
+use rayon::prelude::*;
 use std::collections::HashMap;
 use std::sync::{Arc, RwLock};
 
@@ -186,22 +187,32 @@ impl Model {
         let (n, layers) = (self.settings.hemisphere, surface.layers());
         let extremes = self.resolve_extremes()?;
         let total = self.views.len();
-        for (i, (mv, ext)) in self.views.iter().zip(&extremes).enumerate() {
-            progress("views", i, total);
-            let v = read(&mv.view)?;
-            let fresh = self.cache.get(&mv.id).is_some_and(|c| c.generation == v.generation() && &c.extreme == ext);
-            if fresh {
-                continue;
+        // Views whose contributions must be (re)computed: new, re-imaged, or extreme points moved.
+        let mut stale = Vec::new();
+        for (mv, ext) in self.views.iter().zip(&extremes) {
+            let g = read(&mv.view)?.generation();
+            if !self.cache.get(&mv.id).is_some_and(|c| c.generation == g && &c.extreme == ext) {
+                stale.push((mv, ext));
             }
-            let parts = match v.kind() {
-                ViewKind::Independent => Parts::Independent(fill::independent_parts(&v)?),
-                ViewKind::Dependent => {
-                    let validity = Validity { extreme_points: ext.as_deref(), curve: &mv.fade };
-                    Parts::Dependent(fill::dependent_parts(&surface, &v, &validity, n)?)
-                }
-            };
-            self.cache.insert(mv.id, Cached { generation: v.generation(), extreme: ext.clone(), parts });
         }
+        progress("views", total - stale.len(), total);
+        // In parallel over views (each also parallel inside); the results do not depend on the
+        // order they finish in.
+        let fresh: Vec<(u64, Cached)> = stale
+            .par_iter()
+            .map(|(mv, ext)| {
+                let v = read(&mv.view)?;
+                let parts = match v.kind() {
+                    ViewKind::Independent => Parts::Independent(fill::independent_parts(&v)?),
+                    ViewKind::Dependent => {
+                        let validity = Validity { extreme_points: ext.as_deref(), curve: &mv.fade };
+                        Parts::Dependent(fill::dependent_parts(&surface, &v, &validity, n)?)
+                    }
+                };
+                Ok((mv.id, Cached { generation: v.generation(), extreme: (*ext).clone(), parts }))
+            })
+            .collect::<Result<_>>()?;
+        self.cache.extend(fresh);
         progress("views", total, total);
         let (mut ind_parts, mut dep_parts): (Vec<&[IndependentPart]>, Vec<&[DependentPart]>) = (Vec::new(), Vec::new());
         for mv in &self.views {

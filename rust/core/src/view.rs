@@ -88,30 +88,24 @@ impl View {
         let (w, s) = (camera.size().0, supersample);
         let mut pairs: Vec<(u64, u32)> = Vec::new();
         rasterize_tiles(mesh, &camera, s, DEFAULT_MAX_TILE, Output::Compact, |t| {
-            let Ids::Compact(ids) = &t.ids else { return Err(Error::Gpu("expected compact id pixels".into())) };
-            let rows: Vec<Vec<(u64, u32)>> = (0..t.height)
-                .into_par_iter()
-                .map(|y| {
-                    let yy = t.y0 + y;
-                    let row = &ids[(y * t.width) as usize..((y + 1) * t.width) as usize];
-                    row.iter()
-                        .enumerate()
-                        .filter_map(|(x, &id)| {
-                            let (c, u, v) = decode_compact(id)?;
-                            let xx = t.x0 + x as u32;
-                            Some((cells::key_at(c, u, v, layers), (yy / s) * w + xx / s))
-                        })
-                        .collect()
+            let rows: Vec<Ids<'_>> = (0..t.height).map(|y| t.row(y)).collect::<Result<_>>()?;
+            let part: Vec<(u64, u32)> = rows
+                .par_iter()
+                .enumerate()
+                .flat_map_iter(|(y, row)| {
+                    let Ids::Compact(row) = *row else { unreachable!("compact output") };
+                    let yy = t.y0 + y as u32;
+                    row.iter().enumerate().filter_map(move |(x, &id)| {
+                        let (c, u, v) = decode_compact(id)?;
+                        let xx = t.x0 + x as u32;
+                        Some((cells::key_at(c, u, v, layers), (yy / s) * w + xx / s))
+                    })
                 })
                 .collect();
-            pairs.extend(rows.into_iter().flatten());
+            pairs.extend(part);
             Ok(())
         })?;
-        // Sorting whole (key, pixel) pairs makes the order unique, hence deterministic.
-        pairs.par_sort_unstable();
-        let keys: Vec<u64> = pairs.iter().map(|p| p.0).collect();
-        let pixels: Vec<u32> = pairs.iter().map(|p| p.1).collect();
-        drop(pairs);
+        let (keys, pixels) = sort_samples(pairs, (camera.size().0 as u64) * (camera.size().1 as u64));
         let depth = depth_of(&keys, layers, supersample);
         let mean_z = mean_depth(surface, &camera, &keys, layers);
         Ok(View { camera, kind, supersample, layers, keys, pixels, depth, mean_z, generation: 0, image })
@@ -223,6 +217,26 @@ fn check_size(camera: &Camera, image: &Image) -> Result<()> {
         )));
     }
     Ok(())
+}
+
+/// Sorts (key, pixel) pairs — whole pairs, so the order is unique and deterministic — and splits
+/// them. Packed into one u64 when key and pixel bits fit (they do for any realistic capture),
+/// which sorts about twice as fast as pairs.
+fn sort_samples(mut pairs: Vec<(u64, u32)>, num_pixels: u64) -> (Vec<u64>, Vec<u32>) {
+    let pixel_bits = 64 - num_pixels.saturating_sub(1).leading_zeros();
+    let max_key = pairs.iter().map(|p| p.0).max().unwrap_or(0);
+    let key_bits = 64 - max_key.leading_zeros();
+    if key_bits + pixel_bits <= 64 {
+        let mut packed: Vec<u64> = pairs.iter().map(|&(k, p)| (k << pixel_bits) | p as u64).collect();
+        drop(pairs);
+        packed.par_sort_unstable();
+        let mask = (1u64 << pixel_bits) - 1;
+        let keys = packed.par_iter().map(|&x| x >> pixel_bits).collect();
+        let pixels = packed.par_iter().map(|&x| (x & mask) as u32).collect();
+        return (keys, pixels);
+    }
+    pairs.par_sort_unstable();
+    (pairs.iter().map(|p| p.0).collect(), pairs.iter().map(|p| p.1).collect())
 }
 
 /// Mean camera z of what the view sees: each layer-0 cell's centre, weighted by its id pixels.

@@ -6,4 +6,4 @@ pub mod raster;
 pub mod readback;
 
 pub use context::{Gpu, GpuInfo, gpu};
-pub use raster::{GpuMesh, Ids, Output, Raster, Tile, rasterize, rasterize_tiles};
+pub use raster::{GpuMesh, Ids, Output, Raster, Tile, decode_compact, rasterize, rasterize_tiles};

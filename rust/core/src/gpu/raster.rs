@@ -5,7 +5,7 @@
 //! texture limit (or `max_tile`) are drawn in tiles by offsetting the projection.
 
 use super::context::{Gpu, gpu};
-use super::readback::read_texture;
+use super::readback::{Staging, read_texture_with};
 use crate::camera::Camera;
 use crate::error::{Error, Result};
 use crate::surface::Surface;
@@ -214,30 +214,6 @@ impl GpuMesh {
     }
 }
 
-/// Id pixels in one of the [`Output`] packings, row-major.
-pub enum Ids {
-    /// (cell + 1 or 0, u bits, v bits, camera z bits).
-    Full(Vec<[u32; 4]>),
-    /// (cell + 1 or 0, u | v << 16 as 16-bit unorm).
-    Compact(Vec<[u32; 2]>),
-}
-
-/// Decodes a compact id pixel into (cell, u, v).
-#[inline]
-pub fn decode_compact(id: [u32; 2]) -> Option<(u32, f32, f32)> {
-    let c = id[0].checked_sub(1)?;
-    Some((c, (id[1] & 0xffff) as f32 / 65535.0, (id[1] >> 16) as f32 / 65535.0))
-}
-
-/// One rendered tile of the id buffer: id pixel (x0 + x, y0 + y) is element y·width + x.
-pub struct Tile {
-    pub x0: u32,
-    pub y0: u32,
-    pub width: u32,
-    pub height: u32,
-    pub ids: Ids,
-}
-
 /// A whole id buffer of (W·s) × (H·s) id pixels, row-major, in the packing of [`Tile`].
 pub struct Raster {
     pub width: u32,
@@ -290,28 +266,70 @@ fn check_supersample(s: u32) -> Result<()> {
     Ok(())
 }
 
-/// Rasterises `mesh` from `camera` at `s`× resolution, tile by tile, handing each tile to `sink`
-/// in row-major tile order. `max_tile` bounds the tile side (clamped to the adapter's limit).
-pub fn rasterize_tiles(
-    mesh: &GpuMesh,
-    camera: &Camera,
-    s: u32,
-    max_tile: u32,
+/// Id pixels of one tile row (or a whole tile) in one of the [`Output`] packings.
+#[derive(Clone, Copy)]
+pub enum Ids<'a> {
+    /// (cell + 1 or 0, u bits, v bits, camera z bits).
+    Full(&'a [[u32; 4]]),
+    /// (cell + 1 or 0, u | v << 16 as 16-bit unorm).
+    Compact(&'a [[u32; 2]]),
+}
+
+/// Decodes a compact id pixel into (cell, u, v).
+#[inline]
+pub fn decode_compact(id: [u32; 2]) -> Option<(u32, f32, f32)> {
+    let c = id[0].checked_sub(1)?;
+    Some((c, (id[1] & 0xffff) as f32 / 65535.0, (id[1] >> 16) as f32 / 65535.0))
+}
+
+/// One rendered tile, borrowed from the mapped readback: id pixel (x0 + x, y0 + y) is element x
+/// of `row(y)`.
+pub struct Tile<'a> {
+    pub x0: u32,
+    pub y0: u32,
+    pub width: u32,
+    pub height: u32,
+    bytes: &'a [u8],
+    pitch: usize,
     output: Output,
-    mut sink: impl FnMut(Tile) -> Result<()>,
-) -> Result<()> {
-    check_supersample(s)?;
-    let gpu = gpu()?;
-    let p = pipeline(gpu, mesh.geometry, output)?;
-    let (w, h) = camera.size();
-    let (w, h) = (w as u64 * s as u64, h as u64 * s as u64);
-    if w > u32::MAX as u64 || h > u32::MAX as u64 {
-        return Err(Error::Value(format!("the id buffer ({w}×{h}) is too large")));
+}
+
+impl<'a> Tile<'a> {
+    /// Row y (0..height) of the tile, `width` elements.
+    pub fn row(&self, y: u32) -> Result<Ids<'a>> {
+        let start = y as usize * self.pitch;
+        let row = &self.bytes[start..start + (self.width * self.output.bytes()) as usize];
+        let bad = |_| Error::Gpu("readback: misaligned id buffer".into());
+        Ok(match self.output {
+            Output::Full => Ids::Full(bytemuck::try_cast_slice(row).map_err(bad)?),
+            Output::Compact => Ids::Compact(bytemuck::try_cast_slice(row).map_err(bad)?),
+        })
     }
-    let (w, h) = (w as u32, h as u32);
-    let tile = max_tile.clamp(16, gpu.limits.max_texture_dimension_2d);
-    let (tw, th) = (w.min(tile), h.min(tile));
-    let (id_tex, depth_tex, uniforms, bind) = gpu.scoped("creating the id buffer", || {
+}
+
+/// The textures and staging buffer of one tile size, reused across calls (allocating 64 MiB
+/// buffers per call costs page faults on every use).
+struct Target {
+    key: (Output, u32, u32),
+    id_view: wgpu::TextureView,
+    id_tex: wgpu::Texture,
+    depth_view: wgpu::TextureView,
+    uniforms: wgpu::Buffer,
+    staging: Staging,
+}
+
+/// Idle targets; one in use is taken out, so concurrent calls never share one.
+static TARGETS: Mutex<Vec<Target>> = Mutex::new(Vec::new());
+const KEEP_TARGETS: usize = 2;
+
+fn take_target(gpu: &Gpu, key: (Output, u32, u32)) -> Result<Target> {
+    if let Ok(mut t) = TARGETS.lock() {
+        if let Some(i) = t.iter().position(|t| t.key == key) {
+            return Ok(t.swap_remove(i));
+        }
+    }
+    let (output, tw, th) = key;
+    gpu.scoped("creating the id buffer", || {
         let tex = |label, format, usage| {
             gpu.device.create_texture(&wgpu::TextureDescriptor {
                 label: Some(label),
@@ -333,73 +351,108 @@ pub fn rasterize_tiles(
             usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
             mapped_at_creation: false,
         });
-        let bind = gpu.device.create_bind_group(&wgpu::BindGroupDescriptor {
-            label: Some("vdtex raster"),
-            layout: &p.layout,
-            entries: &[
-                wgpu::BindGroupEntry { binding: 0, resource: uniforms.as_entire_binding() },
-                wgpu::BindGroupEntry { binding: 1, resource: mesh.positions.as_entire_binding() },
-                wgpu::BindGroupEntry { binding: 2, resource: mesh.primitives.as_entire_binding() },
-            ],
-        });
-        Ok((id_tex, depth_tex, uniforms, bind))
-    })?;
-    let id_view = id_tex.create_view(&Default::default());
-    let depth_view = depth_tex.create_view(&Default::default());
-    for y0 in (0..h).step_by(th as usize) {
-        for x0 in (0..w).step_by(tw as usize) {
-            let m = clip_from_world(camera, s, mesh, (x0, y0, tw, th)).as_mat4();
-            let bytes = gpu.scoped("rasterising", || {
-                gpu.queue.write_buffer(&uniforms, 0, bytemuck::cast_slice(&m.to_cols_array()));
-                let mut enc = gpu.device.create_command_encoder(&Default::default());
-                {
-                    let mut pass = enc.begin_render_pass(&wgpu::RenderPassDescriptor {
-                        label: Some("vdtex ids"),
-                        color_attachments: &[Some(wgpu::RenderPassColorAttachment {
-                            view: &id_view,
-                            depth_slice: None,
-                            resolve_target: None,
-                            ops: wgpu::Operations {
-                                load: wgpu::LoadOp::Clear(wgpu::Color::TRANSPARENT),
-                                store: wgpu::StoreOp::Store,
-                            },
-                        })],
-                        depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
-                            view: &depth_view,
-                            depth_ops: Some(wgpu::Operations {
-                                load: wgpu::LoadOp::Clear(0.0),
-                                store: wgpu::StoreOp::Discard,
-                            }),
-                            stencil_ops: None,
-                        }),
-                        timestamp_writes: None,
-                        occlusion_query_set: None,
-                        multiview_mask: None,
-                    });
-                    pass.set_pipeline(&p.pipeline);
-                    pass.set_bind_group(0, &bind, &[]);
-                    pass.draw(0..mesh.vertices, 0..1);
-                }
-                gpu.queue.submit([enc.finish()]);
-                read_texture(gpu, &id_tex, output.bytes())
-            })?;
-            // Crop the tile where it runs past the id buffer's right or bottom edge.
-            let (cw, ch) = ((w - x0).min(tw), (h - y0).min(th));
-            let ids = match output {
-                Output::Full => Ids::Full(crop(bytemuck::cast_slice(&bytes), tw, cw, ch)),
-                Output::Compact => Ids::Compact(crop(bytemuck::cast_slice(&bytes), tw, cw, ch)),
-            };
-            sink(Tile { x0, y0, width: cw, height: ch, ids })?;
-        }
-    }
-    Ok(())
+        let staging = Staging::new(gpu, Staging::bytes_for(&id_tex, output.bytes()));
+        Ok(Target {
+            key,
+            id_view: id_tex.create_view(&Default::default()),
+            id_tex,
+            depth_view: depth_tex.create_view(&Default::default()),
+            uniforms,
+            staging,
+        })
+    })
 }
 
-fn crop<T: Copy>(all: &[T], tw: u32, cw: u32, ch: u32) -> Vec<T> {
-    if cw == tw && all.len() == (cw * ch) as usize {
-        return all.to_vec();
+fn give_back(target: Target) {
+    if let Ok(mut t) = TARGETS.lock() {
+        t.push(target);
+        if t.len() > KEEP_TARGETS {
+            t.remove(0);
+        }
     }
-    (0..ch as usize).flat_map(|y| all[y * tw as usize..y * tw as usize + cw as usize].iter().copied()).collect()
+}
+
+/// Rasterises `mesh` from `camera` at `s`× resolution, tile by tile, handing each tile to `sink`
+/// in row-major tile order. `max_tile` bounds the tile side (clamped to the adapter's limit).
+pub fn rasterize_tiles(
+    mesh: &GpuMesh,
+    camera: &Camera,
+    s: u32,
+    max_tile: u32,
+    output: Output,
+    mut sink: impl FnMut(&Tile<'_>) -> Result<()>,
+) -> Result<()> {
+    check_supersample(s)?;
+    let gpu = gpu()?;
+    let p = pipeline(gpu, mesh.geometry, output)?;
+    let (w, h) = camera.size();
+    let (w, h) = (w as u64 * s as u64, h as u64 * s as u64);
+    if w > u32::MAX as u64 || h > u32::MAX as u64 {
+        return Err(Error::Value(format!("the id buffer ({w}×{h}) is too large")));
+    }
+    let (w, h) = (w as u32, h as u32);
+    let tile = max_tile.clamp(16, gpu.limits.max_texture_dimension_2d);
+    let (tw, th) = (w.min(tile), h.min(tile));
+    let target = take_target(gpu, (output, tw, th))?;
+    let bind = gpu.device.create_bind_group(&wgpu::BindGroupDescriptor {
+        label: Some("vdtex raster"),
+        layout: &p.layout,
+        entries: &[
+            wgpu::BindGroupEntry { binding: 0, resource: target.uniforms.as_entire_binding() },
+            wgpu::BindGroupEntry { binding: 1, resource: mesh.positions.as_entire_binding() },
+            wgpu::BindGroupEntry { binding: 2, resource: mesh.primitives.as_entire_binding() },
+        ],
+    });
+    let result = (|| {
+        for y0 in (0..h).step_by(th as usize) {
+            for x0 in (0..w).step_by(tw as usize) {
+                let m = clip_from_world(camera, s, mesh, (x0, y0, tw, th)).as_mat4();
+                // Crop the tile where it runs past the id buffer's right or bottom edge.
+                let (cw, ch) = ((w - x0).min(tw), (h - y0).min(th));
+                gpu.scoped("rasterising", || {
+                    gpu.queue.write_buffer(&target.uniforms, 0, bytemuck::cast_slice(&m.to_cols_array()));
+                    let mut enc = gpu.device.create_command_encoder(&Default::default());
+                    draw(&mut enc, &target, &p.pipeline, &bind, mesh.vertices);
+                    gpu.queue.submit([enc.finish()]);
+                    read_texture_with(gpu, &target.id_tex, output.bytes(), &target.staging, |bytes, pitch| {
+                        sink(&Tile { x0, y0, width: cw, height: ch, bytes, pitch, output })
+                    })?
+                })?;
+            }
+        }
+        Ok(())
+    })();
+    give_back(target);
+    result
+}
+
+fn draw(
+    enc: &mut wgpu::CommandEncoder,
+    t: &Target,
+    pipeline: &wgpu::RenderPipeline,
+    bind: &wgpu::BindGroup,
+    vertices: u32,
+) {
+    let mut pass = enc.begin_render_pass(&wgpu::RenderPassDescriptor {
+        label: Some("vdtex ids"),
+        color_attachments: &[Some(wgpu::RenderPassColorAttachment {
+            view: &t.id_view,
+            depth_slice: None,
+            resolve_target: None,
+            ops: wgpu::Operations { load: wgpu::LoadOp::Clear(wgpu::Color::TRANSPARENT), store: wgpu::StoreOp::Store },
+        })],
+        depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
+            view: &t.depth_view,
+            depth_ops: Some(wgpu::Operations { load: wgpu::LoadOp::Clear(0.0), store: wgpu::StoreOp::Discard }),
+            stencil_ops: None,
+        }),
+        timestamp_writes: None,
+        occlusion_query_set: None,
+        multiview_mask: None,
+    });
+    pass.set_pipeline(pipeline);
+    pass.set_bind_group(0, bind, &[]);
+    pass.draw(0..vertices, 0..1);
 }
 
 /// Rasterises into one id buffer of (W·s) × (H·s) pixels.
@@ -408,10 +461,10 @@ pub fn rasterize(mesh: &GpuMesh, camera: &Camera, s: u32, max_tile: u32) -> Resu
     let (w, h) = (camera.size().0 * s, camera.size().1 * s);
     let mut ids = vec![[0u32; 4]; w as usize * h as usize];
     rasterize_tiles(mesh, camera, s, max_tile, Output::Full, |t| {
-        let Ids::Full(tile) = t.ids else { return Err(Error::Gpu("expected full id pixels".into())) };
-        for y in 0..t.height as usize {
-            let dst = (t.y0 as usize + y) * w as usize + t.x0 as usize;
-            ids[dst..dst + t.width as usize].copy_from_slice(&tile[y * t.width as usize..(y + 1) * t.width as usize]);
+        for y in 0..t.height {
+            let Ids::Full(row) = t.row(y)? else { return Err(Error::Gpu("expected full id pixels".into())) };
+            let dst = (t.y0 + y) as usize * w as usize + t.x0 as usize;
+            ids[dst..dst + row.len()].copy_from_slice(row);
         }
         Ok(())
     })?;

@@ -46,38 +46,69 @@ pub fn independent_parts(view: &View) -> Result<Vec<IndependentPart>> {
     Ok(out)
 }
 
-/// Sums the parts of all views (in view order, so the result is deterministic) into one sparse
-/// layer per level, colour = Σ w·m·c / Σ w·m. Cells with zero total weight are not stored.
+/// Sums the parts of all views into one sparse layer per level, colour = Σ w·m·c / Σ w·m.
+/// Each part is sorted by key; the key range is cut into chunks summed densely in parallel, each
+/// key's values added in view order, so the result is deterministic. Cells with zero total weight
+/// are not stored.
 pub fn accumulate_independent(parts: &[&[IndependentPart]], layers: u32) -> Vec<IndependentLayer> {
     (0..=layers)
-        .into_par_iter()
         .map(|k| {
-            let mut entries: Vec<(u64, [f32; 4])> = parts
-                .iter()
-                .flat_map(|p| p.iter().filter(|(l, _)| *l == k).flat_map(|(_, e)| e.iter().copied()))
-                .collect();
-            entries.sort_by_key(|e| e.0); // stable: equal keys keep view order
-            let mut layer = IndependentLayer::default();
-            let mut i = 0;
-            while i < entries.len() {
-                let key = entries[i].0;
-                let mut s = [0.0f64; 4];
-                while i < entries.len() && entries[i].0 == key {
-                    for c in 0..4 {
-                        s[c] += entries[i].1[c] as f64;
-                    }
-                    i += 1;
-                }
-                if s[3] > 0.0 {
-                    layer.keys.push(key);
-                    layer.rgb.push([(s[0] / s[3]) as f32, (s[1] / s[3]) as f32, (s[2] / s[3]) as f32]);
-                    layer.weight.push(s[3] as f32);
-                    layer.provenance.push(provenance::VIEW);
-                }
-            }
-            layer
+            let lists: Vec<&[(u64, [f32; 4])]> =
+                parts.iter().flat_map(|p| p.iter().filter(|(l, _)| *l == k).map(|(_, e)| e.as_slice())).collect();
+            accumulate_layer(&lists)
         })
         .collect()
+}
+
+/// Largest key range summed densely by one task.
+const CHUNK: u64 = 1 << 18;
+
+fn accumulate_layer(lists: &[&[(u64, [f32; 4])]]) -> IndependentLayer {
+    let Some(hi) = lists.iter().filter_map(|l| l.last().map(|e| e.0)).max() else {
+        return IndependentLayer::default();
+    };
+    let lo = lists.iter().filter_map(|l| l.first().map(|e| e.0)).min().unwrap_or(0);
+    let chunks: Vec<IndependentLayer> = (lo / CHUNK..=hi / CHUNK)
+        .into_par_iter()
+        .map(|c| {
+            let (a, b) = (c * CHUNK, (c + 1) * CHUNK);
+            let slices: Vec<&[(u64, [f32; 4])]> = lists
+                .iter()
+                .map(|l| &l[l.partition_point(|e| e.0 < a)..l.partition_point(|e| e.0 < b)])
+                .filter(|s| !s.is_empty())
+                .collect();
+            let mut out = IndependentLayer::default();
+            if slices.is_empty() {
+                return out;
+            }
+            let mut sums = vec![[0.0f64; 4]; CHUNK as usize];
+            for s in &slices {
+                for (key, v) in s.iter() {
+                    let d = &mut sums[(key - a) as usize];
+                    for i in 0..4 {
+                        d[i] += v[i] as f64;
+                    }
+                }
+            }
+            for (i, s) in sums.iter().enumerate() {
+                if s[3] > 0.0 {
+                    out.keys.push(a + i as u64);
+                    out.rgb.push([(s[0] / s[3]) as f32, (s[1] / s[3]) as f32, (s[2] / s[3]) as f32]);
+                    out.weight.push(s[3] as f32);
+                    out.provenance.push(provenance::VIEW);
+                }
+            }
+            out
+        })
+        .collect();
+    let mut layer = IndependentLayer::default();
+    for c in chunks {
+        layer.keys.extend(c.keys);
+        layer.rgb.extend(c.rgb);
+        layer.weight.extend(c.weight);
+        layer.provenance.extend(c.provenance);
+    }
+    layer
 }
 
 /// Where a dependent view is valid: its extreme points (camera positions) and fade curve.

@@ -2,44 +2,66 @@
 //! 4-neighbours, ring by ring, across cell edges and charts, up to a distance limit — half a
 //! layer-0 cell (2^(L−1) cells) at the finest layer, one cell below.
 
-use super::{DependentLayer, IndependentLayer, cell_frame, provenance};
+use super::{CellSet, DependentLayer, IndependentLayer, cell_frame, provenance};
 use crate::hemisphere::resample;
 use crate::surface::Surface;
 use rayon::prelude::*;
-use std::collections::HashMap;
 
 /// How many rings flood fill reaches at layer k of L.
 pub fn flood_rings(k: u32, layers: u32) -> u32 {
     if k == layers && layers > 0 { 1 << (layers - 1) } else { 1 }
 }
 
-/// Next ring: cells adjacent to `frontier` that are not in `index`, sorted, each with its filled
-/// neighbours.
-fn ring(surface: &Surface, k: u32, frontier: &[u64], index: &HashMap<u64, usize>) -> Vec<(u64, Vec<usize>)> {
-    let mut cand: Vec<u64> = frontier
-        .par_iter()
-        .flat_map_iter(|&key| (0..4u8).filter_map(move |d| surface.step(key, k, d).map(|x| x.0)))
-        .filter(|nk| !index.contains_key(nk))
-        .collect();
-    cand.par_sort_unstable();
-    cand.dedup();
-    cand.into_par_iter()
-        .map(|key| {
-            let nbrs = (0..4u8)
-                .filter_map(|d| surface.step(key, k, d))
-                .filter_map(|(nk, _)| index.get(&nk).copied())
-                .collect();
-            (key, nbrs)
-        })
-        .collect()
+/// Keys filled so far: the layer's own (sorted) and each ring's (sorted), for value lookups.
+struct Filled {
+    set: CellSet,
+    /// (sorted keys, index of the first in the layer's arrays) per ring, ring 0 = the layer.
+    rings: Vec<(Vec<u64>, usize)>,
+}
+
+impl Filled {
+    fn new(keys: &[u64], num_cells: u64) -> Filled {
+        let mut set = CellSet::new(num_cells);
+        keys.iter().for_each(|&k| set.insert(k));
+        Filled { set, rings: vec![(keys.to_vec(), 0)] }
+    }
+    /// Index in the layer's arrays of a filled key.
+    fn index(&self, key: u64) -> Option<usize> {
+        if !self.set.contains(key) {
+            return None;
+        }
+        self.rings.iter().find_map(|(keys, start)| keys.binary_search(&key).ok().map(|i| start + i))
+    }
+    /// The next ring: unfilled neighbours of the last ring, sorted, each with the indices of its
+    /// filled neighbours.
+    fn next_ring(&self, surface: &Surface, k: u32) -> Vec<(u64, Vec<usize>)> {
+        let frontier = &self.rings[self.rings.len() - 1].0;
+        let mut cand: Vec<u64> = frontier
+            .par_iter()
+            .flat_map_iter(|&key| (0..4u8).filter_map(move |d| surface.step(key, k, d).map(|x| x.0)))
+            .filter(|&nk| !self.set.contains(nk))
+            .collect();
+        cand.par_sort_unstable();
+        cand.dedup();
+        cand.into_par_iter()
+            .map(|key| {
+                let nbrs =
+                    (0..4u8).filter_map(|d| surface.step(key, k, d)).filter_map(|(nk, _)| self.index(nk)).collect();
+                (key, nbrs)
+            })
+            .collect()
+    }
+    fn add_ring(&mut self, keys: Vec<u64>, start: usize) {
+        keys.iter().for_each(|&k| self.set.insert(k));
+        self.rings.push((keys, start));
+    }
 }
 
 /// Floods an independent layer in place (its cells end sorted by key again).
 pub fn flood_independent(surface: &Surface, layer: &mut IndependentLayer, k: u32, rings: u32) {
-    let mut index: HashMap<u64, usize> = layer.keys.iter().enumerate().map(|(i, &k)| (k, i)).collect();
-    let mut frontier = layer.keys.clone();
+    let mut filled = Filled::new(&layer.keys, surface.num_cells(k));
     for _ in 0..rings {
-        let next = ring(surface, k, &frontier, &index);
+        let next = filled.next_ring(surface, k);
         if next.is_empty() {
             break;
         }
@@ -58,15 +80,16 @@ pub fn flood_independent(surface: &Surface, layer: &mut IndependentLayer, k: u32
                 (rgb.map(|v| v / m), w / m)
             })
             .collect();
-        frontier.clear();
+        let start = layer.keys.len();
+        let mut keys = Vec::with_capacity(next.len());
         for ((key, _), (rgb, w)) in next.into_iter().zip(vals) {
-            index.insert(key, layer.keys.len());
             layer.keys.push(key);
             layer.rgb.push(rgb);
             layer.weight.push(w);
             layer.provenance.push(provenance::FLOOD);
-            frontier.push(key);
+            keys.push(key);
         }
+        filled.add_ring(keys, start);
     }
     sort_independent(layer);
 }
@@ -75,10 +98,9 @@ pub fn flood_independent(surface: &Surface, layer: &mut IndependentLayer, k: u32
 /// frame before averaging.
 pub fn flood_dependent(surface: &Surface, layer: &mut DependentLayer, k: u32, rings: u32, n: u32) {
     let n2 = (n * n) as usize;
-    let mut index: HashMap<u64, usize> = layer.keys.iter().enumerate().map(|(i, &k)| (k, i)).collect();
-    let mut frontier = layer.keys.clone();
+    let mut filled = Filled::new(&layer.keys, surface.num_cells(k));
     for _ in 0..rings {
-        let next = ring(surface, k, &frontier, &index);
+        let next = filled.next_ring(surface, k);
         if next.is_empty() {
             break;
         }
@@ -100,14 +122,15 @@ pub fn flood_dependent(surface: &Surface, layer: &mut DependentLayer, k: u32, ri
                 acc
             })
             .collect();
-        frontier.clear();
+        let start = layer.keys.len();
+        let mut keys = Vec::with_capacity(next.len());
         for ((key, _), arr) in next.into_iter().zip(arrays) {
-            index.insert(key, layer.keys.len());
             layer.keys.push(key);
             layer.data.extend(arr);
             layer.provenance.push(provenance::FLOOD);
-            frontier.push(key);
+            keys.push(key);
         }
+        filled.add_ring(keys, start);
     }
     sort_dependent(layer, n2);
 }
@@ -133,10 +156,12 @@ pub(super) fn sort_dependent(layer: &mut DependentLayer, n2: usize) {
 mod tests {
     use super::*;
     use crate::surface::tests::cube;
+    use rustc_hash::FxHashMap as HashMap;
 
     /// BFS distance in cell steps from `seed` at layer k.
     fn distances(s: &Surface, seed: u64, k: u32) -> HashMap<u64, u32> {
-        let mut d = HashMap::from([(seed, 0)]);
+        let mut d: HashMap<u64, u32> = HashMap::default();
+        d.insert(seed, 0);
         let mut frontier = vec![seed];
         let mut r = 0;
         while !frontier.is_empty() {

@@ -73,6 +73,39 @@ impl DependentLayer {
     }
 }
 
+/// A set of cell keys of one layer: a bitmap where the layer is small enough (2^31 cells, a
+/// 256 MiB bitmap at most, allocated lazily by the OS), a hash set beyond.
+pub enum CellSet {
+    Bits(Vec<u64>),
+    Hash(rustc_hash::FxHashSet<u64>),
+}
+
+impl CellSet {
+    pub fn new(num_cells: u64) -> CellSet {
+        if num_cells <= 1 << 31 {
+            CellSet::Bits(vec![0; num_cells.div_ceil(64) as usize])
+        } else {
+            CellSet::Hash(Default::default())
+        }
+    }
+    #[inline]
+    pub fn insert(&mut self, key: u64) {
+        match self {
+            CellSet::Bits(b) => b[(key >> 6) as usize] |= 1 << (key & 63),
+            CellSet::Hash(h) => {
+                h.insert(key);
+            }
+        }
+    }
+    #[inline]
+    pub fn contains(&self, key: u64) -> bool {
+        match self {
+            CellSet::Bits(b) => b.get((key >> 6) as usize).is_some_and(|w| w & (1 << (key & 63)) != 0),
+            CellSet::Hash(h) => h.contains(&key),
+        }
+    }
+}
+
 /// Bytes one stored dependent cell takes: n² elements of 4 f32, its key and provenance.
 pub fn dependent_bytes_per_cell(n: u32) -> usize {
     (n * n) as usize * 16 + 8 + 1

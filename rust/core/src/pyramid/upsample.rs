@@ -6,7 +6,7 @@
 use super::{IndependentLayer, provenance};
 use crate::surface::Surface;
 use rayon::prelude::*;
-use std::collections::HashMap;
+use rustc_hash::FxHashMap as HashMap;
 
 /// The (key, weight) cells of layer k − 1 whose hat functions cover the centre of layer-k cell
 /// `key`: its parent 9/16, the two parents' neighbours towards the child 3/16 each, the diagonal
@@ -118,7 +118,7 @@ pub fn independent_at(
     keys: &[u64],
     unseen: [f32; 3],
 ) -> HashMap<u64, [f32; 3]> {
-    let mut memo: Vec<HashMap<u64, Option<[f32; 3]>>> = vec![HashMap::new(); k as usize + 1];
+    let mut memo: Vec<HashMap<u64, Option<[f32; 3]>>> = vec![HashMap::default(); k as usize + 1];
     fn value(
         layers: &[IndependentLayer],
         surface: &Surface,
