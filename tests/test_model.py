@@ -225,3 +225,32 @@ def test_bad_model_input(surface) -> None:
         m.remove_view(vdtex.View(surface, img, c))
     with pytest.raises(ValueError, match=r"call model.build\(\)"):
         m.layer(0)
+
+
+def test_repainting_an_independent_view_updates_incrementally(surface) -> None:
+    """Re-imaging an independent view redoes only what depends on its cells; the result matches a
+    model built from scratch up to float rounding."""
+    rng = np.random.default_rng(1)
+    cams = [cam(1.6, 0), cam(1.8, 40), cam(2.0, -40), cam(5.0, 180)]
+    images = [rng.random((120, 160, 3)).astype(np.float32) for _ in cams]
+    m = vdtex.Model(surface, hemisphere=4)
+    views = [m.add_view(img, c) for img, c in zip(images, cams)]
+    m.add_view(flat(RED), cam(2.5, 10), kind="dependent")
+    m.build()
+    painted = rng.random((120, 160, 3)).astype(np.float32)
+    views[1].image = painted
+    m.build()
+    fresh = vdtex.Model(surface, hemisphere=4)
+    for img, c in zip([images[0], painted, *images[2:]], cams):
+        fresh.add_view(img, c)
+    fresh.add_view(flat(RED), cam(2.5, 10), kind="dependent")
+    fresh.build()
+    for k in range(surface.layers + 1):
+        a, b = m.layer(k), fresh.layer(k)
+        assert np.array_equal(a.provenance, b.provenance), k
+        assert np.allclose(a.independent, b.independent, atol=1e-5), k
+        assert np.allclose(a.weight, b.weight, rtol=1e-5, atol=1e-6), k
+        assert np.array_equal(a.dependent_cells, b.dependent_cells)
+        assert np.allclose(a.dependent, b.dependent, atol=1e-5), k
+    # The painted colours reached the model: a cell only view 1 sees at its layer changed.
+    assert not np.allclose(m.layer(views[1].bracketing_layers[0]).independent, 0.0)

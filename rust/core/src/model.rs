@@ -8,7 +8,7 @@ use crate::error::{Error, Result};
 use crate::fade::FadeCurve;
 use crate::hemisphere::{self, Frame};
 use crate::pyramid::fill::{self, DependentPart, IndependentPart, Validity};
-use crate::pyramid::{Pyramid, filter, flood, upsample};
+use crate::pyramid::{DependentLayer, IndependentLayer, Pyramid, filter, flood, update, upsample};
 use crate::surface::Surface;
 use crate::view::{View, ViewKind};
 use glam::{DVec3, Vec2};
@@ -77,6 +77,10 @@ pub struct Model {
     next_id: u64,
     cache: HashMap<u64, Cached>,
     pyramid: Option<Arc<Pyramid>>,
+    /// The independent views' summed contributions and the view ids of the last build, for
+    /// incremental rebuilds after re-imaging.
+    sums: Vec<fill::Sums>,
+    built_views: Vec<u64>,
 }
 
 /// Build stages reported to a progress callback: (stage, done, total).
@@ -89,7 +93,16 @@ fn read(v: &RwLock<View>) -> Result<std::sync::RwLockReadGuard<'_, View>> {
 impl Model {
     pub fn new(surface: Arc<Surface>, settings: Settings) -> Result<Model> {
         settings.check()?;
-        Ok(Model { surface, settings, views: Vec::new(), next_id: 0, cache: HashMap::new(), pyramid: None })
+        Ok(Model {
+            surface,
+            settings,
+            views: Vec::new(),
+            next_id: 0,
+            cache: HashMap::new(),
+            pyramid: None,
+            sums: Vec::new(),
+            built_views: Vec::new(),
+        })
     }
 
     pub fn surface(&self) -> &Arc<Surface> {
@@ -212,8 +225,31 @@ impl Model {
                 Ok((mv.id, Cached { generation: v.generation(), extreme: (*ext).clone(), parts }))
             })
             .collect::<Result<_>>()?;
-        self.cache.extend(fresh);
         progress("views", total, total);
+        let ids: Vec<u64> = self.views.iter().map(|v| v.id).collect();
+        let incremental = self.pyramid.is_some() && ids == self.built_views;
+        let mut changed: Option<Vec<Vec<u64>>> = incremental.then(|| vec![Vec::new(); layers as usize + 1]);
+        for (id, cached) in &fresh {
+            let (Some(ch), Some(old)) = (changed.as_mut(), self.cache.get(id)) else {
+                changed = None;
+                break;
+            };
+            match (&old.parts, &cached.parts) {
+                (Parts::Independent(o), Parts::Independent(n)) => match update::swap_parts(&mut self.sums, o, n) {
+                    Some(c) => {
+                        for (all, c) in ch.iter_mut().zip(c) {
+                            all.extend(c);
+                        }
+                    }
+                    None => changed = None,
+                },
+                _ => changed = None,
+            }
+            if changed.is_none() {
+                break;
+            }
+        }
+        self.cache.extend(fresh);
         let (mut ind_parts, mut dep_parts): (Vec<&[IndependentPart]>, Vec<&[DependentPart]>) = (Vec::new(), Vec::new());
         for mv in &self.views {
             match &self.cache[&mv.id].parts {
@@ -222,38 +258,76 @@ impl Model {
             }
         }
         progress("independent", 0, 1);
-        let mut independent = fill::accumulate_independent(&ind_parts, layers);
-        for k in (0..=layers).rev() {
-            if k < layers {
-                let (lo, hi) = independent.split_at_mut(k as usize + 1);
-                // Flood first, then filter what is still missing (DESIGN.md §4 order).
-                flood::flood_independent(&surface, &mut lo[k as usize], k, flood::flood_rings(k, layers));
-                filter::filter_independent(&surface, &hi[0], &mut lo[k as usize], k);
-            } else {
-                flood::flood_independent(&surface, &mut independent[k as usize], k, flood::flood_rings(k, layers));
-            }
-        }
-        progress("dependent", 0, 1);
-        let mut dependent = fill::accumulate_dependent(&dep_parts, layers, n);
         let unseen = self.settings.unseen_color;
-        for (k, layer) in dependent.iter_mut().enumerate() {
-            let colours = upsample::independent_at(&independent, &surface, k as u32, &layer.keys, unseen);
-            fill::normalise(layer, n, |key| colours[&key]);
-        }
-        for k in (0..=layers).rev() {
-            flood::flood_dependent(&surface, &mut dependent[k as usize], k, flood::flood_rings(k, layers), n);
-            if k < layers {
-                let (lo, hi) = dependent.split_at_mut(k as usize + 1);
-                let fine_parents: Vec<u64> = hi[0].keys.iter().map(|x| x >> 2).collect();
-                let colours = upsample::independent_at(&independent, &surface, k, &fine_parents, unseen);
-                filter::filter_dependent(&surface, &hi[0], &mut lo[k as usize], k, n, |key| colours[&key]);
+        let independent = match (changed, self.pyramid.take()) {
+            (Some(mut ch), Some(prev)) => {
+                // Re-imaged independent views only: redo what depends on the cells they see.
+                for c in ch.iter_mut() {
+                    c.sort_unstable();
+                    c.dedup();
+                }
+                let mut independent =
+                    Arc::try_unwrap(prev).map(|p| p.independent).unwrap_or_else(|p| p.independent.clone());
+                update::refill_independent(&surface, &mut independent, &self.sums, &ch);
+                independent
             }
-        }
+            _ => {
+                self.sums = fill::accumulate_independent(&ind_parts, layers);
+                fill_gaps(&surface, self.sums.iter().map(fill::Sums::to_layer).collect())
+            }
+        };
+        progress("dependent", 0, 1);
+        let dependent = build_dependent(&surface, &independent, &dep_parts, n, unseen);
         progress("done", 1, 1);
+        self.built_views = ids;
         let pyr = Arc::new(Pyramid { hemisphere: n, unseen_color: unseen, independent, dependent });
         self.pyramid = Some(pyr.clone());
         Ok(pyr)
     }
+}
+
+/// Top-down gap filling of the independent pyramid: per layer, flood fill, then filtering of what
+/// is still missing from the layer above (DESIGN.md §4 order).
+fn fill_gaps(surface: &Surface, mut independent: Vec<IndependentLayer>) -> Vec<IndependentLayer> {
+    let layers = surface.layers();
+    for k in (0..=layers).rev() {
+        let rings = flood::flood_rings(k, layers);
+        if k < layers {
+            let (lo, hi) = independent.split_at_mut(k as usize + 1);
+            flood::flood_independent(surface, &mut lo[k as usize], k, rings);
+            filter::filter_independent(surface, &hi[0], &mut lo[k as usize], k);
+        } else {
+            flood::flood_independent(surface, &mut independent[k as usize], k, rings);
+        }
+    }
+    independent
+}
+
+/// The dependent pyramid from the views' parts: summed, normalised with the α rule against the
+/// finished independent pyramid, then flooded and filtered top-down.
+fn build_dependent(
+    surface: &Surface,
+    independent: &[IndependentLayer],
+    parts: &[&[DependentPart]],
+    n: u32,
+    unseen: [f32; 3],
+) -> Vec<DependentLayer> {
+    let layers = surface.layers();
+    let mut dependent = fill::accumulate_dependent(parts, layers, n);
+    for (k, layer) in dependent.iter_mut().enumerate() {
+        let colours = upsample::independent_at(independent, surface, k as u32, &layer.keys, unseen);
+        fill::normalise(layer, n, |key| colours[&key]);
+    }
+    for k in (0..=layers).rev() {
+        flood::flood_dependent(surface, &mut dependent[k as usize], k, flood::flood_rings(k, layers), n);
+        if k < layers {
+            let (lo, hi) = dependent.split_at_mut(k as usize + 1);
+            let fine_parents: Vec<u64> = hi[0].keys.iter().map(|x| x >> 2).collect();
+            let colours = upsample::independent_at(independent, surface, k, &fine_parents, unseen);
+            filter::filter_dependent(surface, &hi[0], &mut lo[k as usize], k, n, |key| colours[&key]);
+        }
+    }
+    dependent
 }
 
 /// The view's own direction must lie inside its extreme points' polygon, seen from its at point.

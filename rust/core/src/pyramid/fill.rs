@@ -46,11 +46,35 @@ pub fn independent_parts(view: &View) -> Result<Vec<IndependentPart>> {
     Ok(out)
 }
 
-/// Sums the parts of all views into one sparse layer per level, colour = Σ w·m·c / Σ w·m.
-/// Each part is sorted by key; the key range is cut into chunks summed densely in parallel, each
-/// key's values added in view order, so the result is deterministic. Cells with zero total weight
-/// are not stored.
-pub fn accumulate_independent(parts: &[&[IndependentPart]], layers: u32) -> Vec<IndependentLayer> {
+/// The views' summed contributions at one layer: per key (ascending) [Σ w·m·r, Σ w·m·g, Σ w·m·b,
+/// Σ w·m], kept between builds so re-imaging a view only adds its change.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Sums {
+    pub keys: Vec<u64>,
+    pub sums: Vec<[f64; 4]>,
+}
+
+impl Sums {
+    /// The layer's view cells: colour = Σ w·m·c / Σ w·m.
+    pub fn to_layer(&self) -> IndependentLayer {
+        IndependentLayer {
+            keys: self.keys.clone(),
+            rgb: self.sums.iter().map(colour).collect(),
+            weight: self.sums.iter().map(|s| s[3] as f32).collect(),
+            provenance: vec![provenance::VIEW; self.keys.len()],
+        }
+    }
+}
+
+#[inline]
+pub fn colour(s: &[f64; 4]) -> [f32; 3] {
+    [(s[0] / s[3]) as f32, (s[1] / s[3]) as f32, (s[2] / s[3]) as f32]
+}
+
+/// Sums the parts of all views per layer. Each part is sorted by key; the key range is cut into
+/// chunks summed densely in parallel, each key's values added in view order, so the result is
+/// deterministic. Cells with zero total weight are dropped.
+pub fn accumulate_independent(parts: &[&[IndependentPart]], layers: u32) -> Vec<Sums> {
     (0..=layers)
         .map(|k| {
             let lists: Vec<&[(u64, [f32; 4])]> =
@@ -63,12 +87,12 @@ pub fn accumulate_independent(parts: &[&[IndependentPart]], layers: u32) -> Vec<
 /// Largest key range summed densely by one task.
 const CHUNK: u64 = 1 << 18;
 
-fn accumulate_layer(lists: &[&[(u64, [f32; 4])]]) -> IndependentLayer {
+fn accumulate_layer(lists: &[&[(u64, [f32; 4])]]) -> Sums {
     let Some(hi) = lists.iter().filter_map(|l| l.last().map(|e| e.0)).max() else {
-        return IndependentLayer::default();
+        return Sums::default();
     };
     let lo = lists.iter().filter_map(|l| l.first().map(|e| e.0)).min().unwrap_or(0);
-    let chunks: Vec<IndependentLayer> = (lo / CHUNK..=hi / CHUNK)
+    let chunks: Vec<Sums> = (lo / CHUNK..=hi / CHUNK)
         .into_par_iter()
         .map(|c| {
             let (a, b) = (c * CHUNK, (c + 1) * CHUNK);
@@ -77,7 +101,7 @@ fn accumulate_layer(lists: &[&[(u64, [f32; 4])]]) -> IndependentLayer {
                 .map(|l| &l[l.partition_point(|e| e.0 < a)..l.partition_point(|e| e.0 < b)])
                 .filter(|s| !s.is_empty())
                 .collect();
-            let mut out = IndependentLayer::default();
+            let mut out = Sums::default();
             if slices.is_empty() {
                 return out;
             }
@@ -93,22 +117,18 @@ fn accumulate_layer(lists: &[&[(u64, [f32; 4])]]) -> IndependentLayer {
             for (i, s) in sums.iter().enumerate() {
                 if s[3] > 0.0 {
                     out.keys.push(a + i as u64);
-                    out.rgb.push([(s[0] / s[3]) as f32, (s[1] / s[3]) as f32, (s[2] / s[3]) as f32]);
-                    out.weight.push(s[3] as f32);
-                    out.provenance.push(provenance::VIEW);
+                    out.sums.push(*s);
                 }
             }
             out
         })
         .collect();
-    let mut layer = IndependentLayer::default();
+    let mut all = Sums::default();
     for c in chunks {
-        layer.keys.extend(c.keys);
-        layer.rgb.extend(c.rgb);
-        layer.weight.extend(c.weight);
-        layer.provenance.extend(c.provenance);
+        all.keys.extend(c.keys);
+        all.sums.extend(c.sums);
     }
-    layer
+    all
 }
 
 /// Where a dependent view is valid: its extreme points (camera positions) and fade curve.
@@ -252,7 +272,7 @@ mod tests {
         // colour is 0.3/1.2 of the first and 0.9/1.2 of the second.
         let a: Vec<IndependentPart> = vec![(2, vec![(7, [0.7, 0.0, 0.0, 0.7])]), (3, vec![(7, [0.3, 0.0, 0.0, 0.3])])];
         let b: Vec<IndependentPart> = vec![(2, vec![(7, [0.0, 0.1, 0.0, 0.1])]), (3, vec![(7, [0.0, 0.9, 0.0, 0.9])])];
-        let layers = accumulate_independent(&[&a, &b], 3);
+        let layers: Vec<IndependentLayer> = accumulate_independent(&[&a, &b], 3).iter().map(Sums::to_layer).collect();
         let l3 = &layers[3];
         assert_eq!(l3.keys, vec![7]);
         assert!((l3.rgb[0][0] - 0.3 / 1.2).abs() < 1e-6 && (l3.rgb[0][1] - 0.9 / 1.2).abs() < 1e-6);

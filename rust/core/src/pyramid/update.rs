@@ -1,0 +1,165 @@
+//! Incremental rebuild after a view is re-imaged (painting): the geometry did not change, so the
+//! cells each view sees and the structure of the gap filling (which cells are flooded or filtered
+//! from which) stay the same. Only the colours that depend on the changed cells are redone:
+//! the view cells it sees, the flood cells next to them, and the filtered cells above them, layer
+//! by layer down to 0.
+
+use super::fill::{IndependentPart, Sums, colour};
+use super::{IndependentLayer, cell_area, provenance};
+use crate::surface::Surface;
+use rayon::prelude::*;
+
+/// Replaces `old` by `new` (one view's parts, the same keys layer by layer) in `sums`. Returns,
+/// per layer, the keys whose sums changed, or `None` if the key sets differ (a mask went to or
+/// from zero somewhere) and a full rebuild is needed.
+pub fn swap_parts(sums: &mut [Sums], old: &[IndependentPart], new: &[IndependentPart]) -> Option<Vec<Vec<u64>>> {
+    if old.len() != new.len() {
+        return None;
+    }
+    for ((ko, eo), (kn, en)) in old.iter().zip(new) {
+        if ko != kn || eo.len() != en.len() || eo.iter().zip(en).any(|(a, b)| a.0 != b.0) {
+            return None;
+        }
+    }
+    let mut changed = vec![Vec::new(); sums.len()];
+    for ((k, eo), (_, en)) in old.iter().zip(new) {
+        let layer = &mut sums[*k as usize];
+        // Both sorted by key: a merge join.
+        let mut i = 0;
+        for (o, n) in eo.iter().zip(en) {
+            while i < layer.keys.len() && layer.keys[i] < o.0 {
+                i += 1;
+            }
+            if i == layer.keys.len() || layer.keys[i] != o.0 {
+                return None;
+            }
+            if o.1 != n.1 {
+                for c in 0..4 {
+                    layer.sums[i][c] += n.1[c] as f64 - o.1[c] as f64;
+                }
+                changed[*k as usize].push(o.0);
+            }
+        }
+    }
+    Some(changed)
+}
+
+/// Recomputes, top-down, every stored independent colour that depends on the view cells in
+/// `changed` (per layer, sorted), from the updated `sums`.
+pub fn refill_independent(surface: &Surface, layers: &mut [IndependentLayer], sums: &[Sums], changed: &[Vec<u64>]) {
+    let top = layers.len() - 1;
+    let mut below: Vec<usize> = Vec::new(); // indices of changed cells at layer k + 1
+    for k in (0..=top).rev() {
+        let kk = k as u32;
+        let layer = &mut layers[k];
+        let mut dirty: Vec<usize> = Vec::new();
+        // View cells: colour from the sums.
+        let mut j = 0;
+        for &key in &changed[k] {
+            let Some(i) = layer.find(key) else { continue };
+            while j < sums[k].keys.len() && sums[k].keys[j] < key {
+                j += 1;
+            }
+            if j < sums[k].keys.len() && sums[k].keys[j] == key {
+                layer.rgb[i] = colour(&sums[k].sums[j]);
+                layer.weight[i] = sums[k].sums[j][3] as f32;
+                dirty.push(i);
+            }
+        }
+        // Flood cells next to changed view cells (one ring below the top layer; several at the
+        // top, where the whole flood is redone in the order it was built).
+        let flooded: Vec<usize> = if k == top && top > 0 {
+            (0..layer.len()).filter(|&i| layer.provenance[i] == provenance::FLOOD).collect()
+        } else {
+            let l: &IndependentLayer = layer;
+            let mut f: Vec<usize> = dirty
+                .iter()
+                .flat_map(|&i| (0..4u8).filter_map(move |d| surface.step(l.keys[i], kk, d)))
+                .filter_map(|(nk, _)| l.find(nk))
+                .filter(|&i| l.provenance[i] == provenance::FLOOD)
+                .collect();
+            f.sort_unstable();
+            f.dedup();
+            f
+        };
+        if k == top && top > 0 && !flooded.is_empty() && !changed[k].is_empty() {
+            // Redo the top layer's flood from its view cells.
+            let mut view_only = IndependentLayer::default();
+            for i in 0..layer.len() {
+                if layer.provenance[i] == provenance::VIEW {
+                    view_only.keys.push(layer.keys[i]);
+                    view_only.rgb.push(layer.rgb[i]);
+                    view_only.weight.push(layer.weight[i]);
+                    view_only.provenance.push(provenance::VIEW);
+                }
+            }
+            super::flood::flood_independent(surface, &mut view_only, kk, super::flood::flood_rings(kk, top as u32));
+            *layer = view_only;
+            dirty = (0..layer.len()).collect();
+        } else if k < top || top == 0 {
+            let vals: Vec<(usize, [f32; 3], f32)> = flooded
+                .par_iter()
+                .map(|&i| {
+                    let (mut rgb, mut w, mut n) = ([0.0f32; 3], 0.0f32, 0.0f32);
+                    for d in 0..4u8 {
+                        if let Some(j) = surface.step(layer.keys[i], kk, d).and_then(|(nk, _)| layer.find(nk)) {
+                            if layer.provenance[j] == provenance::VIEW {
+                                for c in 0..3 {
+                                    rgb[c] += layer.rgb[j][c];
+                                }
+                                w += layer.weight[j];
+                                n += 1.0;
+                            }
+                        }
+                    }
+                    (i, rgb.map(|v| v / n.max(1.0)), w / n.max(1.0))
+                })
+                .collect();
+            for (i, rgb, w) in vals {
+                layer.rgb[i] = rgb;
+                layer.weight[i] = w;
+                dirty.push(i);
+            }
+        }
+        // Filtered cells above changed cells of layer k + 1.
+        if k < top {
+            let (lo, hi) = layers.split_at_mut(k + 1);
+            let (layer, fine) = (&mut lo[k], &hi[0]);
+            let mut parents: Vec<usize> = below
+                .iter()
+                .filter_map(|&i| layer.find(fine.keys[i] >> 2))
+                .filter(|&i| layer.provenance[i] == provenance::FILTERED)
+                .collect();
+            parents.sort_unstable();
+            parents.dedup();
+            let vals: Vec<(usize, [f32; 3], f32)> = parents
+                .par_iter()
+                .map(|&i| {
+                    let p = layer.keys[i];
+                    let (mut rgb, mut w, mut area_data, mut area_all) = ([0.0f32; 3], 0.0f32, 0.0f32, 0.0f32);
+                    for q in 0..4 {
+                        let child = (p << 2) | q;
+                        let a = cell_area(surface, child, kk + 1);
+                        area_all += a;
+                        if let Some(j) = fine.find(child) {
+                            for c in 0..3 {
+                                rgb[c] += a * fine.rgb[j][c];
+                            }
+                            w += a * fine.weight[j];
+                            area_data += a;
+                        }
+                    }
+                    (i, rgb.map(|v| v / area_data.max(f32::MIN_POSITIVE)), w / area_all.max(f32::MIN_POSITIVE))
+                })
+                .collect();
+            for (i, rgb, w) in vals {
+                layer.rgb[i] = rgb;
+                layer.weight[i] = w;
+                dirty.push(i);
+            }
+        }
+        dirty.sort_unstable();
+        dirty.dedup();
+        below = dirty;
+    }
+}
