@@ -17,9 +17,12 @@ use vdtex_core::view::Image;
 use vdtex_core::{Camera, Mesh, Surface, View, ViewKind};
 
 const LAYERS: u32 = 5;
-/// Views around the object; every fourth is dependent with automatic extreme points.
-const VIEWS: usize = 12;
-const SIZE: (u32, u32) = (1024, 1024); // 1 megapixel, as the issue's painting target
+/// Independent views around the object, 1 megapixel each (the issue's painting target), and one
+/// smaller dependent view: a dependent cell holds an 8×8 array (1 KiB), so a megapixel of them
+/// at these depths would be gigabytes.
+const VIEWS: usize = 9;
+const SIZE: (u32, u32) = (1024, 1024);
+const DEPENDENT_SIZE: (u32, u32) = (384, 384);
 
 /// A bumpy sphere of about 40k triangles.
 fn surface() -> Surface {
@@ -52,7 +55,7 @@ fn surface() -> Surface {
     Surface::new(&mesh, report, LAYERS).expect("surface")
 }
 
-fn camera(i: usize) -> Camera {
+fn camera(i: usize, size: (u32, u32)) -> Camera {
     let a = i as f64 * std::f64::consts::TAU / VIEWS as f64;
     let eye = DVec3::new(3.0 * a.cos(), 0.6 * (i % 3) as f64 - 0.6, 3.0 * a.sin());
     let z = (-eye).normalize();
@@ -60,13 +63,12 @@ fn camera(i: usize) -> Camera {
     let y = z.cross(x);
     // World → camera rotation: rows x, y, z.
     let r = DMat3::from_cols(x, y, z).transpose();
-    let f = 1.2 * SIZE.0 as f64;
-    let k = [[f, 0.0, SIZE.0 as f64 / 2.0], [0.0, f, SIZE.1 as f64 / 2.0], [0.0, 0.0, 1.0]];
-    Camera::new(k, [x.to_array(), y.to_array(), z.to_array()], (-(r * eye)).to_array(), SIZE).expect("camera")
+    let f = 1.2 * size.0 as f64;
+    let k = [[f, 0.0, size.0 as f64 / 2.0], [0.0, f, size.1 as f64 / 2.0], [0.0, 0.0, 1.0]];
+    Camera::new(k, [x.to_array(), y.to_array(), z.to_array()], (-(r * eye)).to_array(), size).expect("camera")
 }
 
-fn image(i: usize) -> Image {
-    let (w, h) = SIZE;
+fn image(i: usize, (w, h): (u32, u32)) -> Image {
     let px = (0..w * h)
         .map(|p| {
             let (x, y) = ((p % w) as f32 / w as f32, (p / w) as f32 / h as f32);
@@ -80,12 +82,12 @@ fn model(surface: &Arc<Surface>, mesh: &GpuMesh) -> Model {
     let settings = Settings { hemisphere: 8, supersample: 2, unseen_color: [0.5; 3] };
     let mut m = Model::new(surface.clone(), settings).expect("model");
     for i in 0..VIEWS {
-        let dep = i % 4 == 0;
-        let kind = if dep { ViewKind::Dependent } else { ViewKind::Independent };
-        let v = View::new(surface, mesh, camera(i), image(i), kind, 2).expect("view");
-        let extreme = if dep { Extreme::Auto } else { Extreme::None };
-        m.add_view(Arc::new(RwLock::new(v)), extreme, FadeCurve::Smoothstep).expect("add");
+        let v = View::new(surface, mesh, camera(i, SIZE), image(i, SIZE), ViewKind::Independent, 2).expect("view");
+        m.add_view(Arc::new(RwLock::new(v)), Extreme::None, FadeCurve::Smoothstep).expect("add");
     }
+    let d = DEPENDENT_SIZE;
+    let v = View::new(surface, mesh, camera(VIEWS, d), image(VIEWS, d), ViewKind::Dependent, 2).expect("view");
+    m.add_view(Arc::new(RwLock::new(v)), Extreme::None, FadeCurve::Smoothstep).expect("add");
     m
 }
 
@@ -97,10 +99,13 @@ fn benches(c: &mut Criterion) {
     let views: Vec<_> = m.views().iter().map(|v| v.view.clone()).collect();
     let depths: Vec<f64> = views.iter().map(|v| v.read().expect("lock").depth()).collect();
     eprintln!(
-        "{} base cells, L = {LAYERS}, {VIEWS} views of {}×{} (depths {:.2}–{:.2}), stored {:.1} MiB",
+        "{} base cells, L = {LAYERS}, {VIEWS} independent views of {}×{} and one dependent of {}×{} \
+         (depths {:.2}–{:.2}), stored {:.1} MiB",
         surface.num_base_cells(),
         SIZE.0,
         SIZE.1,
+        DEPENDENT_SIZE.0,
+        DEPENDENT_SIZE.1,
         depths.iter().cloned().fold(f64::MAX, f64::min),
         depths.iter().cloned().fold(f64::MIN, f64::max),
         pyr.bytes() as f64 / (1 << 20) as f64
@@ -121,7 +126,7 @@ fn benches(c: &mut Criterion) {
     g.bench_function(format!("fill: sum {} independent views", refs.len()), |b| {
         b.iter(|| black_box(fill::accumulate_independent(&refs, LAYERS)))
     });
-    let summed = fill::accumulate_independent(&refs, LAYERS);
+    let summed: Vec<_> = fill::accumulate_independent(&refs, LAYERS).iter().map(fill::Sums::to_layer).collect();
     let k = (0..=LAYERS).max_by_key(|&k| summed[k as usize].len()).unwrap_or(0);
     g.bench_function(format!("flood: layer {k} ({} cells)", summed[k as usize].len()), |b| {
         b.iter(|| {
@@ -148,7 +153,7 @@ fn benches(c: &mut Criterion) {
             black_box(fresh.build(&mut |_, _, _| {}).expect("build"))
         })
     });
-    let painted = image(99);
+    let painted = image(99, SIZE);
     g.bench_function("re-image one 1 MP view and rebuild", |b| {
         b.iter(|| {
             views[1].write().expect("lock").set_image(painted.clone()).expect("image");

@@ -40,13 +40,14 @@ pub fn filter_independent(surface: &Surface, fine: &IndependentLayer, coarse: &m
             (rgb.map(|v| v / area_data), w / area_all.max(f32::MIN_POSITIVE))
         })
         .collect();
+    let start = coarse.keys.len();
     for (p, (rgb, w)) in parents.into_iter().zip(vals) {
         coarse.keys.push(p);
         coarse.rgb.push(rgb);
         coarse.weight.push(w);
         coarse.provenance.push(provenance::FILTERED);
     }
-    sort_independent(coarse);
+    sort_independent(coarse, &[0, start]);
 }
 
 /// Fills cells of the dependent `coarse` layer (k) from `fine` (k + 1), each child's array
@@ -98,12 +99,13 @@ pub fn filter_dependent(
                 .collect()
         })
         .collect();
+    let start = coarse.keys.len();
     for (p, arr) in parents.into_iter().zip(arrays) {
         coarse.keys.push(p);
         coarse.data.extend(arr);
         coarse.provenance.push(provenance::FILTERED);
     }
-    sort_dependent(coarse, n2);
+    sort_dependent(coarse, n2, &[0, start]);
 }
 
 #[cfg(test)]

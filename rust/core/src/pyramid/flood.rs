@@ -91,7 +91,8 @@ pub fn flood_independent(surface: &Surface, layer: &mut IndependentLayer, k: u32
         }
         filled.add_ring(keys, start);
     }
-    sort_independent(layer);
+    let starts: Vec<usize> = filled.rings.iter().map(|r| r.1).collect();
+    sort_independent(layer, &starts);
 }
 
 /// Floods a dependent layer in place; each neighbour's array is resampled into the new cell's
@@ -132,26 +133,55 @@ pub fn flood_dependent(surface: &Surface, layer: &mut DependentLayer, k: u32, ri
         }
         filled.add_ring(keys, start);
     }
-    sort_dependent(layer, n2);
+    let starts: Vec<usize> = filled.rings.iter().map(|r| r.1).collect();
+    sort_dependent(layer, n2, &starts);
 }
 
-pub(super) fn sort_independent(layer: &mut IndependentLayer) {
-    let mut order: Vec<usize> = (0..layer.keys.len()).collect();
-    order.sort_unstable_by_key(|&i| layer.keys[i]);
+/// The order that merges consecutive sorted runs of `keys` (starting at `starts`) into one
+/// sorted sequence: one linear merge per run, instead of a full sort.
+fn merged_order(keys: &[u64], starts: &[usize]) -> Vec<usize> {
+    let mut order: Vec<usize> = (0..starts.get(1).copied().unwrap_or(keys.len())).collect();
+    for (r, &a) in starts.iter().enumerate().skip(1) {
+        let b = starts.get(r + 1).copied().unwrap_or(keys.len());
+        let mut out = Vec::with_capacity(order.len() + b - a);
+        let (mut i, mut j) = (0, a);
+        while i < order.len() && j < b {
+            if keys[order[i]] <= keys[j] {
+                out.push(order[i]);
+                i += 1;
+            } else {
+                out.push(j);
+                j += 1;
+            }
+        }
+        out.extend_from_slice(&order[i..]);
+        out.extend(j..b);
+        order = out;
+    }
+    order
+}
+
+/// Puts a layer whose keys are sorted runs starting at `starts` back in key order.
+pub(super) fn sort_independent(layer: &mut IndependentLayer, starts: &[usize]) {
+    if starts.len() <= 1 {
+        return;
+    }
+    let order = merged_order(&layer.keys, starts);
     layer.keys = order.iter().map(|&i| layer.keys[i]).collect();
     layer.rgb = order.iter().map(|&i| layer.rgb[i]).collect();
     layer.weight = order.iter().map(|&i| layer.weight[i]).collect();
     layer.provenance = order.iter().map(|&i| layer.provenance[i]).collect();
 }
 
-pub(super) fn sort_dependent(layer: &mut DependentLayer, n2: usize) {
-    let mut order: Vec<usize> = (0..layer.keys.len()).collect();
-    order.sort_unstable_by_key(|&i| layer.keys[i]);
+pub(super) fn sort_dependent(layer: &mut DependentLayer, n2: usize, starts: &[usize]) {
+    if starts.len() <= 1 {
+        return;
+    }
+    let order = merged_order(&layer.keys, starts);
     layer.keys = order.iter().map(|&i| layer.keys[i]).collect();
     layer.provenance = order.iter().map(|&i| layer.provenance[i]).collect();
     layer.data = order.iter().flat_map(|&i| layer.data[i * n2..(i + 1) * n2].iter().copied()).collect();
 }
-
 #[cfg(test)]
 mod tests {
     use super::*;
