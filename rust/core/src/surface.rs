@@ -307,6 +307,19 @@ impl Surface {
     /// into the neighbouring chart where the step leaves the layer-0 cell. Returns the key and how
     /// directions map into the new cell's chart (identity inside a chart).
     pub fn step(&self, key: u64, k: u32, dir: u8) -> Option<(u64, DirMap)> {
+        // Inside the layer-0 cell: step the interleaved Morton bits directly.
+        let per = cells::cells_per_base(k);
+        let m = key & (per - 1);
+        let (xs, ys) = (0x5555_5555_5555_5555 & (per - 1), 0xAAAA_AAAA_AAAA_AAAA & (per - 1));
+        let stepped = match dir {
+            0 => (m & xs != xs).then(|| (((m | !xs).wrapping_add(1)) & xs) | (m & ys)),
+            1 => (m & ys != ys).then(|| (((m | !ys).wrapping_add(1)) & ys) | (m & xs)),
+            2 => (m & xs != 0).then(|| (((m & xs) - 1) & xs) | (m & ys)),
+            _ => (m & ys != 0).then(|| (((m & ys) - 1) & ys) | (m & xs)),
+        };
+        if let Some(m2) = stepped {
+            return Some((key - m + m2, DirMap::IDENTITY));
+        }
         let (c, i, j) = cells::unkey(key, k);
         let n = 1u32 << k;
         let inside = match dir {

@@ -170,12 +170,21 @@ impl View {
 
     /// Colour and mask of every cell the view sees at layer `k`.
     pub fn cell_colors(&self, k: u32) -> Result<CellColors> {
-        if k > self.layers {
+        Ok(self.cell_colors_at(&[k])?.remove(0))
+    }
+
+    /// Cell colours at several layers from one pass over the cache: sums are taken per cell of
+    /// the finest layer asked for, then merged into their ancestors (Σ α, Σ α·rgb and the id
+    /// pixel count add up exactly, up to f64 rounding).
+    pub fn cell_colors_at(&self, ks: &[u32]) -> Result<Vec<CellColors>> {
+        if let Some(&k) = ks.iter().find(|&&k| k > self.layers) {
             return Err(Error::Value(format!("layer must be in 0..={}, got {k}", self.layers)));
         }
-        let shift = 2 * (self.layers - k);
+        let Some(&finest) = ks.iter().max() else { return Ok(Vec::new()) };
+        let shift = 2 * (self.layers - finest);
         let runs = runs(&self.keys, shift);
-        let per: Vec<(u64, [f32; 3], f32)> = runs
+        // (key at `finest`, Σ α, Σ α·rgb, id pixels)
+        let fine: Vec<(u64, f64, [f64; 3], usize)> = runs
             .par_windows(2)
             .map(|w| {
                 let (a, b) = (w[0], w[1]);
@@ -188,21 +197,33 @@ impl View {
                         rgb[i] += al * c[i] as f64;
                     }
                 }
-                let col = if sa > 0.0 { rgb.map(|v| (v / sa) as f32) } else { [0.0; 3] };
-                (self.keys[a] >> shift, col, (sa / (b - a) as f64) as f32)
+                (self.keys[a] >> shift, sa, rgb, b - a)
             })
             .collect();
-        let mut out = CellColors {
-            keys: Vec::with_capacity(per.len()),
-            rgb: Vec::with_capacity(per.len()),
-            mask: Vec::with_capacity(per.len()),
-        };
-        for (k, c, m) in per {
-            out.keys.push(k);
-            out.rgb.push(c);
-            out.mask.push(m);
-        }
-        Ok(out)
+        Ok(ks
+            .iter()
+            .map(|&k| {
+                let up = 2 * (finest - k);
+                let mut out = CellColors::default();
+                let mut i = 0;
+                while i < fine.len() {
+                    let key = fine[i].0 >> up;
+                    let (mut sa, mut rgb, mut n) = (0.0f64, [0.0f64; 3], 0usize);
+                    while i < fine.len() && fine[i].0 >> up == key {
+                        sa += fine[i].1;
+                        for c in 0..3 {
+                            rgb[c] += fine[i].2[c];
+                        }
+                        n += fine[i].3;
+                        i += 1;
+                    }
+                    out.keys.push(key);
+                    out.rgb.push(if sa > 0.0 { rgb.map(|v| (v / sa) as f32) } else { [0.0; 3] });
+                    out.mask.push((sa / n as f64) as f32);
+                }
+                out
+            })
+            .collect())
     }
 }
 

@@ -25,11 +25,9 @@ pub struct DependentPart {
 /// Independent contributions of a view at its bracketing layers (depth share 1 − f and f).
 pub fn independent_parts(view: &View) -> Result<Vec<IndependentPart>> {
     let mut out = Vec::new();
-    for (k, w) in view.depth_weights() {
-        if w <= 0.0 {
-            continue;
-        }
-        let c = view.cell_colors(k)?;
+    let shares: Vec<(u32, f32)> = view.depth_weights().into_iter().filter(|s| s.1 > 0.0).collect();
+    let colours = view.cell_colors_at(&shares.iter().map(|s| s.0).collect::<Vec<_>>())?;
+    for (&(k, w), c) in shares.iter().zip(colours) {
         let entries = c
             .keys
             .iter()
@@ -153,11 +151,9 @@ pub fn dependent_parts(surface: &Surface, view: &View, validity: &Validity<'_>, 
         .flat_map(|a| (0..n).map(move |b| hemisphere::clamp_to_disk(hemisphere::element_centre(n, a, b))))
         .collect();
     let mut out = Vec::new();
-    for (k, w) in view.depth_weights() {
-        if w <= 0.0 {
-            continue;
-        }
-        let c = view.cell_colors(k)?;
+    let shares: Vec<(u32, f32)> = view.depth_weights().into_iter().filter(|s| s.1 > 0.0).collect();
+    let colours = view.cell_colors_at(&shares.iter().map(|s| s.0).collect::<Vec<_>>())?;
+    for (&(k, w), c) in shares.iter().zip(colours) {
         let cells: Vec<(u64, Vec<[f32; 4]>)> = (0..c.keys.len())
             .into_par_iter()
             .filter(|&i| c.mask[i] > 0.0)
