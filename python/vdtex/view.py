@@ -40,7 +40,7 @@ class View:
         Id pixels per image pixel along each axis (1–4; the report uses 2).
     """
 
-    __slots__ = ("_image", "_inner", "camera", "surface")
+    __slots__ = ("_inner", "camera", "surface")
 
     def __init__(
         self,
@@ -59,7 +59,6 @@ class View:
             raise ValueError(f"supersample must be in 1..4, got {supersample}")
         self.surface = surface
         self.camera = camera
-        self._image = rgba
         ensure_runtime_dir()
         self._inner = _vdtex.View(surface._inner, camera._inner, rgba, kind, int(supersample))
 
@@ -99,15 +98,14 @@ class View:
 
     @property
     def image(self) -> npt.NDArray[np.float32]:
-        """(H, W, 4) float32 RGBA in [0, 1]. Setting it (painting) recomputes the cell colours
-        from the cache without rasterising again; the mask comes from the new image's alpha."""
-        return self._image
+        """(H, W, 4) float32 RGBA in [0, 1] (a copy of what the view holds). Setting it (painting)
+        recomputes the cell colours from the cache without rasterising again; the mask comes from
+        the new image's alpha."""
+        return self._inner.image
 
     @image.setter
     def image(self, image: npt.ArrayLike) -> None:
-        rgba = self._checked(image, None, self.camera)
-        self._inner.set_image(rgba)
-        self._image = rgba
+        self._inner.set_image(self._checked(image, None, self.camera))
 
     def cell_colors(self, k: int) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.float32], npt.NDArray[np.float32]]:
         """Colours of the cells this view sees at layer k.

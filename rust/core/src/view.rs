@@ -60,10 +60,10 @@ pub struct View {
     kind: ViewKind,
     supersample: u32,
     layers: u32,
-    /// Finest-layer keys of the covered id pixels, ascending.
-    keys: Vec<u64>,
-    /// Image pixel index (y·W + x) under each id pixel, in the order of `keys`.
-    pixels: Vec<u32>,
+    /// One u64 per covered id pixel, `key << pixel_bits | pixel`: its finest-layer cell key and
+    /// the image pixel (y·W + x) under it, sorted (so by key). 8 bytes per id pixel.
+    samples: Vec<u64>,
+    pixel_bits: u32,
     depth: f64,
     /// Mean camera z of what the view sees.
     mean_z: f64,
@@ -86,10 +86,21 @@ impl View {
         check_size(&camera, &image)?;
         let layers = surface.layers();
         let (w, s) = (camera.size().0, supersample);
-        let mut pairs: Vec<(u64, u32)> = Vec::new();
+        let num_pixels = camera.size().0 as u64 * camera.size().1 as u64;
+        let pixel_bits = 64 - num_pixels.saturating_sub(1).leading_zeros();
+        let key_bits = 64 - surface.num_cells(layers).saturating_sub(1).leading_zeros();
+        if key_bits + pixel_bits > 64 {
+            return Err(Error::Value(format!(
+                "{} cells at layer {layers} and {num_pixels} image pixels need {} bits per sample, more than 64; \
+                 use fewer layers or smaller images",
+                surface.num_cells(layers),
+                key_bits + pixel_bits
+            )));
+        }
+        let mut samples: Vec<u64> = Vec::new();
         rasterize_tiles(mesh, &camera, s, DEFAULT_MAX_TILE, Output::Compact, |t| {
             let rows: Vec<Ids<'_>> = (0..t.height).map(|y| t.row(y)).collect::<Result<_>>()?;
-            let part: Vec<(u64, u32)> = rows
+            let part: Vec<u64> = rows
                 .par_iter()
                 .enumerate()
                 .flat_map_iter(|(y, row)| {
@@ -98,17 +109,19 @@ impl View {
                     row.iter().enumerate().filter_map(move |(x, &id)| {
                         let (c, u, v) = decode_compact(id)?;
                         let xx = t.x0 + x as u32;
-                        Some((cells::key_at(c, u, v, layers), (yy / s) * w + xx / s))
+                        let pixel = ((yy / s) * w + xx / s) as u64;
+                        Some((cells::key_at(c, u, v, layers) << pixel_bits) | pixel)
                     })
                 })
                 .collect();
-            pairs.extend(part);
+            samples.extend(part);
             Ok(())
         })?;
-        let (keys, pixels) = sort_samples(pairs, (camera.size().0 as u64) * (camera.size().1 as u64));
-        let depth = depth_of(&keys, layers, supersample);
-        let mean_z = mean_depth(surface, &camera, &keys, layers);
-        Ok(View { camera, kind, supersample, layers, keys, pixels, depth, mean_z, generation: 0, image })
+        // Whole samples are unique, so the order is too: deterministic.
+        samples.par_sort_unstable();
+        let depth = depth_of(&samples, pixel_bits, layers, supersample);
+        let mean_z = mean_depth(surface, &camera, &samples, pixel_bits + 2 * layers);
+        Ok(View { camera, kind, supersample, layers, samples, pixel_bits, depth, mean_z, generation: 0, image })
     }
 
     pub fn camera(&self) -> &Camera {
@@ -128,7 +141,7 @@ impl View {
     }
     /// Number of covered id pixels.
     pub fn num_samples(&self) -> usize {
-        self.keys.len()
+        self.samples.len()
     }
     /// The layer whose cells each cover one image pixel (DESIGN.md §3), in [0, L].
     pub fn depth(&self) -> f64 {
@@ -181,23 +194,24 @@ impl View {
             return Err(Error::Value(format!("layer must be in 0..={}, got {k}", self.layers)));
         }
         let Some(&finest) = ks.iter().max() else { return Ok(Vec::new()) };
-        let shift = 2 * (self.layers - finest);
-        let runs = runs(&self.keys, shift);
+        let shift = 2 * (self.layers - finest) + self.pixel_bits;
+        let mask = (1u64 << self.pixel_bits) - 1;
+        let runs = runs(&self.samples, shift);
         // (key at `finest`, Σ α, Σ α·rgb, id pixels)
         let fine: Vec<(u64, f64, [f64; 3], usize)> = runs
             .par_windows(2)
             .map(|w| {
                 let (a, b) = (w[0], w[1]);
                 let (mut sa, mut rgb) = (0.0f64, [0.0f64; 3]);
-                for &p in &self.pixels[a..b] {
-                    let c = self.image.rgba[p as usize];
+                for &x in &self.samples[a..b] {
+                    let c = self.image.rgba[(x & mask) as usize];
                     let al = c[3] as f64;
                     sa += al;
                     for i in 0..3 {
                         rgb[i] += al * c[i] as f64;
                     }
                 }
-                (self.keys[a] >> shift, sa, rgb, b - a)
+                (self.samples[a] >> shift, sa, rgb, b - a)
             })
             .collect();
         Ok(ks
@@ -240,32 +254,13 @@ fn check_size(camera: &Camera, image: &Image) -> Result<()> {
     Ok(())
 }
 
-/// Sorts (key, pixel) pairs — whole pairs, so the order is unique and deterministic — and splits
-/// them. Packed into one u64 when key and pixel bits fit (they do for any realistic capture),
-/// which sorts about twice as fast as pairs.
-fn sort_samples(mut pairs: Vec<(u64, u32)>, num_pixels: u64) -> (Vec<u64>, Vec<u32>) {
-    let pixel_bits = 64 - num_pixels.saturating_sub(1).leading_zeros();
-    let max_key = pairs.iter().map(|p| p.0).max().unwrap_or(0);
-    let key_bits = 64 - max_key.leading_zeros();
-    if key_bits + pixel_bits <= 64 {
-        let mut packed: Vec<u64> = pairs.iter().map(|&(k, p)| (k << pixel_bits) | p as u64).collect();
-        drop(pairs);
-        packed.par_sort_unstable();
-        let mask = (1u64 << pixel_bits) - 1;
-        let keys = packed.par_iter().map(|&x| x >> pixel_bits).collect();
-        let pixels = packed.par_iter().map(|&x| (x & mask) as u32).collect();
-        return (keys, pixels);
-    }
-    pairs.par_sort_unstable();
-    (pairs.iter().map(|p| p.0).collect(), pairs.iter().map(|p| p.1).collect())
-}
-
 /// Mean camera z of what the view sees: each layer-0 cell's centre, weighted by its id pixels.
-fn mean_depth(surface: &Surface, camera: &Camera, keys: &[u64], layers: u32) -> f64 {
-    let r = runs(keys, 2 * layers);
+/// `samples >> shift` is the layer-0 cell.
+fn mean_depth(surface: &Surface, camera: &Camera, samples: &[u64], shift: u32) -> f64 {
+    let r = runs(samples, shift);
     let (mut sum, mut n) = (0.0f64, 0usize);
     for w in r.windows(2) {
-        let c = (keys[w[0]] >> (2 * layers)) as u32;
+        let c = (samples[w[0]] >> shift) as u32;
         let z = camera.to_camera(surface.point(c, glam::Vec2::splat(0.5)).as_dvec3()).z;
         sum += z * (w[1] - w[0]) as f64;
         n += w[1] - w[0];
@@ -288,14 +283,16 @@ fn runs(keys: &[u64], shift: u32) -> Vec<usize> {
 /// Depth of DESIGN.md §3: with N_k the image pixels per visible layer-k cell (id pixels / s²),
 /// d = k + log4(N_k), measured at the first layer where N_k < 1 (coarse layers are biased by
 /// partly hidden cells), clamped to [0, L]. The exact form of the report's linear approximation.
-pub fn depth_of(keys: &[u64], layers: u32, supersample: u32) -> f64 {
+/// `samples >> pixel_bits` are the sorted finest-layer keys.
+pub fn depth_of(samples: &[u64], pixel_bits: u32, layers: u32, supersample: u32) -> f64 {
+    let keys = samples;
     if keys.is_empty() {
         return 0.0;
     }
     let pixels = keys.len() as f64 / (supersample * supersample) as f64;
     let mut d = layers as f64;
     for k in 0..=layers {
-        let shift = 2 * (layers - k);
+        let shift = 2 * (layers - k) + pixel_bits;
         let visible = 1 + keys.windows(2).filter(|w| w[0] >> shift != w[1] >> shift).count();
         let n_k = pixels / visible as f64;
         if n_k < 1.0 || k == layers {
@@ -320,11 +317,14 @@ mod tests {
                 keys.extend(std::iter::repeat_n(c * 256 + f, 4));
             }
         }
-        assert!((depth_of(&keys, 4, 2) - 4.0).abs() < 1e-12);
+        assert!((depth_of(&keys, 0, 4, 2) - 4.0).abs() < 1e-12);
+        // The same with image pixels packed below the keys.
+        let packed: Vec<u64> = keys.iter().enumerate().map(|(i, k)| (k << 20) | i as u64).collect();
+        assert!((depth_of(&packed, 20, 4, 2) - 4.0).abs() < 1e-12);
         // Keep one id pixel per fine cell: N_4 = 1/4 → d = 4 + log4(1/4) = 3.
         keys.dedup();
-        assert!((depth_of(&keys, 4, 2) - 3.0).abs() < 1e-12);
-        assert_eq!(depth_of(&[], 4, 2), 0.0);
+        assert!((depth_of(&keys, 0, 4, 2) - 3.0).abs() < 1e-12);
+        assert_eq!(depth_of(&[], 0, 4, 2), 0.0);
     }
 
     #[test]

@@ -92,6 +92,15 @@ impl PyView {
     fn supersample(&self) -> PyResult<u32> {
         Ok(self.read()?.supersample())
     }
+    /// The view's image, (H, W, 4) float32 RGBA in [0, 1] (a copy).
+    #[getter]
+    fn image<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, numpy::PyArray3<f32>>> {
+        let v = self.read()?;
+        let img = v.image();
+        let a = numpy::ndarray::Array3::from_shape_vec((img.height as usize, img.width as usize, 4), img.rgba.concat())
+            .map_err(|e| PyValueError::new_err(e.to_string()))?;
+        Ok(a.into_pyarray(py))
+    }
     /// Replaces the image; colours come from the cache without rasterising again.
     fn set_image(&self, py: Python<'_>, image: PyReadonlyArray3<'_, f32>) -> PyResult<()> {
         let image = image_of(&image)?;

@@ -17,29 +17,29 @@ fn missing_parents(fine_keys: &[u64], has: impl Fn(u64) -> bool) -> Vec<u64> {
     p
 }
 
+/// The filtered value of cell `p` of layer k: the area-weighted mean colour of its children in
+/// `fine` that have data, and their weight averaged over all four children's area.
+pub fn filtered(surface: &Surface, fine: &IndependentLayer, p: u64, k: u32) -> ([f32; 3], f32) {
+    let (mut rgb, mut w, mut area_data, mut area_all) = ([0.0f32; 3], 0.0f32, 0.0f32, 0.0f32);
+    for q in 0..4 {
+        let child = (p << 2) | q;
+        let a = cell_area(surface, child, k + 1);
+        area_all += a;
+        if let Some(i) = fine.find(child) {
+            for c in 0..3 {
+                rgb[c] += a * fine.rgb[i][c];
+            }
+            w += a * fine.weight[i];
+            area_data += a;
+        }
+    }
+    (rgb.map(|v| v / area_data.max(f32::MIN_POSITIVE)), w / area_all.max(f32::MIN_POSITIVE))
+}
+
 /// Fills cells of `coarse` (layer k) that are missing from the children in `fine` (layer k + 1).
 pub fn filter_independent(surface: &Surface, fine: &IndependentLayer, coarse: &mut IndependentLayer, k: u32) {
     let parents = missing_parents(&fine.keys, |p| coarse.find(p).is_some());
-    let vals: Vec<([f32; 3], f32)> = parents
-        .par_iter()
-        .map(|&p| {
-            let (mut rgb, mut w, mut area_data, mut area_all) = ([0.0f32; 3], 0.0f32, 0.0f32, 0.0f32);
-            for q in 0..4 {
-                let child = (p << 2) | q;
-                let a = cell_area(surface, child, k + 1);
-                area_all += a;
-                if let Some(i) = fine.find(child) {
-                    for c in 0..3 {
-                        rgb[c] += a * fine.rgb[i][c];
-                    }
-                    w += a * fine.weight[i];
-                    area_data += a;
-                }
-            }
-            let area_data = area_data.max(f32::MIN_POSITIVE);
-            (rgb.map(|v| v / area_data), w / area_all.max(f32::MIN_POSITIVE))
-        })
-        .collect();
+    let vals: Vec<([f32; 3], f32)> = parents.par_iter().map(|&p| filtered(surface, fine, p, k)).collect();
     let start = coarse.keys.len();
     for (p, (rgb, w)) in parents.into_iter().zip(vals) {
         coarse.keys.push(p);

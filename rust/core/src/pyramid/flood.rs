@@ -57,6 +57,19 @@ impl Filled {
     }
 }
 
+/// Mean colour and weight of the cells `idx` of a layer (a flood cell's filled neighbours).
+pub fn mean(layer: &IndependentLayer, idx: &[usize]) -> ([f32; 3], f32) {
+    let (mut rgb, mut w) = ([0.0f32; 3], 0.0f32);
+    for &i in idx {
+        for c in 0..3 {
+            rgb[c] += layer.rgb[i][c];
+        }
+        w += layer.weight[i];
+    }
+    let m = idx.len().max(1) as f32;
+    (rgb.map(|v| v / m), w / m)
+}
+
 /// Floods an independent layer in place (its cells end sorted by key again).
 pub fn flood_independent(surface: &Surface, layer: &mut IndependentLayer, k: u32, rings: u32) {
     let mut filled = Filled::new(&layer.keys, surface.num_cells(k));
@@ -65,21 +78,7 @@ pub fn flood_independent(surface: &Surface, layer: &mut IndependentLayer, k: u32
         if next.is_empty() {
             break;
         }
-        let vals: Vec<([f32; 3], f32)> = next
-            .par_iter()
-            .map(|(_, nb)| {
-                let mut rgb = [0.0f32; 3];
-                let mut w = 0.0;
-                for &i in nb {
-                    for c in 0..3 {
-                        rgb[c] += layer.rgb[i][c];
-                    }
-                    w += layer.weight[i];
-                }
-                let m = nb.len() as f32;
-                (rgb.map(|v| v / m), w / m)
-            })
-            .collect();
+        let vals: Vec<([f32; 3], f32)> = next.par_iter().map(|(_, nb)| mean(layer, nb)).collect();
         let start = layer.keys.len();
         let mut keys = Vec::with_capacity(next.len());
         for ((key, _), (rgb, w)) in next.into_iter().zip(vals) {

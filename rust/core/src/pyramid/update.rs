@@ -5,7 +5,7 @@
 //! by layer down to 0.
 
 use super::fill::{IndependentPart, Sums, colour};
-use super::{IndependentLayer, cell_area, provenance};
+use super::{IndependentLayer, provenance};
 use crate::surface::Surface;
 use rayon::prelude::*;
 
@@ -97,22 +97,17 @@ pub fn refill_independent(surface: &Surface, layers: &mut [IndependentLayer], su
             *layer = view_only;
             dirty = (0..layer.len()).collect();
         } else if k < top || top == 0 {
+            let l: &IndependentLayer = layer;
             let vals: Vec<(usize, [f32; 3], f32)> = flooded
                 .par_iter()
                 .map(|&i| {
-                    let (mut rgb, mut w, mut n) = ([0.0f32; 3], 0.0f32, 0.0f32);
-                    for d in 0..4u8 {
-                        if let Some(j) = surface.step(layer.keys[i], kk, d).and_then(|(nk, _)| layer.find(nk)) {
-                            if layer.provenance[j] == provenance::VIEW {
-                                for c in 0..3 {
-                                    rgb[c] += layer.rgb[j][c];
-                                }
-                                w += layer.weight[j];
-                                n += 1.0;
-                            }
-                        }
-                    }
-                    (i, rgb.map(|v| v / n.max(1.0)), w / n.max(1.0))
+                    // Flood values came from the view cells around (one ring, before filtering).
+                    let nb: Vec<usize> = (0..4u8)
+                        .filter_map(|d| surface.step(l.keys[i], kk, d).and_then(|(nk, _)| l.find(nk)))
+                        .filter(|&j| l.provenance[j] == provenance::VIEW)
+                        .collect();
+                    let (rgb, w) = super::flood::mean(l, &nb);
+                    (i, rgb, w)
                 })
                 .collect();
             for (i, rgb, w) in vals {
@@ -135,21 +130,8 @@ pub fn refill_independent(surface: &Surface, layers: &mut [IndependentLayer], su
             let vals: Vec<(usize, [f32; 3], f32)> = parents
                 .par_iter()
                 .map(|&i| {
-                    let p = layer.keys[i];
-                    let (mut rgb, mut w, mut area_data, mut area_all) = ([0.0f32; 3], 0.0f32, 0.0f32, 0.0f32);
-                    for q in 0..4 {
-                        let child = (p << 2) | q;
-                        let a = cell_area(surface, child, kk + 1);
-                        area_all += a;
-                        if let Some(j) = fine.find(child) {
-                            for c in 0..3 {
-                                rgb[c] += a * fine.rgb[j][c];
-                            }
-                            w += a * fine.weight[j];
-                            area_data += a;
-                        }
-                    }
-                    (i, rgb.map(|v| v / area_data.max(f32::MIN_POSITIVE)), w / area_all.max(f32::MIN_POSITIVE))
+                    let (rgb, w) = super::filter::filtered(surface, fine, layer.keys[i], kk);
+                    (i, rgb, w)
                 })
                 .collect();
             for (i, rgb, w) in vals {
