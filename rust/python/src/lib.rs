@@ -21,7 +21,6 @@ fn _vdtex(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<camera::PyCamera>()?;
     m.add_class::<view::PyView>()?;
     m.add_class::<model::PyModel>()?;
-    m.add("DEPENDENT_BYTES_PER_CELL_N8", vdtex_core::pyramid::dependent_bytes_per_cell(8))?;
     m.add_function(wrap_pyfunction!(gpu::gpu_info, m)?)?;
     m.add_function(wrap_pyfunction!(gpu::rasterize, m)?)?;
     m.add_function(wrap_pyfunction!(image::read_image, m)?)?;
