@@ -63,6 +63,27 @@ def _scale(dtype: np.dtype[np.generic], name: str) -> float:
     raise TypeError(f"{name} must be uint8, uint16 or float32, got {dtype}")
 
 
+def to_view_rgba(
+    image: npt.ArrayLike, mask: npt.ArrayLike | None = None, *, name: str = "image"
+) -> npt.NDArray[np.uint8] | npt.NDArray[np.float32]:
+    """Like :func:`to_rgba`, but 8-bit images (with an 8-bit or boolean mask, or none) stay
+    (H, W, 4) uint8: a quarter of the memory for views of photos."""
+    a = np.asarray(image)
+    m = None if mask is None else np.asarray(mask)
+    if a.dtype != np.uint8 or (m is not None and m.dtype not in (np.uint8, np.bool_)):
+        return to_rgba(a, m, name=name)
+    if a.ndim != 3 or a.shape[2] not in (3, 4):
+        raise ValueError(f"{name} must have shape (H, W, 3) or (H, W, 4), got {a.shape}")
+    out = np.empty((a.shape[0], a.shape[1], 4), np.uint8)
+    out[..., :3] = a[..., :3]
+    out[..., 3] = a[..., 3] if a.shape[2] == 4 else 255
+    if m is not None:
+        if m.shape != a.shape[:2]:
+            raise ValueError(f"mask must have shape {a.shape[:2]} to match the {name}, got {m.shape}")
+        out[..., 3] = m.astype(np.uint8) * 255 if m.dtype == np.bool_ else m
+    return out
+
+
 def to_rgba(image: npt.ArrayLike, mask: npt.ArrayLike | None = None, *, name: str = "image") -> npt.NDArray[np.float32]:
     """Convert an image (and optional mask) to (H, W, 4) float32 RGBA in [0, 1].
 

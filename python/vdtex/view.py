@@ -17,7 +17,7 @@ import numpy.typing as npt
 from . import _vdtex
 from .camera import Camera
 from .gpu import ensure_runtime_dir
-from .image import to_rgba
+from .image import to_view_rgba
 from .surface import Surface
 
 Kind = Literal["independent", "dependent"]
@@ -63,8 +63,10 @@ class View:
         self._inner = _vdtex.View(surface._inner, camera._inner, rgba, kind, int(supersample))
 
     @staticmethod
-    def _checked(image: npt.ArrayLike, mask: npt.ArrayLike | None, camera: Camera) -> npt.NDArray[np.float32]:
-        rgba = to_rgba(image, mask)
+    def _checked(
+        image: npt.ArrayLike, mask: npt.ArrayLike | None, camera: Camera
+    ) -> npt.NDArray[np.uint8] | npt.NDArray[np.float32]:
+        rgba = to_view_rgba(image, mask)
         w, h = camera.size
         if rgba.shape[:2] != (h, w):
             raise ValueError(

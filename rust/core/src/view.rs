@@ -20,19 +20,25 @@ pub enum ViewKind {
     Dependent,
 }
 
-/// An RGBA image in linear [0, 1] floats, row-major, top row first. Alpha is the mask.
+/// An RGBA image, row-major, top row first; alpha is the mask. 8-bit images stay 8-bit (a
+/// quarter of the memory, and the per-sample gathers stay in cache); anything else is f32 in
+/// [0, 1].
 #[derive(Clone, Debug, PartialEq)]
 pub struct Image {
     pub width: u32,
     pub height: u32,
-    pub rgba: Vec<[f32; 4]>,
+    pub pixels: Pixels,
+}
+
+#[derive(Clone, Debug, PartialEq)]
+pub enum Pixels {
+    U8(Vec<[u8; 4]>),
+    F32(Vec<[f32; 4]>),
 }
 
 impl Image {
     pub fn new(width: u32, height: u32, rgba: Vec<[f32; 4]>) -> Result<Image> {
-        if rgba.len() != width as usize * height as usize {
-            return Err(Error::Value(format!("image data has {} pixels, expected {width}×{height}", rgba.len())));
-        }
+        check_len(rgba.len(), width, height)?;
         if let Some(i) = rgba.iter().position(|p| p.iter().any(|c| !c.is_finite())) {
             return Err(Error::Value(format!(
                 "image pixel ({}, {}) is not finite; expected finite colours",
@@ -40,8 +46,36 @@ impl Image {
                 i / width as usize
             )));
         }
-        Ok(Image { width, height, rgba })
+        Ok(Image { width, height, pixels: Pixels::F32(rgba) })
     }
+
+    pub fn from_u8(width: u32, height: u32, rgba: Vec<[u8; 4]>) -> Result<Image> {
+        check_len(rgba.len(), width, height)?;
+        Ok(Image { width, height, pixels: Pixels::U8(rgba) })
+    }
+
+    /// Pixel `i` as RGBA in [0, 1].
+    #[inline]
+    pub fn rgba(&self, i: usize) -> [f32; 4] {
+        match &self.pixels {
+            Pixels::U8(p) => p[i].map(|c| c as f32 * (1.0 / 255.0)),
+            Pixels::F32(p) => p[i],
+        }
+    }
+
+    pub fn len(&self) -> usize {
+        self.width as usize * self.height as usize
+    }
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+}
+
+fn check_len(n: usize, width: u32, height: u32) -> Result<()> {
+    if n != width as usize * height as usize {
+        return Err(Error::Value(format!("image data has {n} pixels, expected {width}×{height}")));
+    }
+    Ok(())
 }
 
 /// Per-cell colours a view sees at one layer (only cells with at least one id pixel).
@@ -204,7 +238,7 @@ impl View {
                 let (a, b) = (w[0], w[1]);
                 let (mut sa, mut rgb) = (0.0f64, [0.0f64; 3]);
                 for &x in &self.samples[a..b] {
-                    let c = self.image.rgba[(x & mask) as usize];
+                    let c = self.image.rgba((x & mask) as usize);
                     let al = c[3] as f64;
                     sa += al;
                     for i in 0..3 {

@@ -16,10 +16,25 @@ pub struct PyView {
     pub inner: Arc<RwLock<View>>,
 }
 
-fn image_of(a: &PyReadonlyArray3<'_, f32>) -> PyResult<Image> {
+/// (H, W, 4) uint8 or float32 RGBA (alpha = mask) → a core image; uint8 stays 8-bit.
+fn image_of(a: &Bound<'_, PyAny>) -> PyResult<Image> {
+    let shape_err = |shape: &[usize]| PyValueError::new_err(format!("image must have shape (H, W, 4), got {shape:?}"));
+    if let Ok(a) = a.extract::<PyReadonlyArray3<'_, u8>>() {
+        let v = a.as_array();
+        if v.shape()[2] != 4 {
+            return Err(shape_err(v.shape()));
+        }
+        let (h, w) = (v.shape()[0], v.shape()[1]);
+        let rgba: Vec<[u8; 4]> = match v.as_slice() {
+            Some(s) => s.chunks_exact(4).map(|p| [p[0], p[1], p[2], p[3]]).collect(),
+            None => v.rows().into_iter().map(|p| [p[0], p[1], p[2], p[3]]).collect(),
+        };
+        return Image::from_u8(w as u32, h as u32, rgba).py_err();
+    }
+    let a: PyReadonlyArray3<'_, f32> = a.extract()?;
     let v = a.as_array();
     if v.shape()[2] != 4 {
-        return Err(PyValueError::new_err(format!("image must have shape (H, W, 4), got {:?}", v.shape())));
+        return Err(shape_err(v.shape()));
     }
     let (h, w) = (v.shape()[0], v.shape()[1]);
     let rgba: Vec<[f32; 4]> = match v.as_slice() {
@@ -45,19 +60,19 @@ impl PyView {
 
 #[pymethods]
 impl PyView {
-    /// image (H, W, 4) float32 RGBA in [0, 1] (alpha = mask).
+    /// image (H, W, 4) uint8, or float32 RGBA in [0, 1] (alpha = mask).
     #[new]
     #[pyo3(signature = (surface, camera, image, kind, supersample))]
     fn new(
         py: Python<'_>,
         surface: &PySurface,
         camera: &PyCamera,
-        image: PyReadonlyArray3<'_, f32>,
+        image: &Bound<'_, PyAny>,
         kind: &str,
         supersample: u32,
     ) -> PyResult<Self> {
         let kind = kind_of(kind)?;
-        let image = image_of(&image)?;
+        let image = image_of(image)?;
         let mesh = py.detach(|| surface.gpu_mesh())?;
         let s = surface.inner.clone();
         let cam = camera.inner;
@@ -97,13 +112,14 @@ impl PyView {
     fn image<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, numpy::PyArray3<f32>>> {
         let v = self.read()?;
         let img = v.image();
-        let a = numpy::ndarray::Array3::from_shape_vec((img.height as usize, img.width as usize, 4), img.rgba.concat())
+        let data: Vec<f32> = (0..img.len()).flat_map(|i| img.rgba(i)).collect();
+        let a = numpy::ndarray::Array3::from_shape_vec((img.height as usize, img.width as usize, 4), data)
             .map_err(|e| PyValueError::new_err(e.to_string()))?;
         Ok(a.into_pyarray(py))
     }
     /// Replaces the image; colours come from the cache without rasterising again.
-    fn set_image(&self, py: Python<'_>, image: PyReadonlyArray3<'_, f32>) -> PyResult<()> {
-        let image = image_of(&image)?;
+    fn set_image(&self, py: Python<'_>, image: &Bound<'_, PyAny>) -> PyResult<()> {
+        let image = image_of(image)?;
         py.detach(|| {
             self.inner.write().map_err(|_| PyValueError::new_err("view lock poisoned"))?.set_image(image).py_err()
         })
