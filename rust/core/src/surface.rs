@@ -47,15 +47,6 @@ impl DirMap {
     pub fn apply(&self, d: u8) -> u8 {
         if self.mirror { (self.offset + 4 - d) % 4 } else { (d + self.offset) % 4 }
     }
-
-    /// This map followed by `next`.
-    #[inline]
-    pub fn then(&self, next: DirMap) -> DirMap {
-        let a0 = next.apply(self.apply(0));
-        let a1 = next.apply(self.apply(1));
-        let mirror = (a1 + 4 - a0) % 4 == 3;
-        DirMap { mirror, offset: a0 }
-    }
 }
 
 #[derive(Clone, Debug)]
@@ -375,12 +366,6 @@ impl Surface {
             std::cmp::Ordering::Equal => 0.5 * (a + b),
         };
         scale * jacobian
-    }
-
-    /// Maps a point on edge `edge` of `cell` at parameter t (along the edge's direction) to the
-    /// neighbouring chart: (neighbour cell, its edge, parameter there).
-    pub fn across(&self, cell: u32, edge: u8, t: f32) -> Option<(u32, u8, f32)> {
-        self.neighbour(cell, edge).map(|n| (n.cell, n.edge, if n.same_direction { t } else { 1.0 - t }))
     }
 }
 
