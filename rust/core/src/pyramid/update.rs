@@ -44,6 +44,26 @@ pub fn swap_parts(sums: &mut [Sums], old: &[IndependentPart], new: &[Independent
     Some(changed)
 }
 
+/// Where each of the sorted `queries` stands in the sorted `keys`: one merge walk instead of a
+/// binary search per query.
+fn positions(queries: &[u64], keys: &[u64]) -> Vec<Option<usize>> {
+    let mut out = Vec::with_capacity(queries.len());
+    let mut j = 0;
+    for &q in queries {
+        // Gallop: big steps over long stretches of keys no query asks for.
+        let mut step = 1;
+        while j + step < keys.len() && keys[j + step] < q {
+            j += step;
+            step *= 2;
+        }
+        while j < keys.len() && keys[j] < q {
+            j += 1;
+        }
+        out.push((j < keys.len() && keys[j] == q).then_some(j));
+    }
+    out
+}
+
 /// Recomputes, top-down, every stored independent colour that depends on the view cells in
 /// `changed` (per layer, sorted), from the updated `sums`.
 pub fn refill_independent(surface: &Surface, layers: &mut [IndependentLayer], sums: &[Sums], changed: &[Vec<u64>]) {
@@ -54,13 +74,9 @@ pub fn refill_independent(surface: &Surface, layers: &mut [IndependentLayer], su
         let layer = &mut layers[k];
         let mut dirty: Vec<usize> = Vec::new();
         // View cells: colour from the sums.
-        let mut j = 0;
-        for &key in &changed[k] {
-            let Some(i) = layer.find(key) else { continue };
-            while j < sums[k].keys.len() && sums[k].keys[j] < key {
-                j += 1;
-            }
-            if j < sums[k].keys.len() && sums[k].keys[j] == key {
+        let in_sums = positions(&changed[k], &sums[k].keys);
+        for (i, j) in positions(&changed[k], &layer.keys).into_iter().zip(in_sums) {
+            if let (Some(i), Some(j)) = (i, j) {
                 layer.rgb[i] = colour(&sums[k].sums[j]);
                 layer.weight[i] = sums[k].sums[j][3] as f32;
                 dirty.push(i);
@@ -72,15 +88,13 @@ pub fn refill_independent(surface: &Surface, layers: &mut [IndependentLayer], su
             (0..layer.len()).filter(|&i| layer.provenance[i] == provenance::FLOOD).collect()
         } else {
             let l: &IndependentLayer = layer;
-            let mut f: Vec<usize> = dirty
-                .iter()
-                .flat_map(|&i| (0..4u8).filter_map(move |d| surface.step(l.keys[i], kk, d)))
-                .filter_map(|(nk, _)| l.find(nk))
-                .filter(|&i| l.provenance[i] == provenance::FLOOD)
+            let mut nbrs: Vec<u64> = dirty
+                .par_iter()
+                .flat_map_iter(|&i| (0..4u8).filter_map(move |d| surface.step(l.keys[i], kk, d).map(|x| x.0)))
                 .collect();
-            f.sort_unstable();
-            f.dedup();
-            f
+            nbrs.par_sort_unstable();
+            nbrs.dedup();
+            positions(&nbrs, &l.keys).into_iter().flatten().filter(|&i| l.provenance[i] == provenance::FLOOD).collect()
         };
         if k == top && top > 0 && !flooded.is_empty() && !changed[k].is_empty() {
             // Redo the top layer's flood from its view cells.
@@ -120,13 +134,14 @@ pub fn refill_independent(surface: &Surface, layers: &mut [IndependentLayer], su
         if k < top {
             let (lo, hi) = layers.split_at_mut(k + 1);
             let (layer, fine) = (&mut lo[k], &hi[0]);
-            let mut parents: Vec<usize> = below
-                .iter()
-                .filter_map(|&i| layer.find(fine.keys[i] >> 2))
+            // `below` is sorted, so the parents' keys are too.
+            let mut keys: Vec<u64> = below.iter().map(|&i| fine.keys[i] >> 2).collect();
+            keys.dedup();
+            let parents: Vec<usize> = positions(&keys, &layer.keys)
+                .into_iter()
+                .flatten()
                 .filter(|&i| layer.provenance[i] == provenance::FILTERED)
                 .collect();
-            parents.sort_unstable();
-            parents.dedup();
             let vals: Vec<(usize, [f32; 3], f32)> = parents
                 .par_iter()
                 .map(|&i| {
