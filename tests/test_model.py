@@ -237,6 +237,8 @@ def test_repainting_an_independent_view_updates_incrementally(surface) -> None:
     views = [m.add_view(img, c) for img, c in zip(images, cams)]
     m.add_view(flat(RED), cam(2.5, 10), kind="dependent")
     m.build()
+    k1 = views[1].bracketing_layers[0]
+    before = m.layer(k1).independent
     painted = rng.random((120, 160, 3)).astype(np.float32)
     views[1].image = painted
     m.build()
@@ -252,5 +254,13 @@ def test_repainting_an_independent_view_updates_incrementally(surface) -> None:
         assert np.allclose(a.weight, b.weight, rtol=1e-5, atol=1e-6), k
         assert np.array_equal(a.dependent_cells, b.dependent_cells)
         assert np.allclose(a.dependent, b.dependent, atol=1e-5), k
-    # The painted colours reached the model: a cell only view 1 sees at its layer changed.
-    assert not np.allclose(m.layer(views[1].bracketing_layers[0]).independent, 0.0)
+    # The painted colours reached the model: the cells view 1 sees changed, others did not.
+    keys, _, mask = views[1].cell_colors(k1)
+    after = m.layer(k1).independent
+    moved = np.abs(after - before).max(axis=1) > 1e-4
+    assert moved[keys[mask > 0]].mean() > 0.9
+    seen_by_1 = np.zeros(len(after), bool)
+    seen_by_1[keys] = True
+    prov = m.layer(k1).provenance
+    untouched = ~seen_by_1 & (prov == Provenance.VIEW)
+    assert untouched.any() and not moved[untouched].any()
