@@ -79,7 +79,7 @@ fn image(i: usize, (w, h): (u32, u32)) -> Image {
 }
 
 fn model(surface: &Arc<Surface>, mesh: &GpuMesh) -> Model {
-    let settings = Settings { hemisphere: 8, supersample: 2, unseen_color: [0.5; 3] };
+    let settings = Settings { hemisphere: 8, supersample: 2, unseen_color: [0.5; 3], texels_per_cell: None };
     let mut m = Model::new(surface.clone(), settings).expect("model");
     for i in 0..VIEWS {
         let v = View::new(surface, mesh, camera(i, SIZE), image(i, SIZE), ViewKind::Independent, 2).expect("view");

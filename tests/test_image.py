@@ -44,3 +44,73 @@ def test_bad_images(tmp_path) -> None:
 def test_real_jpeg_decodes() -> None:
     img = vdtex.read_image(data_dir("dtu_scan24") / "images" / "000000.jpg")
     assert img.shape == (600, 800, 3) and img.dtype == np.uint8
+
+
+def test_exr_round_trip_is_exact(tmp_path) -> None:
+    rng = np.random.default_rng(7)
+    a = rng.normal(0.0, 100.0, (9, 11, 4)).astype(np.float32)
+    a[0, 0] = [np.inf, -np.inf, np.nan, 1e-42]
+    vdtex.save_image(tmp_path / "x.exr", a)
+    b = vdtex.read_image(tmp_path / "x.exr")
+    assert b.dtype == np.float32 and b.shape == (9, 11, 4)
+    assert np.array_equal(a, b, equal_nan=True)
+    assert list(tmp_path.iterdir()) == [tmp_path / "x.exr"]
+
+
+@pytest.mark.parametrize(
+    ("array", "expected"),
+    [
+        (np.array([[0.25, 0.5]], np.float64), [[[0.25] * 3 + [1.0], [0.5] * 3 + [1.0]]]),
+        (np.array([[[0.25]]], np.float32), [[[0.25, 0.25, 0.25, 1.0]]]),
+        (np.array([[[0.25, 0.5]]], np.float32), [[[0.25, 0.25, 0.25, 0.5]]]),
+        (np.array([[[0.1, 0.2, 0.3]]], np.float32), [[[0.1, 0.2, 0.3, 1.0]]]),
+        (np.array([[[0, 51, 255, 102]]], np.uint8), [[[0.0, 0.2, 1.0, 0.4]]]),
+        (np.array([[[65535, 0, 13107]]], np.uint16), [[[1.0, 0.0, 0.2, 1.0]]]),
+        (np.array([[True, False]]), [[[1.0, 1.0, 1.0, 1.0], [0.0, 0.0, 0.0, 1.0]]]),
+    ],
+)
+def test_exr_inputs_are_expanded_to_float_rgba(tmp_path, array, expected) -> None:
+    vdtex.save_image(tmp_path / "x.EXR", array)
+    b = vdtex.read_image(tmp_path / "x.EXR")
+    assert b.dtype == np.float32
+    np.testing.assert_allclose(b, np.array(expected, np.float32), rtol=1e-6)
+
+
+def test_exr_of_a_strided_view(tmp_path) -> None:
+    a = np.arange(6 * 8 * 4, dtype=np.float32).reshape(6, 8, 4)[::2, ::-1, :3]
+    vdtex.save_image(tmp_path / "v.exr", a)
+    b = vdtex.read_image(tmp_path / "v.exr")
+    assert np.array_equal(b[..., :3], a) and (b[..., 3] == 1.0).all()
+
+
+def test_bad_exr_images(tmp_path) -> None:
+    with pytest.raises(FileNotFoundError, match="missing.exr"):
+        vdtex.read_image(tmp_path / "missing.exr")
+    vdtex.save_image(tmp_path / "p.png", np.zeros((2, 2), np.uint8))
+    (tmp_path / "p.exr").write_bytes((tmp_path / "p.png").read_bytes())
+    with pytest.raises(vdtex.FormatError, match="p.exr"):
+        vdtex.read_image(tmp_path / "p.exr")
+    with pytest.raises(ValueError, match=r"x\.tiff: unsupported image extension; expected \.png or \.exr"):
+        vdtex.save_image(tmp_path / "x.tiff", np.zeros((2, 2), np.float32))
+    with pytest.raises(ValueError, match="unsupported image extension"):
+        vdtex.save_image(tmp_path / "exr", np.zeros((2, 2), np.float32))
+    for shape in [(2, 2, 5), (2, 2, 0), (2,), (2, 2, 2, 2), (0, 3)]:
+        with pytest.raises(ValueError, match=r"x\.exr: an EXR image must have shape \(H, W\) or \(H, W, 1..4\)"):
+            vdtex.save_image(tmp_path / "x.exr", np.zeros(shape, np.float32))
+    with pytest.raises(TypeError, match="int32"):
+        vdtex.save_image(tmp_path / "x.exr", np.zeros((2, 2), np.int32))
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["p.exr", "p.png"]
+
+
+def test_native_exr_writer_checks_its_array(tmp_path) -> None:
+    from vdtex import _vdtex
+
+    with pytest.raises(TypeError, match="float32"):
+        _vdtex.write_exr(str(tmp_path / "x.exr"), np.zeros((2, 2, 4), np.float64))
+    with pytest.raises(ValueError, match=r"\(H, W, 3\) or \(H, W, 4\), got \[2, 2, 2\]"):
+        _vdtex.write_exr(str(tmp_path / "x.exr"), np.zeros((2, 2, 2), np.float32))
+    with pytest.raises(ValueError, match="C-contiguous"):
+        _vdtex.write_exr(str(tmp_path / "x.exr"), np.zeros((2, 4, 4), np.float32)[:, ::2])
+    _vdtex.write_exr(str(tmp_path / "x.exr"), np.full((2, 3, 3), 0.5, np.float32))
+    b = _vdtex.read_exr(str(tmp_path / "x.exr"))
+    assert b.shape == (2, 3, 4) and (b[..., :3] == 0.5).all() and (b[..., 3] == 1.0).all()

@@ -1,4 +1,5 @@
-"""Tests of the COLMAP text model reader (vdtex.io.read_colmap)."""
+"""Tests of the COLMAP model reader (vdtex.io.read_colmap): text and binary models, and the
+undistortion of SIMPLE_RADIAL / RADIAL / OPENCV photos (vdtex.io.undistort)."""
 
 from __future__ import annotations
 
@@ -12,7 +13,7 @@ import numpy as np
 import pytest
 
 from vdtex import Camera, CameraError, FormatError
-from vdtex.io import ViewRecord, read_colmap
+from vdtex.io import Distortion, ViewRecord, read_colmap, undistort_image
 
 DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data"
 
@@ -259,14 +260,18 @@ ONE_IMAGE = "1 1 0 0 0 0 0 5 1 a.png\n\n"
         ("1 PINHOLE 16 12 100 -120 8 6\n", r"cameras\.txt:4: focal length must be positive"),
         ("1 SIMPLE_PINHOLE 16 12 0 8 6\n", r"cameras\.txt:4: focal length must be positive"),
         (
-            "1 SIMPLE_RADIAL 16 12 100 8 6 0.1\n",
-            r"cameras\.txt:4: camera model SIMPLE_RADIAL is not supported; "
-            r"supported models: PINHOLE, SIMPLE_PINHOLE",
+            "1 OPENCV_FISHEYE 16 12 100 100 8 6 0 0 0 0\n",
+            r"cameras\.txt:4: camera model OPENCV_FISHEYE is not supported; "
+            r"supported models: SIMPLE_PINHOLE, PINHOLE, SIMPLE_RADIAL, RADIAL, OPENCV",
         ),
-        (
-            "1 OPENCV 16 12 100 100 8 6 0 0 0 0\n",
-            r"cameras\.txt:4: camera model OPENCV is not supported.*PINHOLE, SIMPLE_PINHOLE",
-        ),
+        ("1 FULL_OPENCV 16 12 100\n", r"cameras\.txt:4: camera model FULL_OPENCV is not supported"),
+        ("1 FOV 16 12 100 100 8 6 0.1\n", r"cameras\.txt:4: camera model FOV is not supported"),
+        ("1 FISHEYE 16 12 100 8 6\n", r"cameras\.txt:4: unknown camera model 'FISHEYE'; supported models: SIMPLE_"),
+        ("1 SIMPLE_RADIAL 16 12 100 8 6\n", r"cameras\.txt:4: expected 8 fields for SIMPLE_RADIAL .*k\), got 7"),
+        ("1 RADIAL 16 12 100 8 6 0.1\n", r"cameras\.txt:4: expected 9 fields for RADIAL .*k1 k2\), got 8"),
+        ("1 OPENCV 16 12 100 100 8 6 0 0 0\n", r"cameras\.txt:4: expected 12 fields for OPENCV .* got 11"),
+        ("1 OPENCV 16 12 100 100 8 6 0 nan 0 0\n", r"cameras\.txt:4: k2 must be a finite number, got 'nan'"),
+        ("1 RADIAL 16 12 -1 8 6 0.1 0\n", r"cameras\.txt:4: focal length must be positive, got f = -1\.0"),
         (
             "1 PINHOLE 16 12 100 120 8 6\n1 PINHOLE 16 12 100 120 8 6\n",
             r"cameras\.txt:5: duplicate CAMERA_ID 1 \(first defined on line 4\)",
@@ -365,6 +370,486 @@ def test_mask_size_differs_from_image(tmp_path: Path) -> None:
         _ = view.image
 
 
+# --- binary models ----------------------------------------------------------------------
+
+MODEL_IDS = {"SIMPLE_PINHOLE": 0, "PINHOLE": 1, "SIMPLE_RADIAL": 2, "RADIAL": 3, "OPENCV": 4, "OPENCV_FISHEYE": 5}
+BinCamera = tuple[int, int, int, int, list[float]]  # CAMERA_ID, MODEL_ID, WIDTH, HEIGHT, PARAMS
+BinImage = tuple[int, list[float], list[float], int, bytes, list[tuple[float, float, int]]]
+
+
+def cameras_bin(cameras: list[BinCamera], count: int | None = None) -> bytes:
+    """cameras.bin as COLMAP writes it (little-endian; `count` overrides num_cameras)."""
+    out = struct.pack("<Q", len(cameras) if count is None else count)
+    for camera_id, model_id, width, height, params in cameras:
+        out += struct.pack("<IiQQ", camera_id, model_id, width, height)
+        out += struct.pack(f"<{len(params)}d", *params)
+    return out
+
+
+def images_bin(images: list[BinImage], count: int | None = None) -> bytes:
+    """images.bin as COLMAP writes it (`count` overrides num_reg_images)."""
+    out = struct.pack("<Q", len(images) if count is None else count)
+    for image_id, q, t, camera_id, name, points in images:
+        out += struct.pack("<I4d3dI", image_id, *q, *t, camera_id) + name + b"\0"
+        out += struct.pack("<Q", len(points)) + b"".join(struct.pack("<ddq", *p) for p in points)
+    return out
+
+
+# The model of CAMERAS / IMAGES above, in binary.
+BIN_CAMERAS: list[BinCamera] = [(1, 1, 16, 12, [100, 120, 8, 6]), (2, 0, 16, 12, [50, 8.5, 6.5])]
+BIN_IMAGES: list[BinImage] = [
+    (7, [1, 0, 0, 0], [0, 0, 5], 2, b"b.png", []),
+    (3, [S, 0, S, 0], [0.5, -1, 6], 1, b"a.png", [(1.5, 2.5, -1), (10, 11, 4)]),
+]
+
+
+def make_bin_model(root: Path, cameras: bytes | None = None, images: bytes | None = None, text: bool = False) -> Path:
+    """make_model, plus sparse/{cameras,images}.bin; the .txt files are removed unless `text`."""
+    make_model(root)
+    sparse = root / "sparse"
+    (sparse / "cameras.bin").write_bytes(cameras_bin(BIN_CAMERAS) if cameras is None else cameras)
+    (sparse / "images.bin").write_bytes(images_bin(BIN_IMAGES) if images is None else images)
+    if not text:
+        (sparse / "cameras.txt").unlink()
+        (sparse / "images.txt").unlink()
+    return root
+
+
+def assert_same_views(a: list[ViewRecord], b: list[ViewRecord]) -> None:
+    assert [v.name for v in a] == [v.name for v in b]
+    for x, y in zip(a, b):
+        assert x.camera == y.camera  # K, R, t and size exactly
+        assert x.image_path == y.image_path and x.mask_path == y.mask_path
+
+
+def test_binary_model_gives_the_same_views_as_text(tmp_path: Path) -> None:
+    root = make_bin_model(tmp_path, text=True)
+    text = read_colmap(root / "sparse", root / "images", model_format="text")
+    binary = read_colmap(root / "sparse", root / "images", model_format="binary")
+    assert_same_views(text, binary)
+    assert [v.name for v in binary] == ["b.png", "a.png"]
+    pixels, depth = binary[1].camera.project(np.array([[1.0, 2.0, 3.0]]))
+    np.testing.assert_allclose(pixels, [[78.0, 30.0]], atol=1e-12)  # as computed by hand above
+    np.testing.assert_allclose(depth, [5.0], atol=1e-12)
+    np.testing.assert_array_equal(binary[0].camera.K, [[50, 0, 8.5], [0, 50, 6.5], [0, 0, 1]])
+
+
+def test_auto_prefers_the_binary_model(tmp_path: Path) -> None:
+    images = [(7, [1, 0, 0, 0], [0, 0, 9], 2, b"b.png", [])]
+    root = make_bin_model(tmp_path, images=images_bin(images), text=True)
+    (view,) = read(root)
+    assert view.camera.t[2] == 9.0
+    assert [v.camera.t[2] for v in read_colmap(root / "sparse", root / "images", model_format="text")] == [5, 6]
+    (root / "sparse" / "images.bin").unlink()  # an incomplete binary pair: the text one is read
+    assert len(read(root)) == 2
+
+
+def test_incomplete_model_pairs(tmp_path: Path) -> None:
+    root = make_bin_model(tmp_path)
+    (root / "sparse" / "images.bin").rename(root / "sparse" / "images.txt")
+    with pytest.raises(
+        FileNotFoundError, match=r"expected cameras\.txt \+ images\.txt or .* found cameras\.bin, images\.txt"
+    ):
+        read(root)
+    with pytest.raises(FileNotFoundError, match=r"COLMAP model file not found: .*images\.bin"):
+        read_colmap(root / "sparse", root / "images", model_format="binary")
+    with pytest.raises(FileNotFoundError, match=r"COLMAP model file not found: .*cameras\.txt"):
+        read_colmap(root / "sparse", root / "images", model_format="text")
+    with pytest.raises(ValueError, match="model_format must be"):
+        read_colmap(root / "sparse", root / "images", model_format="bin")  # type: ignore[arg-type]
+
+
+def test_binary_ids_points2d_and_masks(tmp_path: Path) -> None:
+    points = [(0.5, 0.5, 2**63 - 1)] * 1000
+    images = [(2**32 - 1, [1, 0, 0, 0], [0, 0, 5], 2**31 + 5, "é.png".encode(), points)]
+    cameras = [(2**31 + 5, 1, 16, 12, [100, 120, 8, 6])]
+    root = make_bin_model(tmp_path, cameras_bin(cameras), images_bin(images))
+    write_png(root / "images" / "é.png", rgb())
+    (root / "masks").mkdir()
+    write_png(root / "masks" / "é.png", np.full((12, 16), 255, np.uint8))
+    (view,) = read(root, masks=True)
+    assert view.name == "é.png" and view.mask_path == root / "masks" / "é.png"
+    assert view.image.shape == (12, 16, 4)
+
+
+A_IMAGE = (1, [1.0, 0, 0, 0], [0, 0, 5.0], 1, b"a.png", [])
+CAM_BYTES = cameras_bin(BIN_CAMERAS)  # 8 + 56 + 48 bytes: camera 2 starts at byte 64
+IMG_BYTES = images_bin(BIN_IMAGES)  # image 1: bytes 8-86 (64 + 6 NAME + 8), image 2: 86-212
+
+
+@pytest.mark.parametrize(
+    ("data", "match"),
+    [
+        (
+            b"",
+            r"cameras\.bin: byte 0: truncated: expected num_cameras \(uint64\) \(8 bytes\) but the file ends at byte 0",
+        ),
+        (CAM_BYTES[:5], r"cameras\.bin: byte 0: truncated: expected num_cameras"),
+        (CAM_BYTES[:8], r"cameras\.bin: byte 8: truncated: the file ends after 0 camera\(s\) but num_cameras .* is 2"),
+        (
+            CAM_BYTES[:64],
+            r"cameras\.bin: byte 64: truncated: the file ends after 1 camera\(s\) but num_cameras .* is 2",
+        ),
+        (CAM_BYTES[:70], r"cameras\.bin: byte 64: truncated: expected CAMERA_ID \(uint32\) and MODEL_ID .*camera 2"),
+        (
+            CAM_BYTES[:74],
+            r"cameras\.bin: byte 72: truncated: expected WIDTH and HEIGHT \(uint64\) of camera 2 \(16 bytes\) "
+            r"but the file ends at byte 74",
+        ),
+        (
+            CAM_BYTES[:-1],
+            r"cameras\.bin: byte 88: truncated: expected the 3 parameters of camera 2 \(SIMPLE_PINHOLE: f cx cy\) "
+            r"\(24 bytes\) but the file ends at byte 111",
+        ),
+        (
+            cameras_bin(BIN_CAMERAS, count=3),
+            r"cameras\.bin: byte 112: truncated: the file ends after 2 camera\(s\) but num_cameras \(byte 0\) is 3",
+        ),
+        (
+            cameras_bin(BIN_CAMERAS, count=1),
+            r"cameras\.bin: byte 64: 48 trailing byte\(s\) after the last of the 1 camera\(s\) that num_cameras",
+        ),
+        (CAM_BYTES + b"\0", r"cameras\.bin: byte 112: 1 trailing byte\(s\) after the last of the 2 camera\(s\)"),
+        (
+            cameras_bin([(1, 11 + 1, 16, 12, [])]),
+            r"cameras\.bin: byte 8 \(camera 1 of 1\): unknown camera model id 12 of CAMERA_ID 1; "
+            r"COLMAP's ids are 0 SIMPLE_PINHOLE, 1 PINHOLE, 2 SIMPLE_RADIAL, .*10 THIN_PRISM_FISHEYE",
+        ),
+        (cameras_bin([(1, -1, 16, 12, [])]), r"cameras\.bin: byte 8 \(camera 1 of 1\): unknown camera model id -1"),
+        (
+            cameras_bin([(1, 5, 16, 12, [100, 100, 8, 6, 0, 0, 0, 0])]),
+            r"cameras\.bin: byte 8 \(camera 1 of 1\): camera model OPENCV_FISHEYE is not supported; "
+            r"supported models: SIMPLE_PINHOLE, PINHOLE, SIMPLE_RADIAL, RADIAL, OPENCV",
+        ),
+        (
+            cameras_bin([(1, 10, 16, 12, [100.0] * 12)]),
+            r"camera 1 of 1\): camera model THIN_PRISM_FISHEYE is not supported",
+        ),
+        (
+            cameras_bin([(1, 10, 16, 12, [100.0] * 11)]),
+            r"byte 32: truncated: expected the 12 parameters of camera 1 \(THIN_PRISM_FISHEYE: fx fy",
+        ),
+        (
+            cameras_bin([(1, 1, 16, 12, [100, math.inf, 8, 6])]),
+            r"cameras\.bin: byte 8 \(camera 1 of 1\): parameter fy of CAMERA_ID 1 \(PINHOLE\) is inf",
+        ),
+        (
+            cameras_bin([(1, 1, 0, 12, [100, 100, 8, 6])]),
+            r"byte 8 \(camera 1 of 1\): WIDTH and HEIGHT must be positive",
+        ),
+        (cameras_bin([(1, 1, 16, 2**32, [100, 100, 8, 6])]), r"WIDTH and HEIGHT must be positive integers, got 16 x"),
+        (
+            cameras_bin([(1, 0, 16, 12, [0, 8, 6])]),
+            r"byte 8 \(camera 1 of 1\): focal length must be positive, got f = 0",
+        ),
+        (
+            cameras_bin([(1, 0, 16, 12, [50, 8, 6]), (1, 0, 16, 12, [50, 8, 6])]),
+            r"cameras\.bin: byte 56 \(camera 2 of 2\): duplicate CAMERA_ID 1 \(first defined at .*cameras\.bin: "
+            r"byte 8 \(camera 1 of 2\)\)",
+        ),
+    ],
+    ids=lambda v: None if isinstance(v, bytes) else "",
+)
+def test_bad_cameras_bin(tmp_path: Path, data: bytes, match: str) -> None:
+    root = make_bin_model(tmp_path, cameras=data, images=images_bin([A_IMAGE]))
+    with pytest.raises(FormatError, match=match):
+        read(root)
+
+
+@pytest.mark.parametrize(
+    ("data", "match"),
+    [
+        (IMG_BYTES[:7], r"images\.bin: byte 0: truncated: expected num_reg_images \(uint64\)"),
+        (IMG_BYTES[:8], r"images\.bin: byte 8: truncated: the file ends after 0 image\(s\) but num_reg_images .* is 2"),
+        (IMG_BYTES[:10], r"images\.bin: byte 8: truncated: expected IMAGE_ID \(uint32\) of image 1 \(4 bytes\)"),
+        (IMG_BYTES[:30], r"images\.bin: byte 12: truncated: expected QW QX QY QZ \(double\) of image 1 \(32 bytes\)"),
+        (IMG_BYTES[:60], r"images\.bin: byte 44: truncated: expected TX TY TZ \(double\) of image 1"),
+        (IMG_BYTES[:70], r"images\.bin: byte 68: truncated: expected CAMERA_ID \(uint32\) of image 1"),
+        (
+            IMG_BYTES[:75],
+            r"images\.bin: byte 72: truncated: expected the NAME of image 1 ending in a NUL byte but the file ends "
+            r"at byte 75 without one",
+        ),
+        (IMG_BYTES[:86], r"images\.bin: byte 86: truncated: the file ends after 1 image\(s\) but num_reg_images"),
+        (
+            IMG_BYTES[:-10],
+            r"images\.bin: byte 164: truncated: expected the 2 POINTS2D \(X, Y double, POINT3D_ID int64\) of image 2 "
+            r"\(48 bytes\) but the file ends at byte 202",
+        ),
+        (
+            images_bin(BIN_IMAGES, count=1),
+            r"images\.bin: byte 86: 126 trailing byte\(s\) after the last of the 1 image",
+        ),
+        (images_bin(BIN_IMAGES, count=2**64 - 1), r"images\.bin: byte 212: truncated: the file ends after 2 image"),
+        (images_bin([(1, [1, 0, 0, 0], [0, 0, 5], 1, b"", [])]), r"images\.bin: byte 72: the NAME of image 1 is empty"),
+        (images_bin([(1, [1, 0, 0, 0], [0, 0, 5], 1, b"\xff.png", [])]), r"byte 72: the NAME of image 1 is not UTF-8"),
+        (
+            images_bin([(1, [1, 0, 0, 0], [0, math.nan, 5], 1, b"a.png", [])]),
+            r"images\.bin: byte 8 \(image 1 of 1\): TY of image 'a\.png' must be a finite number, got nan",
+        ),
+        (
+            images_bin([(1, [0, 0, 0, 0], [0, 0, 5], 1, b"a.png", [])]),
+            r"images\.bin: byte 8 \(image 1 of 1\): quaternion QW QX QY QZ = 0\.0 0\.0 0\.0 0\.0 has zero length",
+        ),
+        (
+            images_bin([(1, [1, 0, 0, 0], [0, 0, 5], 9, b"a.png", [])]),
+            r"images\.bin: byte 8 \(image 1 of 1\): image 'a\.png' refers to CAMERA_ID 9, which is not in "
+            r".*cameras\.bin \(camera ids there: 1, 2\)",
+        ),
+        (
+            images_bin([A_IMAGE, A_IMAGE]),
+            r"images\.bin: byte 86 \(image 2 of 2\): duplicate IMAGE_ID 1 \(first used at .*images\.bin: byte 8 "
+            r"\(image 1 of 2\)\)",
+        ),
+    ],
+    ids=lambda v: None if isinstance(v, bytes) else "",
+)
+def test_bad_images_bin(tmp_path: Path, data: bytes, match: str) -> None:
+    root = make_bin_model(tmp_path, images=data)
+    with pytest.raises(FormatError, match=match):
+        read(root)
+
+
+def test_missing_image_of_binary_model(tmp_path: Path) -> None:
+    root = make_bin_model(tmp_path)
+    (root / "images" / "a.png").unlink()
+    with pytest.raises(FileNotFoundError, match=r"images\.bin: byte 86 \(image 2 of 2\): image 'a.png' not found"):
+        read(root)
+
+
+# --- distortion -------------------------------------------------------------------------
+
+# A 64 x 48 photo, f = 100 (x), 110 (y), principal point (32, 24); pincushion distortion so that
+# the corners of the undistorted image come from outside the photo.
+W, H = 64, 48
+OPENCV = (0.1, 0.01, 0.002, -0.001)  # k1 k2 p1 p2
+K_DIST = np.array([[100.0, 0, 32], [0, 110, 24], [0, 0, 1]])
+
+
+def distorted_model(root: Path, cameras: str, pixels: np.ndarray, mask: np.ndarray | None = None) -> ViewRecord:
+    """A one-image text model, camera at the origin looking down +z."""
+    images = "1 1 0 0 0 0 0 0 1 a.png\n\n"
+    masks = None if mask is None else {"a.png": mask}
+    root = make_model(root, cameras=cameras, images=images, files={"a.png": pixels}, masks=masks)
+    (view,) = read(root, masks=mask is not None)
+    return view
+
+
+def undistort_points(xd: np.ndarray, yd: np.ndarray, k1: float, k2: float, p1: float, p2: float) -> tuple:
+    """Inverse of COLMAP's OPENCV distortion by fixed-point iteration (independent of vdtex)."""
+    x, y = xd.copy(), yd.copy()
+    for _ in range(100):
+        r2 = x * x + y * y
+        radial = 1 + k1 * r2 + k2 * r2 * r2
+        tx = 2 * p1 * x * y + p2 * (r2 + 2 * x * x)
+        ty = 2 * p2 * x * y + p1 * (r2 + 2 * y * y)
+        x, y = (xd - tx) / radial, (yd - ty) / radial
+    return x, y
+
+
+def pattern(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """A smooth colour pattern of normalised camera coordinates, values in [20, 235]."""
+    r = 128 + 100 * np.sin(5 * x + 1) * np.cos(4 * y)
+    g = 128 + 100 * np.cos(6 * x - 3 * y)
+    b = 128 + 100 * np.sin(4 * (x + y) ** 2)
+    return np.stack([r, g, b], axis=-1)
+
+
+def grid(width: int, height: int) -> tuple[np.ndarray, np.ndarray]:
+    """Pixel-centre coordinates (u, v), (H, W) each."""
+    return np.meshgrid(np.arange(width) + 0.5, np.arange(height) + 0.5)
+
+
+@pytest.mark.parametrize(
+    ("line", "coeffs", "K"),
+    [
+        ("SIMPLE_RADIAL 64 48 100 32 24 0.4", (0.4, 0, 0, 0), [[100, 0, 32], [0, 100, 24], [0, 0, 1]]),
+        ("RADIAL 64 48 100 32 24 0.4 0.05", (0.4, 0.05, 0, 0), [[100, 0, 32], [0, 100, 24], [0, 0, 1]]),
+        ("OPENCV 64 48 100 110 32 24 0.4 0.05 0.004 -0.003", (0.4, 0.05, 0.004, -0.003), K_DIST),
+    ],
+    ids=["SIMPLE_RADIAL", "RADIAL", "OPENCV"],
+)
+def test_undistortion_recovers_an_analytically_distorted_image(
+    tmp_path: Path, line: str, coeffs: tuple, K: list
+) -> None:
+    fx, fy, cx, cy = K[0][0], K[1][1], K[0][2], K[1][2]
+    # The photo: at each distorted pixel centre, the pattern at the undistorted ray.
+    ud, vd = grid(W, H)
+    x, y = undistort_points((ud - cx) / fx, (vd - cy) / fy, *coeffs)
+    photo = np.clip(np.rint(pattern(x, y)), 0, 255).astype(np.uint8)
+    view = distorted_model(tmp_path, f"1 {line}\n", photo)
+    model = line.split()[0]
+    assert view.distortion == Distortion(model, coeffs[: {"SIMPLE_RADIAL": 1, "RADIAL": 2}.get(model, 4)])
+    assert repr(view) == f"ViewRecord(name='a.png', size=64x48, mask=None, distortion={model})"
+    np.testing.assert_array_equal(view.camera.K, K)
+    assert view.camera.size == (W, H)
+
+    image = view.image
+    assert image.shape == (H, W, 4) and image.dtype == np.uint8
+    # Expected: the pattern at each pinhole pixel centre's ray, where its source is in the photo.
+    u, v = grid(W, H)
+    xn, yn = (u - cx) / fx, (v - cy) / fy
+    r2 = xn * xn + yn * yn
+    k1, k2, p1, p2 = coeffs
+    su = fx * (xn * (1 + k1 * r2 + k2 * r2 * r2) + 2 * p1 * xn * yn + p2 * (r2 + 2 * xn * xn)) + cx
+    sv = fy * (yn * (1 + k1 * r2 + k2 * r2 * r2) + 2 * p2 * xn * yn + p1 * (r2 + 2 * yn * yn)) + cy
+    inside = (su >= 0) & (su <= W) & (sv >= 0) & (sv <= H)
+    assert 0.5 < inside.mean() < 0.99  # pincushion: the corners come from outside the photo
+    np.testing.assert_array_equal(image[..., 3], np.where(inside, 255, 0))
+    assert not image[~inside].any()
+    # Away from the border (where the sample is clamped) bilinear interpolation of the 8-bit
+    # photo is within 1.5 levels of the pattern.
+    interior = (su >= 1) & (su <= W - 1) & (sv >= 1) & (sv <= H - 1)
+    error = np.abs(image[..., :3].astype(float) - pattern(xn, yn))[interior]
+    assert error.max() < 1.5, error.max()
+    # Without undistortion the photo differs from the pattern by far more.
+    assert np.abs(photo.astype(float) - pattern(xn, yn))[interior].max() > 5
+
+
+def test_projection_through_the_distortion(tmp_path: Path) -> None:
+    # X = (0.2, -0.1, 1) seen by the OPENCV camera at the origin. By hand: x = 0.2, y = -0.1,
+    # r² = 0.05, radial = k1 r² + k2 r⁴ = 0.005025, xy = -0.02;
+    # xd = 0.2 + 0.2·0.005025 + 2·0.002·(-0.02) - 0.001·(0.05 + 2·0.04) = 0.200795
+    # yd = -0.1 - 0.1·0.005025 + 2·(-0.001)·(-0.02) + 0.002·(0.05 + 2·0.01) = -0.1003225
+    # distorted pixel (100·xd + 32, 110·yd + 24) = (52.0795, 12.964525); pinhole pixel (52, 13).
+    point, distorted = np.array([[0.2, -0.1, 1.0]]), np.array([52.0795, 12.964525])
+    # The photo: a small Gaussian spot at the distorted pixel.
+    ud, vd = grid(W, H)
+    spot = 250 * np.exp(-((ud - distorted[0]) ** 2 + (vd - distorted[1]) ** 2) / (2 * 1.2**2))
+    photo = np.repeat(np.rint(spot)[..., None], 3, axis=2).astype(np.uint8)
+    view = distorted_model(tmp_path, "1 OPENCV 64 48 100 110 32 24 0.1 0.01 0.002 -0.001\n", photo)
+    pixels, depth = view.camera.project(point)
+    np.testing.assert_allclose(pixels, [[52.0, 13.0]], atol=1e-12)
+    np.testing.assert_allclose(depth, [1.0])
+    assert view.distortion is not None
+    np.testing.assert_allclose(view.distortion.distort_pixels(view.camera.K, pixels), [distorted], atol=1e-12)
+    np.testing.assert_allclose(view.distortion.distort(point[:, :2]), [[0.200795, -0.1003225]], atol=1e-15)
+    # The spot's centroid in the undistorted image is at the pinhole projection.
+    weight = view.image[..., 0].astype(float)
+    u, v = grid(W, H)
+    centroid = [(weight * u).sum() / weight.sum(), (weight * v).sum() / weight.sum()]
+    np.testing.assert_allclose(centroid, pixels[0], atol=0.05)
+
+
+def test_distorted_mask_is_resampled_by_nearest_neighbour(tmp_path: Path) -> None:
+    mask = np.zeros((H, W), np.uint8)
+    mask[10:40, 5:30] = 255
+    mask[20, 20] = 17  # not binary: kept as it is
+    photo = np.full((H, W, 3), 200, np.uint8)
+    view = distorted_model(tmp_path, "1 RADIAL 64 48 100 32 24 0.1 0.01\n", photo, mask)
+    image = view.image
+    u, v = grid(W, H)
+    xn, yn = (u - 32) / 100, (v - 24) / 100
+    r2 = xn * xn + yn * yn
+    su, sv = (xn * (1 + 0.1 * r2 + 0.01 * r2 * r2)) * 100 + 32, (yn * (1 + 0.1 * r2 + 0.01 * r2 * r2)) * 100 + 24
+    inside = (su >= 0) & (su <= W) & (sv >= 0) & (sv <= H)
+    nearest = mask[np.clip(sv.astype(int), 0, H - 1), np.clip(su.astype(int), 0, W - 1)]
+    np.testing.assert_array_equal(image[..., 3], np.where(inside, nearest, 0))
+    assert set(np.unique(image[..., 3])) == {0, 17, 255}
+    assert (image[..., :3][inside] == 200).all()
+
+
+def test_sixteen_bit_distorted_photo(tmp_path: Path) -> None:
+    photo = np.full((H, W, 3), 40000, np.uint16)
+    view = distorted_model(tmp_path, "1 SIMPLE_RADIAL 64 48 100 32 24 -0.05\n", photo)
+    image = view.image
+    assert image.dtype == np.uint16 and image.shape == (H, W, 4)
+    assert (image[..., :3] == 40000).all() and (image[..., 3] == 65535).all()  # barrel: all inside
+
+
+def test_zero_coefficients_are_a_pinhole(tmp_path: Path) -> None:
+    cameras = "1 OPENCV 16 12 100 120 8 6 0 0 0 0\n2 SIMPLE_RADIAL 16 12 50 8.5 6.5 0\n"
+    views = read(make_model(tmp_path, cameras=cameras))
+    assert [v.distortion for v in views] == [None, None]
+    np.testing.assert_array_equal(views[1].camera.K, [[100, 0, 8], [0, 120, 6], [0, 0, 1]])
+    assert views[1].image.shape == (12, 16, 3)
+
+
+def test_binary_distorted_model_matches_text(tmp_path: Path) -> None:
+    cameras = "1 OPENCV 16 12 100 120 8 6 0.1 0.01 0.002 -0.001\n2 RADIAL 16 12 50 8.5 6.5 -0.2 0.05\n"
+    (tmp_path / "t").mkdir()
+    text_root = make_model(tmp_path / "t", cameras=cameras)
+    bin_cameras = [(1, 4, 16, 12, [100, 120, 8, 6, *OPENCV]), (2, 3, 16, 12, [50, 8.5, 6.5, -0.2, 0.05])]
+    (tmp_path / "b").mkdir()
+    bin_root = make_bin_model(tmp_path / "b", cameras=cameras_bin(bin_cameras))
+    text, binary = read(text_root), read(bin_root)
+    assert [v.name for v in text] == [v.name for v in binary]
+    for a, b in zip(text, binary):
+        assert a.camera == b.camera and a.distortion == b.distortion
+        np.testing.assert_array_equal(a.image, b.image)
+    assert binary[0].distortion == Distortion("RADIAL", (-0.2, 0.05))
+
+
+def test_undistortion_map_is_cached_per_intrinsics(tmp_path: Path) -> None:
+    from vdtex.io import undistort
+
+    undistort._map.cache_clear()
+    view = distorted_model(tmp_path, "1 OPENCV 64 48 100 110 32 24 0.1 0.01 0.002 -0.001\n", rgb(W, H))
+    first = view.image
+    np.testing.assert_array_equal(view.image, first)
+    info = undistort._map.cache_info()
+    assert (info.misses, info.hits) == (1, 1)
+
+
+def test_undistort_image_directly() -> None:
+    distortion = Distortion("OPENCV", OPENCV)
+    photo = np.zeros((H, W, 4), np.float32)
+    photo[..., :3] = 0.25
+    photo[..., 3] = 1.0
+    photo[:, :10, 3] = 0.0
+    out = undistort_image(photo, K_DIST, distortion)
+    assert out.dtype == np.float32 and out.shape == (H, W, 4)
+    assert set(np.unique(out[..., 3])) == {0.0, 1.0}
+    np.testing.assert_allclose(out[..., :3][out[..., 3] > 0], 0.25, rtol=1e-6)
+    boolean = undistort_image(photo[..., :3], K_DIST, distortion, mask=np.ones((H, W), bool))
+    assert set(np.unique(boolean[..., 3])) == {0.0, 1.0}
+    with pytest.raises(ValueError, match=r"image must have shape \(H, W, 3\) or \(H, W, 4\)"):
+        undistort_image(photo[..., 0], K_DIST, distortion)
+    with pytest.raises(TypeError, match="image must be uint8, uint16 or float32"):
+        undistort_image(photo.astype(np.float64), K_DIST, distortion)
+    with pytest.raises(ValueError, match=r"mask must have shape \(48, 64\)"):
+        undistort_image(photo, K_DIST, distortion, mask=np.ones((48, 63), bool))
+    with pytest.raises(TypeError, match="mask must be bool or float32 like the image, got uint8"):
+        undistort_image(photo, K_DIST, distortion, mask=np.ones((48, 64), np.uint8))
+    with pytest.raises(ValueError, match=r"K must be \[\[fx, 0, cx\]"):
+        undistort_image(photo, [[100, 1, 32], [0, 110, 24], [0, 0, 1]], distortion)
+
+
+def test_strong_barrel_distortion_is_cut_where_the_lens_folds() -> None:
+    # r_d = r (1 - 0.5 r²) stops increasing at r² = 2/3: beyond, rays would fold back inside.
+    distortion = Distortion("SIMPLE_RADIAL", (-0.5,))
+    K = [[20.0, 0, 32], [0, 20, 24], [0, 0, 1]]
+    out = undistort_image(np.full((H, W, 3), 9, np.uint8), K, distortion)
+    u, v = grid(W, H)
+    r2 = ((u - 32) / 20) ** 2 + ((v - 24) / 20) ** 2
+    np.testing.assert_array_equal(out[..., 3] > 0, r2 < 2 / 3)
+
+
+@pytest.mark.parametrize(
+    ("model", "coeffs", "match"),
+    [
+        ("OPENCV_FISHEYE", (0, 0, 0, 0), r"distortion model 'OPENCV_FISHEYE' is not supported; supported: SIMPLE_RAD"),
+        ("RADIAL", (0.1,), r"RADIAL has 2 distortion coefficient\(s\) \(k1, k2\), got 1"),
+        ("SIMPLE_RADIAL", (math.nan,), "coefficients must be finite"),
+    ],
+)
+def test_bad_distortion(model: str, coeffs: tuple, match: str) -> None:
+    with pytest.raises(ValueError, match=match):
+        Distortion(model, coeffs)
+
+
+def test_distortion_api() -> None:
+    d = Distortion("RADIAL", (0.1, 0))
+    assert d == Distortion("RADIAL", (0.1, 0.0)) and hash(d) == hash(Distortion("RADIAL", (0.1, 0.0)))
+    assert not d.is_identity and Distortion("OPENCV", (0, 0, 0, 0)).is_identity
+    assert repr(d) == "Distortion(RADIAL, k1=0.1, k2=0)"
+    np.testing.assert_allclose(d.distort([[0.5, 0.0], [0.0, 1.0]]), [[0.5125, 0], [0, 1.1]])
+    with pytest.raises(ValueError, match=r"xy must have shape \(\.\.\., 2\)"):
+        d.distort([1.0, 2.0, 3.0])
+    with pytest.raises(ValueError, match=r"pixels must have shape"):
+        d.distort_pixels(K_DIST, [[1.0, 2.0, 3.0]])
+
+
 # --- real data ------------------------------------------------------------------------------
 
 
@@ -407,3 +892,32 @@ def test_castle() -> None:
         assert view.mask_path is None
     image = views[0].image
     assert image.shape == (2128, 2832, 3) and image.dtype == np.uint8
+
+
+def text_model_to_binary(sparse: Path, out: Path) -> None:
+    """Convert a PINHOLE text model to cameras.bin + images.bin (as `colmap model_converter`)."""
+    cameras = []
+    for line in (sparse / "cameras.txt").read_text().splitlines():
+        if line and not line.startswith("#"):
+            f = line.split()
+            cameras.append((int(f[0]), MODEL_IDS[f[1]], int(f[2]), int(f[3]), [float(v) for v in f[4:]]))
+    images = []
+    lines = [s for s in (sparse / "images.txt").read_text().split("\n") if not s.startswith("#")]
+    for header in lines[0::2]:
+        if header.strip():
+            f = header.split()
+            q, t = [float(v) for v in f[1:5]], [float(v) for v in f[5:8]]
+            images.append((int(f[0]), q, t, int(f[8]), f[9].encode(), []))
+    out.mkdir()
+    (out / "cameras.bin").write_bytes(cameras_bin(cameras))
+    (out / "images.bin").write_bytes(images_bin(images))
+
+
+@pytest.mark.parametrize("name", ["castle", "dtu_scan24"])
+def test_real_model_converted_to_binary_reads_the_same(tmp_path: Path, name: str) -> None:
+    root = data_dir(name)
+    text_model_to_binary(root / "sparse", tmp_path / "sparse")
+    text = read_colmap(root / "sparse", root / "images")
+    binary = read_colmap(tmp_path / "sparse", root / "images")
+    assert len(text) == len(binary) > 0
+    assert_same_views(text, binary)

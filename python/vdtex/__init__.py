@@ -9,6 +9,7 @@ from __future__ import annotations
 
 from . import io
 from ._vdtex import __version__
+from .blend import BlendFunction, BlendPoint
 from .camera import Camera
 from .errors import CameraError, FormatError, GpuError, MeshError, MeshWarning, VdtexError
 from .gpu import gpu_info
@@ -19,6 +20,8 @@ from .surface import Surface
 from .view import View
 
 __all__ = [
+    "BlendFunction",
+    "BlendPoint",
     "Camera",
     "CameraError",
     "FormatError",

@@ -1,6 +1,6 @@
 """Type stubs of the native module. Users import ``vdtex``; these mirror rust/python/src."""
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from os import PathLike
 from typing import Any, final
 
@@ -8,6 +8,7 @@ import numpy as np
 import numpy.typing as npt
 
 __all__ = [
+    "BlendFunction",
     "Camera",
     "CameraError",
     "FormatError",
@@ -20,7 +21,9 @@ __all__ = [
     "__version__",
     "gpu_info",
     "rasterize",
+    "read_exr",
     "read_image",
+    "write_exr",
     "write_png",
 ]
 
@@ -110,7 +113,12 @@ class View:
 @final
 class Model:
     def __new__(
-        cls, surface: Surface, hemisphere: int, supersample: int, unseen_color: tuple[float, float, float]
+        cls,
+        surface: Surface,
+        hemisphere: int,
+        supersample: int,
+        unseen_color: tuple[float, float, float],
+        texels_per_cell: int | None = None,
     ) -> Model: ...
     def add_view(self, view: View, extreme_points: Any, fade: Any) -> int: ...
     def remove_view(self, id: int) -> None: ...
@@ -120,6 +128,56 @@ class Model:
     def dependent(self, k: int) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.float32], npt.NDArray[np.uint8]]: ...
     def provenance_counts(self, k: int) -> list[int]: ...
     def nbytes(self) -> int: ...
+    def atlas_info(self) -> tuple[int, int]: ...
+    def set_blend(
+        self,
+        points: Sequence[tuple[Sequence[float], Sequence[float], float]],
+        c_v: float | None = None,
+        c_p: float | None = None,
+    ) -> None: ...
+    def blend_falloff(self) -> tuple[float, float]: ...
+    def coverage_colors(self) -> list[tuple[int, tuple[float, float, float]]]: ...
+    def texture(
+        self,
+        camera: Camera,
+        mode: str,
+        vertices: npt.NDArray[np.float32] | None = None,
+        threads: int | None = None,
+    ) -> tuple[npt.NDArray[np.float32], float, float]: ...
+    def export_obj(
+        self,
+        folder: str | PathLike[str],
+        name: str,
+        camera: Camera,
+        mode: str,
+        vertices: npt.NDArray[np.float32] | None = None,
+    ) -> list[str]: ...
+    def export_glb(
+        self, path: str | PathLike[str], camera: Camera, mode: str, vertices: npt.NDArray[np.float32] | None = None
+    ) -> None: ...
+    def camera_depth(self, camera: Camera, vertices: npt.NDArray[np.float32] | None = None) -> float: ...
+    def render(
+        self,
+        camera: Camera,
+        mode: str,
+        vertices: npt.NDArray[np.float32] | None = None,
+        size: tuple[int, int] | None = None,
+        threads: int | None = None,
+    ) -> npt.NDArray[np.float32]: ...
+
+@final
+class BlendFunction:
+    def __new__(
+        cls,
+        points: Sequence[tuple[Sequence[float], Sequence[float], float]],
+        c_v: float | None = None,
+        c_p: float | None = None,
+    ) -> BlendFunction: ...
+    def __call__(self, position: Sequence[float], direction: Sequence[float]) -> float: ...
+    @property
+    def c_v(self) -> float: ...
+    @property
+    def c_p(self) -> float: ...
 
 def gpu_info() -> dict[str, Any]: ...
 def rasterize(
@@ -127,3 +185,5 @@ def rasterize(
 ) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.float32], npt.NDArray[np.float32]]: ...
 def read_image(path: str | PathLike[str]) -> npt.NDArray[Any]: ...
 def write_png(path: str | PathLike[str], array: npt.NDArray[Any]) -> None: ...
+def read_exr(path: str | PathLike[str]) -> npt.NDArray[np.float32]: ...
+def write_exr(path: str | PathLike[str], array: npt.NDArray[np.float32]) -> None: ...

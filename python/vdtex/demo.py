@@ -95,7 +95,8 @@ def run(out: Path, *, quiet: bool = False) -> dict[str, float]:
     keys, rgb, mask = view.cell_colors(k)
     say(
         f"view: depth {view.depth:.2f} → layers {view.bracketing_layers}; sees {keys.size} cells at layer {k}, "
-        f"mean colour {rgb.mean(axis=0).round(3).tolist()}, {float((mask > 0.99).mean()):.0%} of them wholly in the image"
+        f"mean colour {rgb.mean(axis=0).round(3).tolist()}, "
+        f"{float((mask > 0.99).mean()):.0%} of them wholly in the image"
     )
     for name, secs in times.items():
         say(f"  {name:<10} {secs * 1000:8.1f} ms")

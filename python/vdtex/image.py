@@ -1,4 +1,5 @@
-"""Reading images and converting them to the RGBA float layout views use."""
+"""Reading and writing images (PNG, JPEG, OpenEXR) and converting them to the RGBA float layout
+views use."""
 
 from __future__ import annotations
 
@@ -9,39 +10,73 @@ import numpy.typing as npt
 
 from . import _vdtex
 
+_EXTENSIONS = (".png", ".exr")
 
-def read_image(path: str | os.PathLike[str]) -> npt.NDArray[np.uint8] | npt.NDArray[np.uint16]:
-    """Decode a PNG or JPEG file.
+
+def read_image(
+    path: str | os.PathLike[str],
+) -> npt.NDArray[np.uint8] | npt.NDArray[np.uint16] | npt.NDArray[np.float32]:
+    """Decode a PNG, JPEG or OpenEXR file.
+
+    Parameters
+    ----------
+    path : str or PathLike
+        The file; one ending in ``.exr`` (any case) is read as OpenEXR, any other as PNG or JPEG.
 
     Returns
     -------
-    (H, W) or (H, W, C) uint8 or uint16
-        Gray images are 2-D; gray+alpha, RGB and RGBA have C = 2, 3, 4. 16-bit PNGs stay uint16.
+    (H, W) or (H, W, C) uint8 or uint16, or (H, W, 4) float32
+        PNG and JPEG: gray images are 2-D; gray+alpha, RGB and RGBA have C = 2, 3, 4; 16-bit
+        PNGs stay uint16. OpenEXR: the first RGB(A) layer as float32 RGBA, values as stored
+        (not clipped); a missing alpha channel reads as 1.
 
     Raises
     ------
     FileNotFoundError
         If the file does not exist.
     FormatError
-        If it is not a decodable PNG or JPEG.
+        If it is not a decodable PNG or JPEG, or (``.exr``) not a readable OpenEXR file with
+        R, G and B channels.
     """
-    return _vdtex.read_image(os.fspath(path))
+    p = os.fspath(path)
+    if p.lower().endswith(".exr"):
+        return _vdtex.read_exr(p)
+    return _vdtex.read_image(p)
 
 
 def save_image(path: str | os.PathLike[str], array: npt.ArrayLike) -> None:
-    """Write an image as PNG, atomically (temporary file, then rename).
+    """Write an image as PNG or OpenEXR, chosen by the extension, atomically (temporary file,
+    then rename).
 
     Parameters
     ----------
     path : str or PathLike
-        Destination; must end in ``.png``.
-    array : (H, W) or (H, W, 1..4) uint8, uint16 or float
-        Floats are taken as [0, 1], clipped and stored as 8-bit.
+        Destination; must end in ``.png`` or ``.exr`` (any case).
+    array : (H, W) or (H, W, C) with C in 1..4; uint8, uint16, bool or float
+        C = 1 is gray, 2 gray+alpha, 3 RGB, 4 RGBA.
+
+        - ``.png``: uint8 and uint16 are stored as they are (channel count kept); bool as 0/255;
+          floats are taken as [0, 1], clipped and stored as 8-bit, and must be finite.
+        - ``.exr``: stored as float32 RGBA. uint8 and uint16 are scaled to [0, 1] (÷255,
+          ÷65535), bool to 0/1, floats kept as they are (no clipping; infinities and NaN are
+          kept). Gray is repeated into R, G, B; a missing alpha is 1.
+
+    Raises
+    ------
+    ValueError
+        If the extension is neither ``.png`` nor ``.exr``, the shape is not one of the above,
+        or (PNG) a float image holds NaN or infinite values.
+    TypeError
+        If the dtype is none of the above.
     """
     p = os.fspath(path)
-    if not p.lower().endswith(".png"):
-        raise ValueError(f"{p}: unsupported image extension; expected .png")
+    ext = os.path.splitext(p)[1].lower()
+    if ext not in _EXTENSIONS:
+        raise ValueError(f"{p}: unsupported image extension; expected .png or .exr")
     a = np.asarray(array)
+    if ext == ".exr":
+        _vdtex.write_exr(p, _to_exr_rgba(a, p))
+        return
     if np.issubdtype(a.dtype, np.floating):
         if not np.isfinite(a).all():
             raise ValueError(f"{p}: the image contains NaN or infinite values")
@@ -51,6 +86,27 @@ def save_image(path: str | os.PathLike[str], array: npt.ArrayLike) -> None:
     elif a.dtype not in (np.uint8, np.uint16):
         raise TypeError(f"{p}: images are uint8, uint16 or float, got {a.dtype}")
     _vdtex.write_png(p, np.ascontiguousarray(a))
+
+
+def _to_exr_rgba(a: npt.NDArray[np.generic], p: str) -> npt.NDArray[np.float32]:
+    """(H, W) or (H, W, 1..4) of any image dtype → C-contiguous (H, W, 4) float32 RGBA."""
+    if a.ndim == 2:
+        a = a[..., np.newaxis]
+    if a.ndim != 3 or not 1 <= a.shape[2] <= 4 or a.shape[0] == 0 or a.shape[1] == 0:
+        raise ValueError(f"{p}: an EXR image must have shape (H, W) or (H, W, 1..4) with H, W > 0, got {a.shape}")
+    if a.dtype == np.uint8:
+        f = a.astype(np.float32) / np.float32(255.0)
+    elif a.dtype == np.uint16:
+        f = a.astype(np.float32) / np.float32(65535.0)
+    elif a.dtype == np.bool_ or np.issubdtype(a.dtype, np.floating):
+        f = a.astype(np.float32)
+    else:
+        raise TypeError(f"{p}: images are uint8, uint16, bool or float, got {a.dtype}")
+    c = f.shape[2]
+    out = np.empty((f.shape[0], f.shape[1], 4), np.float32)
+    out[..., :3] = f[..., :3] if c >= 3 else f[..., :1]
+    out[..., 3] = f[..., c - 1] if c in (2, 4) else 1.0
+    return out
 
 
 def _scale(dtype: np.dtype[np.generic], name: str) -> float:

@@ -13,12 +13,14 @@ dependent cell takes ``hemisphere² · 16 + 9`` bytes (1033 bytes at the default
 
 from __future__ import annotations
 
+import os
 import sys
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from enum import IntEnum
-from typing import Literal
+from pathlib import Path
+from typing import Literal, NamedTuple
 
 import numpy as np
 import numpy.typing as npt
@@ -97,6 +99,9 @@ class Model:
         Id pixels per image pixel along each axis for the views (1–4).
     unseen_color : (3,) float
         Colour of cells no view reached.
+    texels_per_cell : int, optional
+        Side T of each layer-0 cell's tile in the texture atlas (plus a 1-texel border). None:
+        2^L, capped so the atlas holds about 4 M texels.
     """
 
     def __init__(
@@ -106,12 +111,23 @@ class Model:
         hemisphere: int = 8,
         supersample: int = 2,
         unseen_color: tuple[float, float, float] = (0.5, 0.5, 0.5),
+        texels_per_cell: int | None = None,
     ) -> None:
         c = tuple(float(x) for x in unseen_color)
         if len(c) != 3:
             raise ValueError(f"unseen_color must be (r, g, b), got {unseen_color!r}")
+        if texels_per_cell is not None and int(texels_per_cell) < 1:
+            raise ValueError(f"texels_per_cell must be at least 1 or None, got {texels_per_cell!r}")
         self.surface = surface
-        self._inner = _vdtex.Model(surface._inner, int(hemisphere), int(supersample), c)
+        self._inner = _vdtex.Model(
+            surface._inner,
+            int(hemisphere),
+            int(supersample),
+            c,
+            None if texels_per_cell is None else int(texels_per_cell),
+        )
+        self._blend_points: list[BlendPoint] = []
+        self._blend_falloff: tuple[float | None, float | None] = (None, None)
         self._views: dict[int, View] = {}
         self._ids: dict[int, int] = {}
         self.hemisphere = int(hemisphere)
@@ -203,6 +219,153 @@ class Model:
         """Bytes of stored intermediate data."""
         return self._inner.nbytes()
 
+    # ----- render time -------------------------------------------------------------------------
+
+    @property
+    def atlas_size(self) -> int:
+        """Side A of the square texture atlas, in texels."""
+        return int(self._inner.atlas_info()[0])
+
+    @property
+    def texels_per_cell(self) -> int:
+        """Side T of each layer-0 cell's tile (without its 1-texel border)."""
+        return int(self._inner.atlas_info()[1])
+
+    @property
+    def blend_points(self) -> list[BlendPoint]:
+        """The blend points (Appendix A); set a list of ``(position, direction, value)``."""
+        return list(self._blend_points)
+
+    @blend_points.setter
+    def blend_points(self, points: Sequence[tuple[npt.ArrayLike, npt.ArrayLike, float]]) -> None:
+        self._set_blend([_blend_point(p) for p in points], self._blend_falloff)
+
+    def add_blend_point(self, position: npt.ArrayLike, direction: npt.ArrayLike, value: float) -> None:
+        """Add a blend point: at a camera at ``position`` looking along ``direction``, show
+        ``value`` (0–1) of the view-independent colour and the rest of the dependent one."""
+        self._set_blend([*self._blend_points, _blend_point((position, direction, value))], self._blend_falloff)
+
+    @property
+    def blend_falloff(self) -> tuple[float, float]:
+        """(c_v, c_p) in use: the direction cosine and the distance at which a blend point's
+        influence ends. Set ``(c_v, c_p)`` with None for either default (DESIGN.md §5)."""
+        c_v, c_p = self._inner.blend_falloff()
+        return float(c_v), float(c_p)
+
+    @blend_falloff.setter
+    def blend_falloff(self, value: tuple[float | None, float | None]) -> None:
+        c_v, c_p = value
+        self._set_blend(self._blend_points, (c_v, c_p))
+
+    def _set_blend(self, points: list[BlendPoint], falloff: tuple[float | None, float | None]) -> None:
+        c_v, c_p = (None if x is None else float(x) for x in falloff)
+        self._inner.set_blend([(p.position, p.direction, p.value) for p in points], c_v, c_p)
+        self._blend_points, self._blend_falloff = points, (c_v, c_p)
+
+    def coverage_colors(self) -> dict[View, tuple[float, float, float]]:
+        """The colour each independent view has in ``mode="coverage"`` images."""
+        return {self._views[vid]: tuple(c) for vid, c in self._inner.coverage_colors()}  # type: ignore[misc]
+
+    def camera_depth(self, camera: Camera, vertices: npt.ArrayLike | None = None) -> float:
+        """The depth d of a render camera: layers ⌊d⌋ and ⌊d⌋ + 1 are blended for it."""
+        return float(self._inner.camera_depth(camera._inner, _vertices(vertices)))
+
+    def texture(
+        self,
+        camera: Camera,
+        mode: Mode = "full",
+        vertices: npt.ArrayLike | None = None,
+        *,
+        threads: int | None = None,
+    ) -> npt.NDArray[np.float32]:
+        """Refill the texture atlas for a camera (builds first if views changed).
+
+        Parameters
+        ----------
+        camera : Camera
+        mode : {"full", "independent", "dependent", "coverage"}
+            "full" mixes B·independent + (1 − B)·dependent with B from the blend points
+            (B = 0, all dependent, without them); "coverage" shows each independent view in
+            its own colour (:meth:`coverage_colors`), mixed by its contribution.
+        vertices : (num_input_vertices, 3) float, optional
+            Moved input vertices (same topology): the texels' points and frames follow.
+        threads : int, optional
+            Thread count; default ``VDTEX_NUM_THREADS`` or all cores.
+
+        Returns
+        -------
+        (A, A, 4) float32
+            RGBA atlas, row 0 at the top; alpha 0 on texels no tile uses.
+        """
+        self._ensure_built()
+        rgba, _, _ = self._inner.texture(camera._inner, _mode(mode), _vertices(vertices), threads)
+        return rgba
+
+    def render(
+        self,
+        camera: Camera,
+        mode: Mode = "full",
+        vertices: npt.ArrayLike | None = None,
+        size: tuple[int, int] | None = None,
+        *,
+        threads: int | None = None,
+    ) -> npt.NDArray[np.float32]:
+        """Render the textured surface from a camera (GPU, depth-tested, bilinear).
+
+        Parameters
+        ----------
+        camera, mode, vertices, threads
+            As for :meth:`texture`.
+        size : (width, height), optional
+            Output size; default the camera's (the camera is scaled to it otherwise).
+
+        Returns
+        -------
+        (h, w, 4) float32
+            RGBA, transparent (alpha 0) where the surface is not.
+        """
+        self._ensure_built()
+        if size is not None:
+            size = (int(size[0]), int(size[1]))
+        return self._inner.render(camera._inner, _mode(mode), _vertices(vertices), size, threads)
+
+    def export_obj(
+        self,
+        folder: str | os.PathLike[str],
+        camera: Camera,
+        mode: Mode = "full",
+        vertices: npt.ArrayLike | None = None,
+        *,
+        name: str = "model",
+    ) -> list[Path]:
+        """Write ``{name}.obj``, ``{name}.mtl`` and ``{name}.png`` (the atlas for ``camera``)
+        into ``folder`` (created if missing), atomically. Opens in Blender, MeshLab, trimesh.
+
+        Returns
+        -------
+        list of pathlib.Path
+            The OBJ, MTL and PNG written.
+        """
+        self._ensure_built()
+        paths = self._inner.export_obj(os.fspath(folder), name, camera._inner, _mode(mode), _vertices(vertices))
+        return [Path(p) for p in paths]
+
+    def export_glb(
+        self,
+        path: str | os.PathLike[str],
+        camera: Camera,
+        mode: Mode = "full",
+        vertices: npt.ArrayLike | None = None,
+    ) -> Path:
+        """Write a binary glTF 2.0 file with the atlas for ``camera`` embedded as PNG."""
+        self._ensure_built()
+        self._inner.export_glb(os.fspath(path), camera._inner, _mode(mode), _vertices(vertices))
+        return Path(path)
+
+    def _ensure_built(self) -> None:
+        if not self._inner.is_built():
+            self.build()
+
     def __repr__(self) -> str:
         kinds = [v.kind for v in self._views.values()]
         state = "built" if self._inner.is_built() else "not built"
@@ -212,4 +375,54 @@ class Model:
         )
 
 
-__all__ = ["Layer", "Model", "Provenance"]
+Mode = Literal["full", "independent", "dependent", "coverage"]
+_MODES = ("full", "independent", "dependent", "coverage")
+
+
+class BlendPoint(NamedTuple):
+    """A blend point: camera position, viewing direction (unit) and independent share."""
+
+    position: tuple[float, float, float]
+    direction: tuple[float, float, float]
+    value: float
+
+
+def _vec3(a: npt.ArrayLike, name: str) -> tuple[float, float, float]:
+    v = np.asarray(a, dtype=np.float64).reshape(-1)
+    if v.shape != (3,) or not np.isfinite(v).all():
+        raise ValueError(f"{name} must be 3 finite numbers, got {a!r}")
+    return float(v[0]), float(v[1]), float(v[2])
+
+
+def _blend_point(p: tuple[npt.ArrayLike, npt.ArrayLike, float]) -> BlendPoint:
+    try:
+        position, direction, value = p
+    except (TypeError, ValueError):
+        raise ValueError(f"a blend point is (position, direction, value), got {p!r}") from None
+    d = np.asarray(_vec3(direction, "blend point direction"))
+    n = float(np.linalg.norm(d))
+    if n == 0.0:
+        raise ValueError("blend point direction is zero; expected a non-zero vector")
+    dx, dy, dz = (float(x) for x in d / n)
+    v = float(value)
+    if not 0.0 <= v <= 1.0:
+        raise ValueError(f"blend point value must be in [0, 1], got {value!r}")
+    return BlendPoint(_vec3(position, "blend point position"), (dx, dy, dz), v)
+
+
+def _mode(mode: str) -> str:
+    if mode not in _MODES:
+        raise ValueError(f"mode must be one of {', '.join(map(repr, _MODES))}, got {mode!r}")
+    return mode
+
+
+def _vertices(vertices: npt.ArrayLike | None) -> npt.NDArray[np.float32] | None:
+    if vertices is None:
+        return None
+    v = np.ascontiguousarray(vertices, dtype=np.float32)
+    if v.ndim != 2 or v.shape[1] != 3:
+        raise ValueError(f"vertices must have shape (num_input_vertices, 3), got {v.shape}")
+    return v
+
+
+__all__ = ["BlendPoint", "Layer", "Mode", "Model", "Provenance"]

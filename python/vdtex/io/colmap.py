@@ -1,144 +1,112 @@
-"""Reader of COLMAP text models (``cameras.txt`` + ``images.txt``) into calibrated views.
+"""Reader of COLMAP models (``cameras`` + ``images``, text or binary) into calibrated views.
 
-The format is described at https://colmap.github.io/format.html. Only undistorted pinhole
-models are accepted (``PINHOLE`` and ``SIMPLE_PINHOLE``); ``points3D.txt`` is not read.
-Every error names the file and the line (``path:line: message``).
+The formats are described at https://colmap.github.io/format.html; ``points3D`` is not read. A
+model folder holds ``cameras.txt`` + ``images.txt`` or ``cameras.bin`` + ``images.bin``; when it
+holds both, the binary files are read, as COLMAP itself does (``model_format`` chooses).
+
+Camera models ``SIMPLE_PINHOLE`` and ``PINHOLE`` are read as they are. ``SIMPLE_RADIAL``,
+``RADIAL`` and ``OPENCV`` photos are undistorted when decoded: the record's camera is the pinhole
+camera with the same K and size, and :attr:`ViewRecord.image` resamples the photo (and its mask)
+to it (see :mod:`vdtex.io.undistort`). The fisheye and other models are refused.
+
+Every error names the file and the place: ``path:line: message`` for text files,
+``path: byte N (camera k of n): message`` for binary ones.
 """
 
 from __future__ import annotations
 
 import math
 import os
-from dataclasses import dataclass
+import struct
 from pathlib import Path
-from typing import NamedTuple
+from typing import Literal, NamedTuple
 
 import numpy as np
-import numpy.typing as npt
 
 from ..camera import Camera
 from ..errors import CameraError, FormatError
-from ..image import read_image
+from ._record import ViewRecord, find_mask
+from .undistort import Distortion
 
 __all__ = ["ViewRecord", "read_colmap"]
 
-# Parameter names of the supported camera models, in the order of cameras.txt.
-_MODELS: dict[str, tuple[str, ...]] = {
-    "SIMPLE_PINHOLE": ("f", "cx", "cy"),
-    "PINHOLE": ("fx", "fy", "cx", "cy"),
-}
+# COLMAP's camera models: model id → (name, parameter names in the order of cameras.txt/.bin).
+_MODELS: tuple[tuple[str, tuple[str, ...]], ...] = (
+    ("SIMPLE_PINHOLE", ("f", "cx", "cy")),
+    ("PINHOLE", ("fx", "fy", "cx", "cy")),
+    ("SIMPLE_RADIAL", ("f", "cx", "cy", "k")),
+    ("RADIAL", ("f", "cx", "cy", "k1", "k2")),
+    ("OPENCV", ("fx", "fy", "cx", "cy", "k1", "k2", "p1", "p2")),
+    ("OPENCV_FISHEYE", ("fx", "fy", "cx", "cy", "k1", "k2", "k3", "k4")),
+    ("FULL_OPENCV", ("fx", "fy", "cx", "cy", "k1", "k2", "p1", "p2", "k3", "k4", "k5", "k6")),
+    ("FOV", ("fx", "fy", "cx", "cy", "omega")),
+    ("SIMPLE_RADIAL_FISHEYE", ("f", "cx", "cy", "k")),
+    ("RADIAL_FISHEYE", ("f", "cx", "cy", "k1", "k2")),
+    ("THIN_PRISM_FISHEYE", ("fx", "fy", "cx", "cy", "k1", "k2", "p1", "p2", "k3", "k4", "sx1", "sy1")),
+    (
+        "RAD_TAN_THIN_PRISM_FISHEYE",
+        ("fx", "fy", "cx", "cy", "k0", "k1", "k2", "k3", "k4", "k5", "p0", "p1", "s0", "s1", "s2", "s3"),
+    ),
+)
+_PARAMS = dict(_MODELS)
+_SUPPORTED = ("SIMPLE_PINHOLE", "PINHOLE", "SIMPLE_RADIAL", "RADIAL", "OPENCV")
 _IMAGE_FIELDS = "IMAGE_ID QW QX QY QZ TX TY TZ CAMERA_ID NAME"
-
-
-@dataclass(frozen=True, eq=False)
-class ViewRecord:
-    """One calibrated photo of a COLMAP model; the pixels are decoded on each access.
-
-    Attributes
-    ----------
-    name : str
-        The NAME field of ``images.txt`` (the image path relative to the images folder).
-    camera : vdtex.Camera
-        Intrinsics, world→camera pose and size (width, height) of the photo.
-    image_path : pathlib.Path
-        The photo on disk (checked to exist when the model was read).
-    mask_path : pathlib.Path or None
-        The mask on disk, or None when the model was read without a masks folder.
-    """
-
-    name: str
-    camera: Camera
-    image_path: Path
-    mask_path: Path | None = None
-
-    @property
-    def image(self) -> npt.NDArray[np.uint8] | npt.NDArray[np.uint16]:
-        """Decode the photo (and its mask) from disk; nothing is cached.
-
-        Returns
-        -------
-        numpy.ndarray
-            (H, W, 3) RGB, or (H, W, 4) RGBA when a mask is present, the mask being the
-            alpha channel; dtype uint8 or uint16 (that of the photo). A grayscale photo is
-            repeated into three channels and an alpha channel of the photo itself is dropped.
-            An 8-bit mask is scaled by 257 for a 16-bit photo, a 16-bit mask rounded for an
-            8-bit photo.
-
-        Raises
-        ------
-        FileNotFoundError
-            The photo or mask was removed since the model was read.
-        vdtex.FormatError
-            A file cannot be decoded, the photo's size differs from the camera's, or the
-            mask's size differs from the photo's.
-        """
-        rgb = _to_rgb(read_image(self.image_path))
-        height, width = rgb.shape[:2]
-        cam_w, cam_h = self.camera.size
-        if (width, height) != (cam_w, cam_h):
-            raise FormatError(
-                f"{self.image_path}: image is {width}x{height} pixels but its camera in the "
-                f"COLMAP model is {cam_w}x{cam_h} (width x height)"
-            )
-        if self.mask_path is None:
-            return rgb
-        mask = read_image(self.mask_path)
-        mask = mask if mask.ndim == 2 else mask[..., 0]
-        if mask.shape != (height, width):
-            raise FormatError(
-                f"{self.mask_path}: mask is {mask.shape[1]}x{mask.shape[0]} pixels but its image "
-                f"{self.image_path} is {width}x{height} (width x height)"
-            )
-        return np.dstack([rgb, _convert_depth(mask, rgb.dtype)])
-
-    def __repr__(self) -> str:
-        width, height = self.camera.size
-        mask = None if self.mask_path is None else self.mask_path.name
-        return f"ViewRecord(name={self.name!r}, size={width}x{height}, mask={mask!r})"
 
 
 def read_colmap(
     sparse_dir: str | os.PathLike[str],
     images_dir: str | os.PathLike[str],
     masks_dir: str | os.PathLike[str] | None = None,
+    *,
+    model_format: Literal["auto", "text", "binary"] = "auto",
 ) -> list[ViewRecord]:
-    """Read the calibrated views of a COLMAP text model.
+    """Read the calibrated views of a COLMAP model (text or binary).
 
     Parameters
     ----------
     sparse_dir : str or pathlib.Path
-        Folder holding ``cameras.txt`` and ``images.txt``.
+        Folder holding ``cameras.txt`` and ``images.txt``, or ``cameras.bin`` and
+        ``images.bin`` (COLMAP's mapper writes them to numbered subfolders, ``sparse/0``).
     images_dir : str or pathlib.Path
-        Folder the NAME fields of ``images.txt`` are relative to.
+        Folder the NAME fields of the images are relative to.
     masks_dir : str or pathlib.Path, optional
         Folder of grayscale masks (0 = background). For image NAME the mask is the first of
         ``stem(NAME).png``, ``NAME.png`` (COLMAP's convention) and ``NAME`` that exists.
+    model_format : {"auto", "text", "binary"}, default "auto"
+        Which files to read. ``"auto"`` takes the binary pair when both ``.bin`` files
+        exist (COLMAP's own rule), else the text pair.
 
     Returns
     -------
     list of ViewRecord
-        One record per image, in the order of ``images.txt``. Files are checked to exist
-        here but decoded only by ``ViewRecord.image``.
+        One record per image, in the order of the images file. Files are checked to exist
+        here but decoded only by ``ViewRecord.image``. Records of SIMPLE_RADIAL, RADIAL and
+        OPENCV cameras with a non-zero coefficient carry their ``distortion`` and decode to
+        undistorted (H, W, 4) images; their ``camera`` is the pinhole camera of that image.
 
     Raises
     ------
     FileNotFoundError
-        A folder, ``cameras.txt``, ``images.txt``, a photo or a mask is missing.
+        A folder, the model files, a photo or a mask is missing.
     vdtex.FormatError
-        A line is malformed (wrong number of fields, unparsable number, duplicate or unknown
-        id, zero quaternion, non-positive size or focal length) or a camera model other than
-        PINHOLE / SIMPLE_PINHOLE is used.
+        A line or binary record is malformed (wrong number of fields, unparsable or
+        non-finite number, truncated file, wrong count, trailing bytes, duplicate or unknown
+        id, zero quaternion, non-positive size or focal length), or a camera model other than
+        SIMPLE_PINHOLE, PINHOLE, SIMPLE_RADIAL, RADIAL and OPENCV is used.
     """
     sparse, images = Path(sparse_dir), Path(images_dir)
     masks = None if masks_dir is None else Path(masks_dir)
     for folder in (sparse, images, masks):
         if folder is not None and not folder.is_dir():
             raise FileNotFoundError(f"COLMAP reader: folder not found: {folder}")
-    cameras_path, images_path = sparse / "cameras.txt", sparse / "images.txt"
-    intrinsics = _read_cameras(cameras_path)
+    binary = _binary_model(sparse, model_format)
+    ext = ".bin" if binary else ".txt"
+    cameras_path, images_path = sparse / f"cameras{ext}", sparse / f"images{ext}"
+    intrinsics = _read_cameras_bin(cameras_path) if binary else _read_cameras(cameras_path)
+    entries = _read_images_bin(images_path) if binary else _read_images(images_path)
     records = []
-    for entry in _read_images(images_path):
-        where = f"{images_path}:{entry.line}"
+    for entry in entries:
+        where = entry.where
         intr = intrinsics.get(entry.camera_id)
         if intr is None:
             known = ", ".join(str(i) for i in sorted(intrinsics)) or "none"
@@ -150,29 +118,79 @@ def read_colmap(
             camera = Camera(intr.K, entry.R, entry.t, size=intr.size)
         except CameraError as err:
             raise FormatError(
-                f"{where}: invalid camera for image {entry.name!r} (CAMERA_ID {entry.camera_id}, "
-                f"{cameras_path}:{intr.line}): {err}"
+                f"{where}: invalid camera for image {entry.name!r} (CAMERA_ID {entry.camera_id}, {intr.where}): {err}"
             ) from err
         image_path = images / entry.name
         if not image_path.is_file():
             raise FileNotFoundError(f"{where}: image {entry.name!r} not found: {image_path}")
         mask_path = None if masks is None else _find_mask(masks, entry.name, where)
-        records.append(ViewRecord(entry.name, camera, image_path, mask_path))
+        records.append(ViewRecord(entry.name, camera, image_path, mask_path, intr.distortion))
     return records
 
 
 class _Intrinsics(NamedTuple):
     K: np.ndarray
     size: tuple[int, int]
-    line: int
+    distortion: Distortion | None
+    where: str  # "cameras.txt:line" or "cameras.bin: byte N (camera k of n)"
 
 
 class _Image(NamedTuple):
-    line: int
+    where: str  # "images.txt:line" or "images.bin: byte N (image k of n)"
     R: np.ndarray
     t: np.ndarray
     camera_id: int
     name: str
+
+
+def _binary_model(sparse: Path, model_format: str) -> bool:
+    """Whether to read the binary model of `sparse` (see read_colmap's ``model_format``)."""
+    if model_format not in ("auto", "text", "binary"):
+        raise ValueError(f"model_format must be 'auto', 'text' or 'binary', got {model_format!r}")
+    if model_format != "auto":
+        return model_format == "binary"
+    names = ("cameras.bin", "images.bin", "cameras.txt", "images.txt")
+    found = [n for n in names if (sparse / n).is_file()]
+    if {"cameras.bin", "images.bin"} <= set(found):
+        return True
+    if {"cameras.txt", "images.txt"} <= set(found):
+        return False
+    raise FileNotFoundError(
+        f"COLMAP model not found in {sparse}: expected cameras.txt + images.txt or cameras.bin + "
+        f"images.bin, found {', '.join(found) or 'none of them'} (the mapper writes models to "
+        "numbered subfolders such as sparse/0)"
+    )
+
+
+def _intrinsics(model: str, values: list[float], size: tuple[int, int], where: str) -> _Intrinsics:
+    """Pinhole K and distortion of a supported model's parameters (finite, in file order)."""
+    if model not in _SUPPORTED:
+        raise FormatError(
+            f"{where}: camera model {model} is not supported; supported models: {', '.join(_SUPPORTED)} "
+            "(undistort the images first, e.g. with `colmap image_undistorter`)"
+        )
+    width, height = size
+    if not (0 < width < 2**32 and 0 < height < 2**32):
+        raise FormatError(f"{where}: WIDTH and HEIGHT must be positive integers, got {width} x {height}")
+    if model in ("PINHOLE", "OPENCV"):
+        fx, fy, cx, cy = values[:4]
+        coeffs = values[4:]
+    else:
+        fx, cx, cy = values[:3]
+        fy = fx
+        coeffs = values[3:]
+    if not (fx > 0 and fy > 0):
+        names = _PARAMS[model]
+        got = ", ".join(f"{n} = {v!r}" for n, v in zip(names, values) if n in ("f", "fx", "fy"))
+        raise FormatError(f"{where}: focal length must be positive, got {got}")
+    distortion = None
+    if coeffs and any(coeffs):
+        distortion = Distortion(model, tuple(coeffs))
+    K = np.array([[fx, 0.0, cx], [0.0, fy, cy], [0.0, 0.0, 1.0]])
+    return _Intrinsics(K, size, distortion, where)
+
+
+# --- text ------------------------------------------------------------------------------------
 
 
 def _read_cameras(path: Path) -> dict[int, _Intrinsics]:
@@ -186,13 +204,14 @@ def _read_cameras(path: Path) -> dict[int, _Intrinsics]:
         if len(fields) < 2:
             raise FormatError(f"{where}: expected CAMERA_ID MODEL WIDTH HEIGHT PARAMS[], got {len(fields)} field(s)")
         model = fields[1]
-        params = _MODELS.get(model)
+        params = _PARAMS.get(model)
         if params is None:
             raise FormatError(
-                f"{where}: camera model {model} is not supported; supported models: "
-                f"{', '.join(sorted(_MODELS))} (undistort the images first, e.g. with "
-                "`colmap image_undistorter`)"
+                f"{where}: unknown camera model {model!r}; supported models: {', '.join(_SUPPORTED)} "
+                f"(COLMAP's models: {', '.join(_PARAMS)})"
             )
+        if model not in _SUPPORTED:
+            _intrinsics(model, [], (0, 0), where)  # raises: not supported
         expected = ("CAMERA_ID", "MODEL", "WIDTH", "HEIGHT", *params)
         if len(fields) != len(expected):
             raise FormatError(
@@ -200,21 +219,18 @@ def _read_cameras(path: Path) -> dict[int, _Intrinsics]:
             )
         camera_id = _int(fields[0], "CAMERA_ID", where)
         width, height = (_int(f, n, where) for f, n in zip(fields[2:4], ("WIDTH", "HEIGHT")))
-        if not (0 < width < 2**32 and 0 < height < 2**32):
-            raise FormatError(f"{where}: WIDTH and HEIGHT must be positive integers, got {width} x {height}")
         values = [_float(f, n, where) for f, n in zip(fields[4:], params)]
-        if model == "SIMPLE_PINHOLE":
-            values.insert(0, values[0])
-        fx, fy, cx, cy = values
-        if not (fx > 0 and fy > 0):
-            raise FormatError(f"{where}: focal length must be positive, got {' '.join(fields[4:-2])}")
+        intr = _intrinsics(model, values, (width, height), where)
         if camera_id in cameras:
             raise FormatError(
-                f"{where}: duplicate CAMERA_ID {camera_id} (first defined on line {cameras[camera_id].line})"
+                f"{where}: duplicate CAMERA_ID {camera_id} (first defined on line {_line_of(cameras[camera_id])})"
             )
-        K = np.array([[fx, 0.0, cx], [0.0, fy, cy], [0.0, 0.0, 1.0]])
-        cameras[camera_id] = _Intrinsics(K, (width, height), line)
+        cameras[camera_id] = intr
     return cameras
+
+
+def _line_of(intr: _Intrinsics) -> str:
+    return intr.where.rsplit(":", 1)[-1]
 
 
 def _read_images(path: Path) -> list[_Image]:
@@ -240,7 +256,7 @@ def _read_images(path: Path) -> list[_Image]:
             raise FormatError(f"{where}: duplicate IMAGE_ID {image_id} (first used on line {first_line[image_id]})")
         first_line[image_id] = line
         R = _rotation(q, where)
-        images.append(_Image(line, R, np.array(t), camera_id, fields[9]))
+        images.append(_Image(where, R, np.array(t), camera_id, fields[9]))
         # The next line is this image's POINTS2D, whatever it holds. It may be absent only at
         # the very end of the file (a trailing empty line dropped by an editor).
         if i < len(lines):
@@ -262,33 +278,6 @@ def _check_points2d(line: int, text: str, path: Path, image_line: int) -> None:
         np.array(fields, dtype=np.float64)
     except ValueError:
         raise FormatError(f"{path}:{line}: {hint}, got unparsable numbers") from None
-
-
-def _rotation(q: list[float], where: str) -> np.ndarray:
-    """World→camera rotation, (3, 3) float64, of a Hamilton quaternion [w, x, y, z]."""
-    norm = math.hypot(*q)
-    if not norm > 0:
-        raise FormatError(
-            f"{where}: quaternion QW QX QY QZ = {' '.join(map(repr, q))} has zero length; expected a rotation"
-        )
-    w, x, y, z = (v / norm for v in q)
-    return np.array(
-        [
-            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
-        ]
-    )
-
-
-def _find_mask(masks_dir: Path, name: str, where: str) -> Path:
-    """First existing mask of image `name`: stem(NAME).png, NAME.png, NAME."""
-    names = (str(Path(name).with_suffix(".png")), f"{name}.png", name)
-    tried = [masks_dir / n for n in dict.fromkeys(names)]
-    for path in tried:
-        if path.is_file():
-            return path
-    raise FileNotFoundError(f"{where}: no mask for image {name!r}; tried {', '.join(str(p) for p in tried)}")
 
 
 def _lines(path: Path) -> list[tuple[int, str]]:
@@ -322,19 +311,155 @@ def _float(token: str, what: str, where: str) -> float:
     return value
 
 
-def _to_rgb(image: np.ndarray) -> np.ndarray:
-    """(H, W), (H, W, 1..4) → (H, W, 3), same dtype."""
-    if image.ndim == 2:
-        image = image[..., None]
-    if image.shape[2] < 3:
-        return np.repeat(image[..., :1], 3, axis=2)
-    return np.ascontiguousarray(image[..., :3])
+# --- binary ----------------------------------------------------------------------------------
 
 
-def _convert_depth(mask: np.ndarray, dtype: np.dtype) -> np.ndarray:
-    """8/16-bit mask → alpha of `dtype` (uint8 or uint16)."""
-    if mask.dtype == dtype:
-        return mask
-    if dtype == np.uint16:
-        return mask.astype(np.uint16) * np.uint16(257)
-    return ((mask.astype(np.uint32) + 128) // 257).astype(np.uint8)
+class _Bytes:
+    """Little-endian reader of a whole binary file that names the byte offset of every error."""
+
+    def __init__(self, path: Path) -> None:
+        try:
+            self.data = path.read_bytes()
+        except FileNotFoundError:
+            raise FileNotFoundError(f"COLMAP model file not found: {path}") from None
+        self.path = path
+        self.offset = 0
+
+    def take(self, fmt: str, what: str) -> tuple[float | int, ...]:
+        """Unpack `fmt` (little-endian) at the current offset and move past it."""
+        size = struct.calcsize("<" + fmt)
+        if self.offset + size > len(self.data):
+            raise FormatError(
+                f"{self.path}: byte {self.offset}: truncated: expected {what} ({size} bytes) but the file "
+                f"ends at byte {len(self.data)}"
+            )
+        values = struct.unpack_from("<" + fmt, self.data, self.offset)
+        self.offset += size
+        return values
+
+    def skip(self, size: int, what: str) -> None:
+        if self.offset + size > len(self.data):
+            raise FormatError(
+                f"{self.path}: byte {self.offset}: truncated: expected {what} ({size} bytes) but the file "
+                f"ends at byte {len(self.data)}"
+            )
+        self.offset += size
+
+    def cstring(self, what: str) -> str:
+        """A NUL-terminated UTF-8 string."""
+        end = self.data.find(b"\0", self.offset)
+        if end < 0:
+            raise FormatError(
+                f"{self.path}: byte {self.offset}: truncated: expected {what} ending in a NUL byte but the "
+                f"file ends at byte {len(self.data)} without one"
+            )
+        try:
+            text = self.data[self.offset : end].decode("utf-8")
+        except UnicodeDecodeError as err:
+            raise FormatError(f"{self.path}: byte {self.offset}: {what} is not UTF-8 ({err})") from None
+        if not text:
+            raise FormatError(f"{self.path}: byte {self.offset}: {what} is empty")
+        self.offset = end + 1
+        return text
+
+    def count(self, what: str) -> int:
+        (n,) = self.take("Q", what)
+        return int(n)
+
+    def at_end(self, done: int, total: int, counter: str, noun: str) -> None:
+        """Refuse a file that ends before record `done` + 1 of `total` (called before it)."""
+        if self.offset == len(self.data) and done < total:
+            raise FormatError(
+                f"{self.path}: byte {self.offset}: truncated: the file ends after {done} {noun}(s) but "
+                f"{counter} (byte 0) is {total}"
+            )
+
+    def finish(self, total: int, counter: str, noun: str) -> None:
+        """Refuse trailing bytes after the last record."""
+        extra = len(self.data) - self.offset
+        if extra:
+            raise FormatError(
+                f"{self.path}: byte {self.offset}: {extra} trailing byte(s) after the last of the {total} "
+                f"{noun}(s) that {counter} (byte 0) announces; wrong count or not a COLMAP {self.path.name}"
+            )
+
+
+def _read_cameras_bin(path: Path) -> dict[int, _Intrinsics]:
+    """Parse ``cameras.bin`` into {CAMERA_ID: intrinsics}."""
+    f = _Bytes(path)
+    total = f.count("num_cameras (uint64)")
+    cameras: dict[int, _Intrinsics] = {}
+    for k in range(1, total + 1):
+        f.at_end(k - 1, total, "num_cameras", "camera")
+        start = f.offset
+        where = f"{path}: byte {start} (camera {k} of {total})"
+        camera_id, model_id = (int(v) for v in f.take("Ii", f"CAMERA_ID (uint32) and MODEL_ID (int32) of camera {k}"))
+        if not 0 <= model_id < len(_MODELS):
+            ids = ", ".join(f"{i} {name}" for i, (name, _) in enumerate(_MODELS))
+            raise FormatError(
+                f"{where}: unknown camera model id {model_id} of CAMERA_ID {camera_id}; COLMAP's ids are {ids}"
+            )
+        model, params = _MODELS[model_id]
+        width, height = (int(v) for v in f.take("QQ", f"WIDTH and HEIGHT (uint64) of camera {k}"))
+        values = f.take(f"{len(params)}d", f"the {len(params)} parameters of camera {k} ({model}: {' '.join(params)})")
+        for name, value in zip(params, values):
+            if not math.isfinite(value):
+                raise FormatError(f"{where}: parameter {name} of CAMERA_ID {camera_id} ({model}) is {value}")
+        intr = _intrinsics(model, [float(v) for v in values], (width, height), where)
+        if camera_id in cameras:
+            raise FormatError(f"{where}: duplicate CAMERA_ID {camera_id} (first defined at {cameras[camera_id].where})")
+        cameras[camera_id] = intr
+    f.finish(total, "num_cameras", "camera")
+    return cameras
+
+
+def _read_images_bin(path: Path) -> list[_Image]:
+    """Parse ``images.bin`` (points2D are skipped)."""
+    f = _Bytes(path)
+    total = f.count("num_reg_images (uint64)")
+    images: list[_Image] = []
+    first: dict[int, str] = {}
+    for k in range(1, total + 1):
+        f.at_end(k - 1, total, "num_reg_images", "image")
+        where = f"{path}: byte {f.offset} (image {k} of {total})"
+        (image_id,) = (int(v) for v in f.take("I", f"IMAGE_ID (uint32) of image {k}"))
+        q = [float(v) for v in f.take("4d", f"QW QX QY QZ (double) of image {k}")]
+        t = [float(v) for v in f.take("3d", f"TX TY TZ (double) of image {k}")]
+        (camera_id,) = (int(v) for v in f.take("I", f"CAMERA_ID (uint32) of image {k}"))
+        name = f.cstring(f"the NAME of image {k}")
+        n_points = f.count(f"num_points2D (uint64) of image {k}")
+        f.skip(24 * n_points, f"the {n_points} POINTS2D (X, Y double, POINT3D_ID int64) of image {k}")
+        for label, value in zip(("QW", "QX", "QY", "QZ", "TX", "TY", "TZ"), q + t):
+            if not math.isfinite(value):
+                raise FormatError(f"{where}: {label} of image {name!r} must be a finite number, got {value}")
+        if image_id in first:
+            raise FormatError(f"{where}: duplicate IMAGE_ID {image_id} (first used at {first[image_id]})")
+        first[image_id] = where
+        images.append(_Image(where, _rotation(q, where), np.array(t), camera_id, name))
+    f.finish(total, "num_reg_images", "image")
+    return images
+
+
+# --- shared ----------------------------------------------------------------------------------
+
+
+def _rotation(q: list[float], where: str) -> np.ndarray:
+    """World→camera rotation, (3, 3) float64, of a Hamilton quaternion [w, x, y, z]."""
+    norm = math.hypot(*q)
+    if not norm > 0:
+        raise FormatError(
+            f"{where}: quaternion QW QX QY QZ = {' '.join(map(repr, q))} has zero length; expected a rotation"
+        )
+    w, x, y, z = (v / norm for v in q)
+    return np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+        ]
+    )
+
+
+def _find_mask(masks_dir: Path, name: str, where: str) -> Path:
+    """First existing mask of image `name`: stem(NAME).png, NAME.png, NAME."""
+    return find_mask(masks_dir, [str(Path(name).with_suffix(".png")), f"{name}.png", name], where, name)

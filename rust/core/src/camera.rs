@@ -51,6 +51,22 @@ impl Camera {
         Ok(Camera { k: DMat3::from_cols_array_2d(&k).transpose(), r, t: DVec3::from(t), size })
     }
 
+    /// The same camera for an image of another size: K scaled per axis, so every pixel keeps the
+    /// same place on the image plane.
+    pub fn resized(&self, size: (u32, u32)) -> Result<Camera> {
+        if size.0 == 0 || size.1 == 0 {
+            return Err(Error::Camera(format!("size must be positive (width, height), got {size:?}")));
+        }
+        let (sx, sy) = (size.0 as f64 / self.size.0 as f64, size.1 as f64 / self.size.1 as f64);
+        let mut k = self.k;
+        k.x_axis.x *= sx;
+        k.y_axis.x *= sx;
+        k.z_axis.x *= sx;
+        k.y_axis.y *= sy;
+        k.z_axis.y *= sy;
+        Ok(Camera { k, size, ..*self })
+    }
+
     pub fn fx(&self) -> f64 {
         self.k.x_axis.x
     }

@@ -1,4 +1,5 @@
-//! Reading images (PNG, JPEG) through the `image` crate, keeping their bit depth.
+//! Reading images (PNG, JPEG) through the `image` crate, keeping their bit depth; float32 RGBA
+//! OpenEXR files through the `exr` crate.
 
 use crate::error::{Error, Result};
 use std::path::Path;
@@ -75,6 +76,83 @@ pub fn write_png(path: &Path, width: u32, height: u32, channels: u32, pixels: &P
     })
 }
 
+/// Writes float32 RGBA pixels (row-major, top row first) as an OpenEXR file, atomically.
+///
+/// The channels are stored as 32-bit floats with lossless ZIP compression, so reading the file
+/// back gives the same bits; infinities and NaNs are kept as they are.
+pub fn write_exr(path: &Path, width: u32, height: u32, rgba: &[[f32; 4]]) -> Result<()> {
+    let (w, h) = (width as usize, height as usize);
+    if w == 0 || h == 0 {
+        return Err(Error::Value(format!(
+            "{}: an EXR image needs a positive size, got {width}×{height}",
+            path.display()
+        )));
+    }
+    if rgba.len() != w * h {
+        return Err(Error::Value(format!(
+            "rgba has {} pixels, expected {} for a {width}×{height} image",
+            rgba.len(),
+            w * h
+        )));
+    }
+    use exr::prelude::{Encoding, Image, SpecificChannels, Vec2, WritableImage};
+    let channels = SpecificChannels::rgba(|Vec2(x, y): Vec2<usize>| {
+        let [r, g, b, a] = rgba[y * w + x];
+        (r, g, b, a)
+    });
+    let image = Image::from_encoded_channels((w, h), Encoding::SMALL_LOSSLESS, channels);
+    let mut bytes = std::io::Cursor::new(Vec::new());
+    image
+        .write()
+        .to_buffered(&mut bytes)
+        .map_err(|e| Error::Format(format!("{}: could not encode EXR ({e})", path.display())))?;
+    write_atomically(path, |tmp| {
+        std::fs::write(tmp, bytes.get_ref()).map_err(|e| Error::Io { path: path.to_path_buf(), source: e })
+    })
+}
+
+/// Reads the first RGB(A) layer of an OpenEXR file as float32 RGBA, row-major, top row first:
+/// `(width, height, pixels)`. Half and uint samples are converted to float; a missing alpha
+/// channel reads as 1.
+pub fn read_exr(path: &Path) -> Result<(u32, u32, Vec<[f32; 4]>)> {
+    use exr::prelude::{ReadChannels, ReadLayers};
+    let bytes = std::fs::read(path).map_err(|e| Error::Io { path: path.to_path_buf(), source: e })?;
+    let image = exr::prelude::read()
+        .no_deep_data()
+        .largest_resolution_level()
+        .rgba_channels(
+            |size, _| (size.width(), vec![[0.0, 0.0, 0.0, 1.0]; size.area()]),
+            |(w, px): &mut (usize, Vec<[f32; 4]>), pos, (r, g, b, a): (f32, f32, f32, f32)| {
+                px[pos.y() * *w + pos.x()] = [r, g, b, a];
+            },
+        )
+        .first_valid_layer()
+        .all_attributes()
+        .from_buffered(std::io::Cursor::new(bytes))
+        .map_err(|e| Error::Format(format!("{}: not a readable OpenEXR RGB(A) image ({e})", path.display())))?;
+    let size = image.layer_data.size;
+    let (width, height) = (u32::try_from(size.width()), u32::try_from(size.height()));
+    let (Ok(width), Ok(height)) = (width, height) else {
+        return Err(Error::Format(format!("{}: EXR image of {}×{} is too large", path.display(), size.0, size.1)));
+    };
+    Ok((width, height, image.layer_data.channel_data.pixels.1))
+}
+
+/// Float RGBA in [0, 1] → 8-bit RGBA: clipped to [0, 1], ×255, rounded; NaN gives 0.
+pub fn to_rgba8(rgba: &[[f32; 4]]) -> Vec<u8> {
+    use rayon::prelude::*;
+    let mut out = vec![0u8; rgba.len() * 4];
+    out.par_chunks_mut(4 * 4096).zip(rgba.par_chunks(4096)).for_each(|(o, p)| {
+        for (o, p) in o.chunks_exact_mut(4).zip(p) {
+            for c in 0..4 {
+                // `as u8` saturates and maps NaN to 0.
+                o[c] = (p[c].clamp(0.0, 1.0) * 255.0).round() as u8;
+            }
+        }
+    });
+    out
+}
+
 /// Runs `write` on a temporary path in the target's folder and renames it over `path`.
 pub fn write_atomically(path: &Path, write: impl FnOnce(&Path) -> Result<()>) -> Result<()> {
     let name = path.file_name().ok_or_else(|| Error::Value(format!("{}: not a file path", path.display())))?;
@@ -85,4 +163,88 @@ pub fn write_atomically(path: &Path, write: impl FnOnce(&Path) -> Result<()>) ->
         let _ = std::fs::remove_file(&tmp);
     }
     out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A fresh, empty folder for one test.
+    fn scratch(name: &str) -> std::path::PathBuf {
+        let dir = std::env::temp_dir().join(format!("vdtex-image-{}-{name}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).unwrap();
+        dir
+    }
+
+    #[test]
+    fn exr_round_trip_is_exact() {
+        let dir = scratch("exr");
+        let (w, h) = (7u32, 5u32);
+        let mut px: Vec<[f32; 4]> = (0..w * h)
+            .map(|i| {
+                let f = i as f32;
+                [f / 3.0, -f * 1e-7, f * 1234.567, 1.0 / (f + 0.3)]
+            })
+            .collect();
+        px[3] = [f32::INFINITY, f32::NEG_INFINITY, f32::NAN, f32::MIN_POSITIVE / 4.0];
+        let path = dir.join("a.exr");
+        write_exr(&path, w, h, &px).unwrap();
+        let (rw, rh, back) = read_exr(&path).unwrap();
+        assert_eq!((rw, rh), (w, h));
+        assert_eq!(back.len(), px.len());
+        for (a, b) in px.iter().zip(&back) {
+            for c in 0..4 {
+                assert!(a[c].to_bits() == b[c].to_bits() || (a[c].is_nan() && b[c].is_nan()), "{a:?} vs {b:?}");
+            }
+        }
+        // Only the file itself: no temporary left beside it.
+        assert_eq!(std::fs::read_dir(&dir).unwrap().count(), 1);
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn exr_without_alpha_reads_alpha_one() {
+        let dir = scratch("rgb");
+        let path = dir.join("rgb.exr");
+        exr::prelude::write_rgb_file(&path, 3, 2, |x, y| (x as f32, y as f32, 0.5f32)).unwrap();
+        let (w, h, px) = read_exr(&path).unwrap();
+        assert_eq!((w, h), (3, 2));
+        assert_eq!(px[5], [2.0, 1.0, 0.5, 1.0]);
+        assert!(px.iter().all(|p| p[3] == 1.0));
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn exr_errors_name_the_file() {
+        let dir = scratch("bad");
+        let junk = dir.join("junk.exr");
+        std::fs::write(&junk, b"v/1\x01 this is not an exr file").unwrap();
+        let e = read_exr(&junk).unwrap_err();
+        assert!(matches!(e, Error::Format(_)) && e.to_string().contains("junk.exr"), "{e}");
+        let png = dir.join("p.png");
+        write_png(&png, 1, 1, 1, &Pixels::U8(vec![7])).unwrap();
+        assert!(matches!(read_exr(&png), Err(Error::Format(m)) if m.contains("p.png")));
+        let missing = read_exr(&dir.join("missing.exr")).unwrap_err();
+        assert!(matches!(&missing, Error::Io { source, .. } if source.kind() == std::io::ErrorKind::NotFound));
+
+        let e = write_exr(&dir.join("x.exr"), 2, 2, &[[0.0; 4]; 3]).unwrap_err();
+        assert!(matches!(&e, Error::Value(m) if m.contains("3 pixels, expected 4")), "{e}");
+        assert!(matches!(write_exr(&dir.join("x.exr"), 0, 2, &[]), Err(Error::Value(_))));
+        // A folder in the way of the rename: the error is reported, the temporary removed.
+        std::fs::create_dir(dir.join("d.exr")).unwrap();
+        assert!(write_exr(&dir.join("d.exr"), 1, 1, &[[1.0; 4]]).is_err());
+        let mut left: Vec<_> = std::fs::read_dir(&dir).unwrap().map(|e| e.unwrap().file_name()).collect();
+        left.sort();
+        assert_eq!(left, ["d.exr", "junk.exr", "p.png"]);
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn rgba8_clips_and_rounds() {
+        let px = [[-1.0, 0.0, 0.5, 1.0], [2.0, f32::NAN, 0.1, f32::INFINITY], [0.998, 0.002, 1.0 / 255.0, 0.5 / 255.0]];
+        assert_eq!(to_rgba8(&px), [0, 0, 128, 255, 255, 0, 26, 255, 254, 1, 1, 1]);
+        let many = vec![[0.25f32; 4]; 10_000];
+        assert!(to_rgba8(&many).iter().all(|&v| v == 64));
+    }
 }

@@ -5,9 +5,12 @@
 //! [`view::View`] (camera + image, rasterised on the GPU into per-cell samples) → pyramids →
 //! texture atlas → render.
 
+pub mod atlas;
+pub mod blend;
 pub mod camera;
 pub mod cells;
 pub mod error;
+pub mod export;
 pub mod fade;
 pub mod gpu;
 pub mod hemisphere;
@@ -15,7 +18,9 @@ pub mod image;
 pub mod mesh;
 pub mod model;
 pub mod pyramid;
+pub mod recon;
 pub mod surface;
+pub mod threads;
 pub mod view;
 
 pub use camera::Camera;

@@ -11,6 +11,7 @@ use crate::mesh::{Mesh, MeshReport, newell_normal};
 use glam::{Vec2, Vec3};
 use rayon::prelude::*;
 use std::collections::HashMap;
+use std::sync::Arc;
 
 /// The (u, v) of a cell's corners in order P00, P10, P11, P01. Edge e runs from corner e to
 /// corner (e + 1) % 4: e0 is v = 0, e1 is u = 1, e2 is v = 1, e3 is u = 0.
@@ -52,6 +53,8 @@ impl DirMap {
 #[derive(Clone, Debug)]
 pub struct Surface {
     layers: u32,
+    /// How the cell-mesh vertices derive from the input vertices, for [`Surface::deformed`].
+    recipe: Arc<Recipe>,
     /// Cell-mesh vertices: the input vertices, then edge midpoints, then face centroids.
     positions: Vec<Vec3>,
     /// Smooth normals at the cell-mesh vertices (area-weighted face normals, interpolated).
@@ -71,7 +74,72 @@ pub struct Surface {
     report: MeshReport,
 }
 
+/// The input mesh and its derived vertices: enough to recompute positions and normals when the
+/// input vertices move (same topology).
+#[derive(Clone, Debug)]
+struct Recipe {
+    mesh: Mesh,
+    derived_offsets: Vec<u32>,
+    derived_indices: Vec<u32>,
+}
+
+impl Recipe {
+    /// Cell-mesh positions (input vertices, then the averages of the derived vertices) and smooth
+    /// normals (area-weighted face normals at input vertices, averaged like the positions).
+    fn geometry(&self, input: &[Vec3]) -> (Vec<Vec3>, Vec<Vec3>) {
+        let mesh = &self.mesh;
+        let nf = mesh.num_faces();
+        let mut normals = vec![Vec3::ZERO; input.len()];
+        for f in 0..nf {
+            let face = mesh.face(f);
+            let fnormal = newell_normal(input, face);
+            for &i in face {
+                normals[i as usize] += fnormal;
+            }
+        }
+        for n in normals.iter_mut() {
+            *n = n.normalize_or_zero();
+        }
+        let mut positions = input.to_vec();
+        for w in self.derived_offsets.windows(2) {
+            let of = &self.derived_indices[w[0] as usize..w[1] as usize];
+            positions.push(of.iter().map(|&i| input[i as usize]).sum::<Vec3>() / of.len() as f32);
+            let n = of.iter().map(|&i| normals[i as usize]).sum::<Vec3>().normalize_or_zero();
+            // Opposite normals cancel at a fold: fall back to the polygon's own normal.
+            normals.push(if n == Vec3::ZERO { newell_normal(input, of).normalize_or_zero() } else { n });
+        }
+        for n in normals.iter_mut() {
+            if *n == Vec3::ZERO {
+                *n = Vec3::Z;
+            }
+        }
+        (positions, normals)
+    }
+}
+
 impl Surface {
+    /// The same cells on moved input vertices (same topology): positions, normals and so every
+    /// point and frame follow; keys, adjacency and everything stored per cell stay valid.
+    pub fn deformed(&self, vertices: &[Vec3]) -> Result<Surface> {
+        let expected = self.recipe.mesh.positions.len();
+        if vertices.len() != expected {
+            return Err(Error::Value(format!(
+                "vertices array: expected ({expected}, 3) — one position per input vertex — got ({}, 3)",
+                vertices.len()
+            )));
+        }
+        if let Some(i) = vertices.iter().position(|v| !v.is_finite()) {
+            return Err(Error::Value(format!("vertices array: vertex {i} has a non-finite position")));
+        }
+        let (positions, normals) = self.recipe.geometry(vertices);
+        Ok(Surface { positions, normals, ..self.clone() })
+    }
+
+    /// Number of input vertices (the length `vertices=` arrays must have).
+    pub fn num_input_vertices(&self) -> usize {
+        self.recipe.mesh.positions.len()
+    }
+
     /// Builds the cells of a cleaned mesh with layers 0..=`layers`.
     pub fn new(mesh: &Mesh, report: MeshReport, layers: u32) -> Result<Surface> {
         if layers > cells::MAX_LAYERS {
@@ -81,18 +149,10 @@ impl Surface {
         // Mixed meshes split every face (quads too): a quad kept whole beside a split triangle
         // would meet two half-edges along one edge (a T-junction) and break the adjacency.
         let all_quads = (0..nf).all(|f| mesh.face(f).len() == 4);
-        let mut positions = mesh.positions.clone();
-        let face_normals: Vec<Vec3> = (0..nf).map(|f| newell_normal(&mesh.positions, mesh.face(f))).collect();
-        let mut normals = vec![Vec3::ZERO; positions.len()];
-        for (f, fnormal) in face_normals.iter().enumerate() {
-            for &i in mesh.face(f) {
-                normals[i as usize] += *fnormal;
-            }
-        }
-        for n in normals.iter_mut() {
-            *n = n.normalize_or_zero();
-        }
         let mut cells_out: Vec<[u32; 4]> = Vec::with_capacity(if all_quads { nf } else { mesh.face_indices.len() });
+        // Derived vertices (edge midpoints, face centroids) as averages of input vertices (CSR).
+        let (mut derived_offsets, mut derived_indices) = (vec![0u32], Vec::new());
+        let num_input = mesh.positions.len() as u32;
         if all_quads {
             for f in 0..nf {
                 let q = mesh.face(f);
@@ -100,26 +160,21 @@ impl Surface {
             }
         } else {
             let mut midpoint: HashMap<(u32, u32), u32> = HashMap::with_capacity(mesh.face_indices.len());
-            for (f, fnormal) in face_normals.iter().enumerate() {
+            let mut derive = |of: &[u32]| {
+                derived_indices.extend_from_slice(of);
+                derived_offsets.push(derived_indices.len() as u32);
+                num_input + derived_offsets.len() as u32 - 2
+            };
+            for f in 0..nf {
                 let face = mesh.face(f);
                 let n = face.len();
                 let mut mids = Vec::with_capacity(n);
                 for k in 0..n {
                     let (a, b) = (face[k], face[(k + 1) % n]);
-                    let key = (a.min(b), a.max(b));
-                    let m = *midpoint.entry(key).or_insert_with(|| {
-                        positions.push(0.5 * (positions[a as usize] + positions[b as usize]));
-                        let nm = (normals[a as usize] + normals[b as usize]).normalize_or_zero();
-                        normals.push(if nm == Vec3::ZERO { fnormal.normalize_or_zero() } else { nm });
-                        (positions.len() - 1) as u32
-                    });
+                    let m = *midpoint.entry((a.min(b), a.max(b))).or_insert_with(|| derive(&[a, b]));
                     mids.push(m);
                 }
-                let centroid = face.iter().map(|&i| positions[i as usize]).sum::<Vec3>() / n as f32;
-                let nc = face.iter().map(|&i| normals[i as usize]).sum::<Vec3>().normalize_or_zero();
-                positions.push(centroid);
-                normals.push(if nc == Vec3::ZERO { fnormal.normalize_or_zero() } else { nc });
-                let c = (positions.len() - 1) as u32;
+                let c = derive(face);
                 for k in 0..n {
                     // Corner k: its vertex, the midpoint of the edge leaving it, the centroid,
                     // the midpoint of the edge arriving at it — counter-clockwise like the face.
@@ -127,11 +182,8 @@ impl Surface {
                 }
             }
         }
-        for n in normals.iter_mut() {
-            if *n == Vec3::ZERO {
-                *n = Vec3::Z;
-            }
-        }
+        let recipe = Recipe { mesh: mesh.clone(), derived_offsets, derived_indices };
+        let (positions, normals) = recipe.geometry(&mesh.positions);
         if cells_out.len() >= u32::MAX as usize - 1 {
             return Err(Error::Mesh(format!(
                 "the mesh makes {} cells; at most 2^32 - 2 are supported",
@@ -156,6 +208,7 @@ impl Surface {
         }
         Ok(Surface {
             layers,
+            recipe: Arc::new(recipe),
             positions,
             normals,
             cells: cells_out,

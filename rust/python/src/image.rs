@@ -1,8 +1,9 @@
-//! `read_image()`: PNG/JPEG decoding through the `image` crate, keeping the bit depth.
+//! `read_image()`: PNG/JPEG decoding through the `image` crate, keeping the bit depth;
+//! `write_png()`; `read_exr()` / `write_exr()`: float32 RGBA OpenEXR.
 
 use crate::errors::IntoPy;
 use numpy::ndarray::{Array2, Array3};
-use numpy::{IntoPyArray, PyArrayDyn, PyArrayMethods, PyUntypedArrayMethods};
+use numpy::{IntoPyArray, PyArray3, PyArrayDyn, PyArrayMethods, PyUntypedArrayMethods};
 use pyo3::exceptions::{PyTypeError, PyValueError};
 use pyo3::prelude::*;
 use vdtex_core::image::Pixels;
@@ -42,4 +43,39 @@ pub fn write_png(py: Python<'_>, path: std::path::PathBuf, array: &Bound<'_, PyA
         return Err(PyTypeError::new_err("write_png takes a uint8 or uint16 numpy array"));
     };
     py.detach(move || vdtex_core::image::write_png(&path, dims.0, dims.1, dims.2, &pixels)).py_err()
+}
+
+/// Writes a (H, W, 4) or (H, W, 3) float32 C-contiguous array as a float32 RGBA OpenEXR file,
+/// atomically; a missing alpha channel is written as 1.
+#[pyfunction]
+pub fn write_exr(py: Python<'_>, path: std::path::PathBuf, array: &Bound<'_, PyAny>) -> PyResult<()> {
+    let a =
+        array.cast::<PyArrayDyn<f32>>().map_err(|_| PyTypeError::new_err("write_exr takes a float32 numpy array"))?;
+    let (h, w, c) = match *a.shape() {
+        [h, w, c @ (3 | 4)] => (h, w, c),
+        ref shape => {
+            return Err(PyValueError::new_err(format!(
+                "an EXR image must have shape (H, W, 3) or (H, W, 4), got {shape:?}"
+            )));
+        }
+    };
+    let (Ok(width), Ok(height)) = (u32::try_from(w), u32::try_from(h)) else {
+        return Err(PyValueError::new_err(format!("an EXR image of {w}×{h} is too large")));
+    };
+    let ro = a.readonly();
+    let flat = ro.as_slice().map_err(|_| PyValueError::new_err("write_exr takes a C-contiguous array"))?;
+    let rgba: Vec<[f32; 4]> = if c == 4 {
+        flat.chunks_exact(4).map(|p| [p[0], p[1], p[2], p[3]]).collect()
+    } else {
+        flat.chunks_exact(3).map(|p| [p[0], p[1], p[2], 1.0]).collect()
+    };
+    py.detach(move || vdtex_core::image::write_exr(&path, width, height, &rgba)).py_err()
+}
+
+/// Reads an OpenEXR file's first RGB(A) layer as (H, W, 4) float32; a missing alpha reads as 1.
+#[pyfunction]
+pub fn read_exr(py: Python<'_>, path: std::path::PathBuf) -> PyResult<Bound<'_, PyArray3<f32>>> {
+    let (w, h, rgba) = py.detach(move || vdtex_core::image::read_exr(&path)).py_err()?;
+    let flat = rgba.into_flattened();
+    Ok(Array3::from_shape_vec((h as usize, w as usize, 4), flat).expect("h×w×4").into_pyarray(py))
 }

@@ -6,6 +6,7 @@
 
 use pyo3::prelude::*;
 
+mod blend;
 mod camera;
 mod errors;
 mod gpu;
@@ -21,10 +22,13 @@ fn _vdtex(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<camera::PyCamera>()?;
     m.add_class::<view::PyView>()?;
     m.add_class::<model::PyModel>()?;
+    m.add_class::<blend::PyBlendFunction>()?;
     m.add_function(wrap_pyfunction!(gpu::gpu_info, m)?)?;
     m.add_function(wrap_pyfunction!(gpu::rasterize, m)?)?;
     m.add_function(wrap_pyfunction!(image::read_image, m)?)?;
     m.add_function(wrap_pyfunction!(image::write_png, m)?)?;
+    m.add_function(wrap_pyfunction!(image::read_exr, m)?)?;
+    m.add_function(wrap_pyfunction!(image::write_exr, m)?)?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     Ok(())
 }

@@ -1,16 +1,18 @@
 //! `vdtex._vdtex.Model`: views and the pyramids built from them.
 
+use crate::camera::PyCamera;
 use crate::errors::IntoPy;
 use crate::surface::PySurface;
 use crate::view::PyView;
-use numpy::ndarray::{Array2, Array4};
-use numpy::{IntoPyArray, PyArray1, PyArray2, PyArray4, PyReadonlyArray2};
+use numpy::ndarray::{Array2, Array3, Array4};
+use numpy::{IntoPyArray, PyArray1, PyArray2, PyArray3, PyArray4, PyReadonlyArray2};
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use std::sync::{Arc, Mutex};
 use vdtex_core::fade::FadeCurve;
 use vdtex_core::model::{Extreme, Model, Settings};
 use vdtex_core::pyramid::{Pyramid, upsample};
+use vdtex_core::recon::Mode;
 
 #[pyclass(module = "vdtex._vdtex", name = "Model", frozen)]
 pub struct PyModel {
@@ -59,6 +61,10 @@ impl PyModel {
     fn lock(&self) -> PyResult<std::sync::MutexGuard<'_, Model>> {
         self.inner.lock().map_err(|_| PyValueError::new_err("model lock poisoned"))
     }
+    /// The lock as a core error, for use inside `py.detach`.
+    fn lock_core(&self) -> vdtex_core::Result<std::sync::MutexGuard<'_, Model>> {
+        self.inner.lock().map_err(|_| vdtex_core::Error::Value("model lock poisoned".into()))
+    }
     fn built(&self) -> PyResult<(Arc<Pyramid>, Arc<vdtex_core::Surface>)> {
         let m = self.lock()?;
         match (m.is_built().py_err()?, m.pyramid()) {
@@ -73,9 +79,20 @@ impl PyModel {
 #[pymethods]
 impl PyModel {
     #[new]
-    fn new(surface: &PySurface, hemisphere: u32, supersample: u32, unseen_color: (f32, f32, f32)) -> PyResult<Self> {
-        let settings =
-            Settings { hemisphere, supersample, unseen_color: [unseen_color.0, unseen_color.1, unseen_color.2] };
+    #[pyo3(signature = (surface, hemisphere, supersample, unseen_color, texels_per_cell=None))]
+    fn new(
+        surface: &PySurface,
+        hemisphere: u32,
+        supersample: u32,
+        unseen_color: (f32, f32, f32),
+        texels_per_cell: Option<u32>,
+    ) -> PyResult<Self> {
+        let settings = Settings {
+            hemisphere,
+            supersample,
+            unseen_color: [unseen_color.0, unseen_color.1, unseen_color.2],
+            texels_per_cell,
+        };
         Ok(PyModel { inner: Mutex::new(Model::new(surface.inner.clone(), settings).py_err()?) })
     }
     /// Adds a view; returns its id in this model.
@@ -153,4 +170,118 @@ impl PyModel {
     fn nbytes(&self) -> PyResult<usize> {
         Ok(self.built()?.0.bytes())
     }
+
+    /// (atlas side A, texels per cell T).
+    fn atlas_info(&self, py: Python<'_>) -> PyResult<(u32, u32)> {
+        let a = py.detach(|| self.lock_core()?.atlas()).py_err()?;
+        Ok((a.size(), a.texels_per_cell()))
+    }
+    /// Sets the blend points [(position, direction, value)] and falloffs (None = defaults).
+    #[pyo3(signature = (points, c_v=None, c_p=None))]
+    fn set_blend(&self, points: Vec<([f32; 3], [f32; 3], f32)>, c_v: Option<f32>, c_p: Option<f32>) -> PyResult<()> {
+        let pts = crate::blend::points_of(points)?;
+        self.lock()?.set_blend(pts, c_v, c_p).py_err()
+    }
+    /// (c_v, c_p) in use.
+    fn blend_falloff(&self) -> PyResult<(f32, f32)> {
+        let m = self.lock()?;
+        Ok((m.blend().c_v(), m.blend().c_p()))
+    }
+    /// [(view id, (r, g, b))] of the independent views in coverage images.
+    fn coverage_colors(&self) -> PyResult<Vec<(u64, (f32, f32, f32))>> {
+        Ok(self.lock()?.coverage_colors().py_err()?.into_iter().map(|(i, c)| (i, (c[0], c[1], c[2]))).collect())
+    }
+    /// The atlas for a camera: ((A, A, 4) float32, depth, blend value).
+    #[pyo3(signature = (camera, mode, vertices=None, threads=None))]
+    fn texture<'py>(
+        &self,
+        py: Python<'py>,
+        camera: &PyCamera,
+        mode: &str,
+        vertices: Option<PyReadonlyArray2<'py, f32>>,
+        threads: Option<usize>,
+    ) -> PyResult<(Bound<'py, PyArray3<f32>>, f64, f32)> {
+        let mode: Mode = mode.parse().py_err()?;
+        let verts = vertices.map(|v| vec3s(&v, "vertices")).transpose()?;
+        let cam = camera.inner;
+        let t = py.detach(|| self.lock_core()?.texture(&cam, mode, verts.as_deref(), threads)).py_err()?;
+        let a = t.size as usize;
+        let arr = Array3::from_shape_vec((a, a, 4), bytemuck_flat(t.rgba)).expect("A×A×4");
+        Ok((arr.into_pyarray(py), t.depth, t.blend))
+    }
+    /// Writes {name}.obj/.mtl/.png into folder; returns their paths.
+    #[pyo3(signature = (folder, name, camera, mode, vertices=None))]
+    fn export_obj(
+        &self,
+        py: Python<'_>,
+        folder: std::path::PathBuf,
+        name: &str,
+        camera: &PyCamera,
+        mode: &str,
+        vertices: Option<PyReadonlyArray2<'_, f32>>,
+    ) -> PyResult<Vec<std::path::PathBuf>> {
+        let mode: Mode = mode.parse().py_err()?;
+        let verts = vertices.map(|v| vec3s(&v, "vertices")).transpose()?;
+        let cam = camera.inner;
+        py.detach(|| self.lock_core()?.export_obj(&folder, name, &cam, mode, verts.as_deref())).py_err()
+    }
+    /// Writes a GLB with the atlas for the camera embedded.
+    #[pyo3(signature = (path, camera, mode, vertices=None))]
+    fn export_glb(
+        &self,
+        py: Python<'_>,
+        path: std::path::PathBuf,
+        camera: &PyCamera,
+        mode: &str,
+        vertices: Option<PyReadonlyArray2<'_, f32>>,
+    ) -> PyResult<()> {
+        let mode: Mode = mode.parse().py_err()?;
+        let verts = vertices.map(|v| vec3s(&v, "vertices")).transpose()?;
+        let cam = camera.inner;
+        py.detach(|| self.lock_core()?.export_glb(&path, &cam, mode, verts.as_deref())).py_err()
+    }
+    /// Depth of a render camera.
+    #[pyo3(signature = (camera, vertices=None))]
+    fn camera_depth(
+        &self,
+        py: Python<'_>,
+        camera: &PyCamera,
+        vertices: Option<PyReadonlyArray2<'_, f32>>,
+    ) -> PyResult<f64> {
+        let verts = vertices.map(|v| vec3s(&v, "vertices")).transpose()?;
+        let cam = camera.inner;
+        py.detach(|| self.lock_core()?.camera_depth(&cam, verts.as_deref())).py_err()
+    }
+    /// The textured surface from a camera: (h, w, 4) float32.
+    #[pyo3(signature = (camera, mode, vertices=None, size=None, threads=None))]
+    fn render<'py>(
+        &self,
+        py: Python<'py>,
+        camera: &PyCamera,
+        mode: &str,
+        vertices: Option<PyReadonlyArray2<'py, f32>>,
+        size: Option<(u32, u32)>,
+        threads: Option<usize>,
+    ) -> PyResult<Bound<'py, PyArray3<f32>>> {
+        let mode: Mode = mode.parse().py_err()?;
+        let verts = vertices.map(|v| vec3s(&v, "vertices")).transpose()?;
+        let cam = camera.inner;
+        let (w, h, rgba) =
+            py.detach(|| self.lock_core()?.render(&cam, mode, verts.as_deref(), size, threads)).py_err()?;
+        let arr = Array3::from_shape_vec((h as usize, w as usize, 4), bytemuck_flat(rgba)).expect("h×w×4");
+        Ok(arr.into_pyarray(py))
+    }
+}
+
+fn bytemuck_flat(v: Vec<[f32; 4]>) -> Vec<f32> {
+    v.into_iter().flatten().collect()
+}
+
+/// (n, 3) float32 → Vec3s, with a shape error naming the array.
+pub fn vec3s(a: &PyReadonlyArray2<'_, f32>, name: &str) -> PyResult<Vec<glam::Vec3>> {
+    let a = a.as_array();
+    if a.ncols() != 3 {
+        return Err(PyValueError::new_err(format!("{name} must have shape (n, 3), got {:?}", a.shape())));
+    }
+    Ok(a.rows().into_iter().map(|r| glam::Vec3::new(r[0], r[1], r[2])).collect())
 }

@@ -239,12 +239,18 @@ impl Raster {
 }
 
 /// clip = M · (p − origin, 1) for the id pixels [x0, x0 + tw) × [y0, y0 + th) at s× resolution:
-/// id pixel (x, y) has its centre at image pixel ((x + 0.5)/s, (y + 0.5)/s).
-fn clip_from_world(camera: &Camera, s: u32, mesh: &GpuMesh, (x0, y0, tw, th): (u32, u32, u32, u32)) -> DMat4 {
+/// id pixel (x, y) has its centre at image pixel ((x + 0.5)/s, (y + 0.5)/s). Depth is reversed
+/// (near / z: larger is closer), precise at every distance.
+pub(crate) fn clip_from_world(
+    camera: &Camera,
+    s: u32,
+    (origin, near): (DVec3, f64),
+    (x0, y0, tw, th): (u32, u32, u32, u32),
+) -> DMat4 {
     let s = s as f64;
     let (tw, th) = (tw as f64, th as f64);
     let r = camera.rotation();
-    let t = r * mesh.origin + camera.t();
+    let t = r * origin + camera.t();
     let view = DMat4::from_cols(r.x_axis.extend(0.0), r.y_axis.extend(0.0), r.z_axis.extend(0.0), t.extend(1.0));
     // Rows of the projection acting on camera coordinates (x, y, z, 1).
     let row0 = DVec4::new(
@@ -254,7 +260,7 @@ fn clip_from_world(camera: &Camera, s: u32, mesh: &GpuMesh, (x0, y0, tw, th): (u
         0.0,
     );
     let row1 = DVec4::new(0.0, -2.0 * s * camera.fy() / th, 1.0 - 2.0 * (s * camera.cy() - y0 as f64) / th, 0.0);
-    let row2 = DVec4::new(0.0, 0.0, 0.0, mesh.near);
+    let row2 = DVec4::new(0.0, 0.0, 0.0, near);
     let row3 = DVec4::new(0.0, 0.0, 1.0, 0.0);
     DMat4::from_cols(row0, row1, row2, row3).transpose() * view
 }
@@ -406,7 +412,7 @@ pub fn rasterize_tiles(
     let result = (|| {
         for y0 in (0..h).step_by(th as usize) {
             for x0 in (0..w).step_by(tw as usize) {
-                let m = clip_from_world(camera, s, mesh, (x0, y0, tw, th)).as_mat4();
+                let m = clip_from_world(camera, s, (mesh.origin, mesh.near), (x0, y0, tw, th)).as_mat4();
                 // Crop the tile where it runs past the id buffer's right or bottom edge.
                 let (cw, ch) = ((w - x0).min(tw), (h - y0).min(th));
                 gpu.scoped("rasterising", || {

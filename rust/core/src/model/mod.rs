@@ -16,6 +16,9 @@ use rayon::prelude::*;
 use std::collections::HashMap;
 use std::sync::{Arc, RwLock};
 
+mod render;
+pub use render::Texture;
+
 /// Where a dependent view is valid.
 #[derive(Clone, Debug, PartialEq)]
 pub enum Extreme {
@@ -35,6 +38,8 @@ pub struct Settings {
     pub hemisphere: u32,
     pub supersample: u32,
     pub unseen_color: [f32; 3],
+    /// Atlas tile size T (texels per layer-0 cell side); `None` = [`crate::atlas::default_texels_per_cell`].
+    pub texels_per_cell: Option<u32>,
 }
 
 impl Settings {
@@ -47,6 +52,9 @@ impl Settings {
         }
         if self.unseen_color.iter().any(|c| !c.is_finite()) {
             return Err(Error::Value("unseen_color must be finite".into()));
+        }
+        if self.texels_per_cell == Some(0) {
+            return Err(Error::Value("texels_per_cell must be at least 1 (or None for the default), got 0".into()));
         }
         Ok(())
     }
@@ -81,6 +89,8 @@ pub struct Model {
     /// incremental rebuilds after re-imaging.
     sums: Vec<fill::Sums>,
     built_views: Vec<u64>,
+    /// Render-time state: atlas, resolved tap values, coverage pyramid, blend function.
+    render: render::RenderState,
 }
 
 /// Build stages reported to a progress callback: (stage, done, total).
@@ -93,7 +103,11 @@ fn read(v: &RwLock<View>) -> Result<std::sync::RwLockReadGuard<'_, View>> {
 impl Model {
     pub fn new(surface: Arc<Surface>, settings: Settings) -> Result<Model> {
         settings.check()?;
+        if let Some(t) = settings.texels_per_cell {
+            crate::atlas::check_texels_per_cell(&surface, t)?;
+        }
         Ok(Model {
+            render: render::RenderState::new(&surface),
             surface,
             settings,
             views: Vec::new(),
@@ -119,6 +133,12 @@ impl Model {
         self.pyramid.as_ref()
     }
 
+    /// Replaces the built pyramid; what was resolved from the old one is dropped.
+    fn set_pyramid(&mut self, p: Option<Arc<Pyramid>>) {
+        self.pyramid = p;
+        self.render.invalidate();
+    }
+
     /// Adds a rasterised view; returns its id. Explicit extreme points are checked here.
     pub fn add_view(&mut self, view: Arc<RwLock<View>>, extreme: Extreme, fade: FadeCurve) -> Result<u64> {
         {
@@ -140,7 +160,7 @@ impl Model {
         let id = self.next_id;
         self.next_id += 1;
         self.views.push(ModelView { id, view, extreme, fade });
-        self.pyramid = None;
+        self.set_pyramid(None);
         Ok(id)
     }
 
@@ -152,7 +172,7 @@ impl Model {
             .ok_or_else(|| Error::Value(format!("no view with id {id} in this model")))?;
         self.views.remove(i);
         self.cache.remove(&id);
-        self.pyramid = None;
+        self.set_pyramid(None);
         Ok(())
     }
 
@@ -281,14 +301,14 @@ impl Model {
         progress("done", 1, 1);
         self.built_views = ids;
         let pyr = Arc::new(Pyramid { hemisphere: n, unseen_color: unseen, independent, dependent });
-        self.pyramid = Some(pyr.clone());
+        self.set_pyramid(Some(pyr.clone()));
         Ok(pyr)
     }
 }
 
 /// Top-down gap filling of the independent pyramid: per layer, flood fill, then filtering of what
 /// is still missing from the layer above (DESIGN.md §4 order).
-fn fill_gaps(surface: &Surface, mut independent: Vec<IndependentLayer>) -> Vec<IndependentLayer> {
+pub(crate) fn fill_gaps(surface: &Surface, mut independent: Vec<IndependentLayer>) -> Vec<IndependentLayer> {
     let layers = surface.layers();
     for k in (0..=layers).rev() {
         let rings = flood::flood_rings(k, layers);

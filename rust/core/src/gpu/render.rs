@@ -1,0 +1,252 @@
+//! Textured rendering (DESIGN.md §5): the surface's layer-0 cells, each as the two triangles of
+//! its parameterisation with atlas coordinates at the corners, drawn with a depth test and
+//! bilinear filtering of the atlas into an RGBA float32 image with a transparent background.
+
+use super::context::{Gpu, gpu};
+use super::raster::clip_from_world;
+use super::readback::read_texture;
+use crate::atlas::Atlas;
+use crate::camera::Camera;
+use crate::error::{Error, Result};
+use crate::surface::{CORNER_UV, Surface};
+use glam::DVec3;
+use std::sync::OnceLock;
+
+const COLOR_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba32Float;
+const DEPTH_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Depth32Float;
+
+struct Pipeline {
+    pipeline: wgpu::RenderPipeline,
+    layout: wgpu::BindGroupLayout,
+}
+
+static PIPELINE: OnceLock<Pipeline> = OnceLock::new();
+
+fn pipeline(gpu: &Gpu) -> Result<&'static Pipeline> {
+    if let Some(p) = PIPELINE.get() {
+        return Ok(p);
+    }
+    let p = gpu.scoped("creating the render pipeline", || Ok(create_pipeline(gpu)))?;
+    Ok(PIPELINE.get_or_init(|| p))
+}
+
+fn create_pipeline(gpu: &Gpu) -> Pipeline {
+    let device = &gpu.device;
+    let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
+        label: Some("vdtex render"),
+        source: wgpu::ShaderSource::Wgsl(include_str!("render.wgsl").into()),
+    });
+    let layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+        label: Some("vdtex render"),
+        entries: &[
+            wgpu::BindGroupLayoutEntry {
+                binding: 0,
+                visibility: wgpu::ShaderStages::VERTEX,
+                ty: wgpu::BindingType::Buffer {
+                    ty: wgpu::BufferBindingType::Uniform,
+                    has_dynamic_offset: false,
+                    min_binding_size: None,
+                },
+                count: None,
+            },
+            wgpu::BindGroupLayoutEntry {
+                binding: 1,
+                visibility: wgpu::ShaderStages::FRAGMENT,
+                ty: wgpu::BindingType::Texture {
+                    sample_type: wgpu::TextureSampleType::Float { filterable: false },
+                    view_dimension: wgpu::TextureViewDimension::D2,
+                    multisampled: false,
+                },
+                count: None,
+            },
+        ],
+    });
+    let pl = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+        label: Some("vdtex render"),
+        bind_group_layouts: &[Some(&layout)],
+        immediate_size: 0,
+    });
+    let pipeline = device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
+        label: Some("vdtex render"),
+        layout: Some(&pl),
+        vertex: wgpu::VertexState {
+            module: &module,
+            entry_point: Some("vs_main"),
+            compilation_options: Default::default(),
+            buffers: &[Some(wgpu::VertexBufferLayout {
+                array_stride: 20,
+                step_mode: wgpu::VertexStepMode::Vertex,
+                attributes: &wgpu::vertex_attr_array![0 => Float32x3, 1 => Float32x2],
+            })],
+        },
+        // No culling: open meshes are seen from both sides.
+        primitive: wgpu::PrimitiveState { cull_mode: None, ..Default::default() },
+        depth_stencil: Some(wgpu::DepthStencilState {
+            format: DEPTH_FORMAT,
+            depth_write_enabled: Some(true),
+            depth_compare: Some(wgpu::CompareFunction::Greater),
+            stencil: Default::default(),
+            bias: Default::default(),
+        }),
+        multisample: Default::default(),
+        fragment: Some(wgpu::FragmentState {
+            module: &module,
+            entry_point: Some("fs_main"),
+            compilation_options: Default::default(),
+            targets: &[Some(wgpu::ColorTargetState {
+                format: COLOR_FORMAT,
+                blend: None,
+                write_mask: wgpu::ColorWrites::ALL,
+            })],
+        }),
+        multiview_mask: None,
+        cache: None,
+    });
+    Pipeline { pipeline, layout }
+}
+
+/// Corner vertices (position relative to `origin`, atlas texel coordinates) and triangle indices
+/// of every layer-0 cell, triangles (P00, P10, P11) and (P00, P11, P01) as in the parameterisation.
+fn vertices(surface: &Surface, atlas: &Atlas, origin: DVec3) -> (Vec<[f32; 5]>, Vec<u32>) {
+    let mut v = Vec::with_capacity(surface.num_base_cells() * 4);
+    let mut idx = Vec::with_capacity(surface.num_base_cells() * 6);
+    for (c, corners) in surface.cells().iter().enumerate() {
+        let base = v.len() as u32;
+        for (k, &vi) in corners.iter().enumerate() {
+            let p = (surface.positions()[vi as usize].as_dvec3() - origin).as_vec3();
+            let uv = atlas.atlas_uv(c as u32, CORNER_UV[k]);
+            v.push([p.x, p.y, p.z, uv.x, uv.y]);
+        }
+        idx.extend([0, 1, 2, 0, 2, 3].map(|i| base + i));
+    }
+    (v, idx)
+}
+
+/// Renders `surface` textured with `rgba` (the atlas, size² texels, row-major) from `camera` into
+/// a (w, h) RGBA float32 image; `size` defaults to the camera's image size (the camera is scaled
+/// to it otherwise).
+pub fn render(
+    surface: &Surface,
+    atlas: &Atlas,
+    rgba: &[[f32; 4]],
+    camera: &Camera,
+    size: Option<(u32, u32)>,
+) -> Result<(u32, u32, Vec<[f32; 4]>)> {
+    let camera = match size {
+        Some(s) => camera.resized(s)?,
+        None => *camera,
+    };
+    let (w, h) = camera.size();
+    let a = atlas.size();
+    if rgba.len() != (a * a) as usize {
+        return Err(Error::Value(format!("atlas has {} texels, expected {a}×{a}", rgba.len())));
+    }
+    let gpu = gpu()?;
+    let max = gpu.limits.max_texture_dimension_2d;
+    if w > max || h > max || a > max {
+        return Err(Error::Gpu(format!(
+            "rendering {w}×{h} with a {a}×{a} atlas: the adapter allows textures up to {max}×{max}"
+        )));
+    }
+    let p = pipeline(gpu)?;
+    let (lo, hi) = surface.positions().iter().fold((DVec3::splat(f64::MAX), DVec3::splat(f64::MIN)), |(lo, hi), p| {
+        (lo.min(p.as_dvec3()), hi.max(p.as_dvec3()))
+    });
+    let origin = 0.5 * (lo + hi);
+    let near = 1e-5 * (hi - lo).length().max(f64::MIN_POSITIVE);
+    let (verts, idx) = vertices(surface, atlas, origin);
+    let m = clip_from_world(&camera, 1, (origin, near), (0, 0, w, h)).as_mat4();
+    let bytes = gpu.scoped("rendering", || {
+        use wgpu::util::DeviceExt;
+        let d = &gpu.device;
+        let vb = d.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+            label: Some("vdtex render vertices"),
+            contents: bytemuck::cast_slice(&verts),
+            usage: wgpu::BufferUsages::VERTEX,
+        });
+        let ib = d.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+            label: Some("vdtex render indices"),
+            contents: bytemuck::cast_slice(&idx),
+            usage: wgpu::BufferUsages::INDEX,
+        });
+        let ub = d.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+            label: Some("vdtex render uniforms"),
+            contents: bytemuck::cast_slice(&m.to_cols_array()),
+            usage: wgpu::BufferUsages::UNIFORM,
+        });
+        let tex = |label, w, h, format, usage| {
+            d.create_texture(&wgpu::TextureDescriptor {
+                label: Some(label),
+                size: wgpu::Extent3d { width: w, height: h, depth_or_array_layers: 1 },
+                mip_level_count: 1,
+                sample_count: 1,
+                dimension: wgpu::TextureDimension::D2,
+                format,
+                usage,
+                view_formats: &[],
+            })
+        };
+        let atlas_tex = tex(
+            "vdtex atlas",
+            a,
+            a,
+            COLOR_FORMAT,
+            wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::COPY_DST,
+        );
+        gpu.queue.write_texture(
+            atlas_tex.as_image_copy(),
+            bytemuck::cast_slice(rgba),
+            wgpu::TexelCopyBufferLayout { offset: 0, bytes_per_row: Some(a * 16), rows_per_image: Some(a) },
+            wgpu::Extent3d { width: a, height: a, depth_or_array_layers: 1 },
+        );
+        let color = tex(
+            "vdtex render target",
+            w,
+            h,
+            COLOR_FORMAT,
+            wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::COPY_SRC,
+        );
+        let depth = tex("vdtex render depth", w, h, DEPTH_FORMAT, wgpu::TextureUsages::RENDER_ATTACHMENT);
+        let atlas_view = atlas_tex.create_view(&Default::default());
+        let bind = d.create_bind_group(&wgpu::BindGroupDescriptor {
+            label: Some("vdtex render"),
+            layout: &p.layout,
+            entries: &[
+                wgpu::BindGroupEntry { binding: 0, resource: ub.as_entire_binding() },
+                wgpu::BindGroupEntry { binding: 1, resource: wgpu::BindingResource::TextureView(&atlas_view) },
+            ],
+        });
+        let (color_view, depth_view) = (color.create_view(&Default::default()), depth.create_view(&Default::default()));
+        let mut enc = d.create_command_encoder(&Default::default());
+        {
+            let mut pass = enc.begin_render_pass(&wgpu::RenderPassDescriptor {
+                label: Some("vdtex render"),
+                color_attachments: &[Some(wgpu::RenderPassColorAttachment {
+                    view: &color_view,
+                    depth_slice: None,
+                    resolve_target: None,
+                    ops: wgpu::Operations {
+                        load: wgpu::LoadOp::Clear(wgpu::Color::TRANSPARENT),
+                        store: wgpu::StoreOp::Store,
+                    },
+                })],
+                depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
+                    view: &depth_view,
+                    depth_ops: Some(wgpu::Operations { load: wgpu::LoadOp::Clear(0.0), store: wgpu::StoreOp::Discard }),
+                    stencil_ops: None,
+                }),
+                timestamp_writes: None,
+                occlusion_query_set: None,
+                multiview_mask: None,
+            });
+            pass.set_pipeline(&p.pipeline);
+            pass.set_bind_group(0, &bind, &[]);
+            pass.set_vertex_buffer(0, vb.slice(..));
+            pass.set_index_buffer(ib.slice(..), wgpu::IndexFormat::Uint32);
+            pass.draw_indexed(0..idx.len() as u32, 0, 0..1);
+        }
+        gpu.submit_and_wait(enc.finish())?;
+        read_texture(gpu, &color, 16)
+    })?;
+    Ok((w, h, bytemuck::cast_slice(&bytes).to_vec()))
+}

@@ -1,0 +1,259 @@
+//! Render time for a model (DESIGN.md §5): its atlas, the pyramid values resolved at the atlas's
+//! taps, the coverage pyramid (Fig. 6), the blend function — and the per-camera texture update
+//! and textured render built on them. All of it is rebuilt lazily after each `build`.
+
+use super::{Model, Parts, read};
+use crate::atlas::Atlas;
+use crate::blend::{BlendFunction, BlendPoint};
+use crate::camera::Camera;
+use crate::error::{Error, Result};
+use crate::export::{self, AtlasImage, TexturedMesh};
+use crate::pyramid::Pyramid;
+use crate::pyramid::fill::{self, IndependentPart};
+use crate::recon::{self, Mode, Request, Resolved};
+use crate::surface::{CORNER_UV, Surface};
+use crate::view::ViewKind;
+use glam::Vec3;
+use std::path::{Path, PathBuf};
+use std::sync::{Arc, Mutex, OnceLock};
+
+pub(super) struct RenderState {
+    atlas: OnceLock<Arc<Atlas>>,
+    resolved: Mutex<Option<Arc<Resolved>>>,
+    coverage: Mutex<Option<(Arc<Pyramid>, Arc<Resolved>)>>,
+    blend: BlendFunction,
+    centre: Vec3,
+}
+
+impl RenderState {
+    pub(super) fn new(surface: &Surface) -> RenderState {
+        let (lo, hi) = surface
+            .positions()
+            .iter()
+            .fold((Vec3::splat(f32::MAX), Vec3::splat(f32::MIN)), |(lo, hi), p| (lo.min(*p), hi.max(*p)));
+        let centre = 0.5 * (lo + hi);
+        let blend = BlendFunction::new(Vec::new(), None, None, centre).unwrap_or_else(|_| unreachable!());
+        RenderState { atlas: OnceLock::new(), resolved: Mutex::new(None), coverage: Mutex::new(None), blend, centre }
+    }
+    pub(super) fn invalidate(&mut self) {
+        *self.resolved.get_mut().unwrap_or_else(|e| e.into_inner()) = None;
+        *self.coverage.get_mut().unwrap_or_else(|e| e.into_inner()) = None;
+    }
+}
+
+/// One texture update: the atlas texels, the camera depth and blend value used.
+pub struct Texture {
+    /// size² RGBA texels, row-major, top row first.
+    pub rgba: Vec<[f32; 4]>,
+    pub size: u32,
+    pub depth: f64,
+    pub blend: f32,
+}
+
+/// A distinct colour per independent view (golden-ratio hues), for coverage images.
+pub fn coverage_color(i: usize) -> [f32; 3] {
+    let h = (i as f32 * 0.618_034 + 0.1).fract() * 6.0;
+    let (s, v) = (0.8f32, 0.95f32);
+    let f = h.fract();
+    let (p, q, t) = (v * (1.0 - s), v * (1.0 - s * f), v * (1.0 - s * (1.0 - f)));
+    match h as u32 {
+        0 => [v, t, p],
+        1 => [q, v, p],
+        2 => [p, v, t],
+        3 => [p, q, v],
+        4 => [t, p, v],
+        _ => [v, p, q],
+    }
+}
+
+fn lock<T>(m: &Mutex<T>) -> Result<std::sync::MutexGuard<'_, T>> {
+    m.lock().map_err(|_| Error::Value("a model lock is poisoned".into()))
+}
+
+impl Model {
+    /// The texture atlas (made on first use).
+    pub fn atlas(&self) -> Result<Arc<Atlas>> {
+        if let Some(a) = self.render.atlas.get() {
+            return Ok(a.clone());
+        }
+        let a = Arc::new(Atlas::new(&self.surface, self.settings.texels_per_cell)?);
+        Ok(self.render.atlas.get_or_init(|| a).clone())
+    }
+
+    pub fn blend(&self) -> &BlendFunction {
+        &self.render.blend
+    }
+
+    /// Sets the blend points and falloffs (`None`: the defaults of DESIGN.md §5; with one point c_p
+    /// is its distance to the centre of the surface's bounding box).
+    pub fn set_blend(&mut self, points: Vec<BlendPoint>, c_v: Option<f32>, c_p: Option<f32>) -> Result<()> {
+        self.render.blend = BlendFunction::new(points, c_v, c_p, self.render.centre)?;
+        Ok(())
+    }
+
+    /// The coverage colour of every independent view, as (view id, RGB), in model order.
+    pub fn coverage_colors(&self) -> Result<Vec<(u64, [f32; 3])>> {
+        let mut out = Vec::new();
+        for mv in &self.views {
+            if read(&mv.view)?.kind() == ViewKind::Independent {
+                out.push((mv.id, coverage_color(out.len())));
+            }
+        }
+        Ok(out)
+    }
+
+    fn current(&self) -> Result<Arc<Pyramid>> {
+        match (&self.pyramid, self.is_built()?) {
+            (Some(p), true) => Ok(p.clone()),
+            _ => Err(Error::Value(
+                "the model changed since it was last built (or was never built); call model.build()".into(),
+            )),
+        }
+    }
+
+    fn resolved(&self) -> Result<Arc<Resolved>> {
+        let mut r = lock(&self.render.resolved)?;
+        Ok(r.get_or_insert_with(|| Arc::new(Resolved::new(self.surface.layers()))).clone())
+    }
+
+    /// The coverage pyramid: the independent views' contributions with each view's colours
+    /// replaced by its coverage colour, gap-filled like the real one.
+    fn coverage(&self) -> Result<(Arc<Pyramid>, Arc<Resolved>)> {
+        let pyramid = self.current()?;
+        let mut c = lock(&self.render.coverage)?;
+        if let Some(c) = c.as_ref() {
+            return Ok(c.clone());
+        }
+        let colors = self.coverage_colors()?;
+        let recoloured: Vec<Vec<IndependentPart>> = colors
+            .iter()
+            .filter_map(|(id, rgb)| match &self.cache.get(id)?.parts {
+                Parts::Independent(parts) => Some(
+                    parts
+                        .iter()
+                        .map(|(k, entries)| {
+                            (
+                                *k,
+                                entries
+                                    .iter()
+                                    .map(|&(key, s)| (key, [s[3] * rgb[0], s[3] * rgb[1], s[3] * rgb[2], s[3]]))
+                                    .collect(),
+                            )
+                        })
+                        .collect(),
+                ),
+                Parts::Dependent(_) => None,
+            })
+            .collect();
+        let refs: Vec<&[IndependentPart]> = recoloured.iter().map(|p| p.as_slice()).collect();
+        let sums = fill::accumulate_independent(&refs, self.surface.layers());
+        let independent = super::fill_gaps(&self.surface, sums.iter().map(fill::Sums::to_layer).collect());
+        let p = Arc::new(Pyramid {
+            hemisphere: pyramid.hemisphere,
+            unseen_color: pyramid.unseen_color,
+            independent,
+            dependent: Vec::new(),
+        });
+        let out = (p, Arc::new(Resolved::new(self.surface.layers())));
+        *c = Some(out.clone());
+        Ok(out)
+    }
+
+    /// Refills the texture atlas for `camera` (DESIGN.md §5). `vertices` (one per input vertex)
+    /// deform the surface: the texels' points and frames move, nothing else. `threads` sets the
+    /// thread count (else `VDTEX_NUM_THREADS`, else all cores).
+    pub fn texture(
+        &self,
+        camera: &Camera,
+        mode: Mode,
+        vertices: Option<&[Vec3]>,
+        threads: Option<usize>,
+    ) -> Result<Texture> {
+        let atlas = self.atlas()?;
+        let (pyramid, resolved) = match mode {
+            Mode::Coverage => self.coverage()?,
+            _ => (self.current()?, self.resolved()?),
+        };
+        let deformed = vertices.map(|v| self.surface.deformed(v)).transpose()?;
+        let surface = deformed.as_ref().unwrap_or(&self.surface);
+        let r = camera.rotation();
+        let look = glam::DVec3::new(r.x_axis.z, r.y_axis.z, r.z_axis.z);
+        let blend = self.render.blend.eval(camera.position().as_vec3(), look.as_vec3());
+        let req = Request { camera, mode, blend, surface, deformed: deformed.is_some() };
+        let (rgba, depth) =
+            crate::threads::install(threads, || recon::texture(&atlas, &self.surface, &pyramid, &resolved, &req))??;
+        Ok(Texture { rgba, size: atlas.size(), depth, blend })
+    }
+
+    /// The surface as an exportable mesh: four corners per layer-0 cell with smooth normals and
+    /// atlas coordinates (origin top-left).
+    pub fn textured_mesh(&self, vertices: Option<&[Vec3]>) -> Result<TexturedMesh> {
+        let atlas = self.atlas()?;
+        let deformed = vertices.map(|v| self.surface.deformed(v)).transpose()?;
+        let surface = deformed.as_ref().unwrap_or(&self.surface);
+        let n = surface.num_base_cells();
+        let mut m = TexturedMesh {
+            positions: Vec::with_capacity(4 * n),
+            normals: Vec::with_capacity(4 * n),
+            uvs: Vec::with_capacity(4 * n),
+            quads: Vec::with_capacity(n),
+        };
+        let size = atlas.size() as f32;
+        for (c, corners) in surface.cells().iter().enumerate() {
+            let base = m.positions.len() as u32;
+            for (k, &v) in corners.iter().enumerate() {
+                m.positions.push(surface.positions()[v as usize]);
+                m.normals.push(surface.vertex_normals()[v as usize]);
+                m.uvs.push(atlas.atlas_uv(c as u32, CORNER_UV[k]) / size);
+            }
+            m.quads.push([base, base + 1, base + 2, base + 3]);
+        }
+        Ok(m)
+    }
+
+    /// Writes `{name}.obj`, `.mtl` and `.png` (the atlas for `camera`) into `folder`.
+    pub fn export_obj(
+        &self,
+        folder: &Path,
+        name: &str,
+        camera: &Camera,
+        mode: Mode,
+        vertices: Option<&[Vec3]>,
+    ) -> Result<Vec<PathBuf>> {
+        let tex = self.texture(camera, mode, vertices, None)?;
+        let mesh = self.textured_mesh(vertices)?;
+        export::write_obj(folder, name, &mesh, &AtlasImage { width: tex.size, height: tex.size, rgba: &tex.rgba })
+    }
+
+    /// Writes a binary glTF with the atlas for `camera` embedded.
+    pub fn export_glb(&self, path: &Path, camera: &Camera, mode: Mode, vertices: Option<&[Vec3]>) -> Result<()> {
+        let tex = self.texture(camera, mode, vertices, None)?;
+        let mesh = self.textured_mesh(vertices)?;
+        export::write_glb(path, &mesh, &AtlasImage { width: tex.size, height: tex.size, rgba: &tex.rgba })
+    }
+
+    /// The depth of a render camera (DESIGN.md §3, analytic from projected texel areas).
+    pub fn camera_depth(&self, camera: &Camera, vertices: Option<&[Vec3]>) -> Result<f64> {
+        let atlas = self.atlas()?;
+        let deformed = vertices.map(|v| self.surface.deformed(v)).transpose()?;
+        let surface = deformed.as_ref().unwrap_or(&self.surface);
+        let geometry = atlas.geometry(surface, deformed.is_some());
+        Ok(recon::camera_depth(&atlas, surface, &geometry, camera).unwrap_or(0.0))
+    }
+
+    /// Renders the textured surface from `camera` (see [`Model::texture`]) into a (w, h) RGBA
+    /// float32 image, `size` defaulting to the camera's.
+    pub fn render(
+        &self,
+        camera: &Camera,
+        mode: Mode,
+        vertices: Option<&[Vec3]>,
+        size: Option<(u32, u32)>,
+        threads: Option<usize>,
+    ) -> Result<(u32, u32, Vec<[f32; 4]>)> {
+        let tex = self.texture(camera, mode, vertices, threads)?;
+        let deformed = vertices.map(|v| self.surface.deformed(v)).transpose()?;
+        let surface = deformed.as_ref().unwrap_or(&self.surface);
+        crate::gpu::render::render(surface, &*self.atlas()?, &tex.rgba, camera, size)
+    }
+}

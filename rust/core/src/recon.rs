@@ -1,0 +1,245 @@
+//! Per-texel reconstruction (DESIGN.md §5): for a camera, its depth d picks layers ⌊d⌋ and
+//! ⌊d⌋ + 1; at every texel the hat functions of both layers reconstruct the independent colour
+//! and, looking the direction to the camera up in each contributing cell's hemisphere array (in
+//! that cell's own frame), the dependent colour; the blend function mixes the two.
+//!
+//! The cost per frame is a flat pass over the texels with ≤ 8 taps each: it depends on the atlas
+//! size, not on how many views went into the pyramids. Everything camera-independent — the taps
+//! ([`crate::atlas`]) and the per-tap cell values ([`Resolved`]) — is computed once.
+
+use crate::atlas::{Atlas, TexelGeometry};
+use crate::camera::Camera;
+use crate::error::{Error, Result};
+use crate::hemisphere::{self, Frame};
+use crate::pyramid::{Pyramid, cell_frame, upsample::independent_at};
+use crate::surface::Surface;
+use glam::Vec3;
+use rayon::prelude::*;
+use std::sync::OnceLock;
+
+/// What the texture shows.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Mode {
+    /// B·independent + (1 − B)·dependent, B from the blend function.
+    Full,
+    Independent,
+    /// The dependent colour (the independent one where a cell has no dependent data).
+    Dependent,
+    /// Each independent view in its own colour, mixed by its contribution (the report's Fig. 6).
+    Coverage,
+}
+
+impl std::str::FromStr for Mode {
+    type Err = Error;
+    fn from_str(s: &str) -> Result<Mode> {
+        match s {
+            "full" => Ok(Mode::Full),
+            "independent" => Ok(Mode::Independent),
+            "dependent" => Ok(Mode::Dependent),
+            "coverage" => Ok(Mode::Coverage),
+            _ => Err(Error::Value(format!(
+                "mode must be \"full\", \"independent\", \"dependent\" or \"coverage\", got {s:?}"
+            ))),
+        }
+    }
+}
+
+const NO_DEPENDENT: u32 = u32::MAX;
+
+/// The pyramid's values at one layer's tap cells: independent colour (stored, upsampled or
+/// unseen) and, where the cell has a hemisphere array, its index and frame.
+pub struct LayerValues {
+    pub indep: Vec<[f32; 3]>,
+    /// Per tap cell: index into `dep_cells`, or none.
+    dep: Vec<u32>,
+    /// (index in the pyramid's dependent layer, key) of the tap cells with arrays.
+    dep_cells: Vec<(usize, u64)>,
+    /// Frames of `dep_cells` on the undeformed surface.
+    rest_frames: Vec<Frame>,
+}
+
+/// Tap-cell values of one pyramid for one atlas, resolved per layer on first use.
+pub struct Resolved {
+    layers: Vec<OnceLock<LayerValues>>,
+}
+
+impl Resolved {
+    pub fn new(layers: u32) -> Resolved {
+        Resolved { layers: (0..=layers).map(|_| OnceLock::new()).collect() }
+    }
+
+    pub fn layer(&self, atlas: &Atlas, surface: &Surface, pyramid: &Pyramid, k: u32) -> &LayerValues {
+        self.layers[k as usize].get_or_init(|| {
+            let keys = &atlas.taps(surface, k).keys;
+            let map = independent_at(&pyramid.independent, surface, k, keys, pyramid.unseen_color);
+            let indep = keys.par_iter().map(|key| map[key]).collect();
+            let (mut dep, mut dep_cells) = (vec![NO_DEPENDENT; keys.len()], Vec::new());
+            if let Some(layer) = pyramid.dependent.get(k as usize) {
+                for (e, &key) in keys.iter().enumerate() {
+                    if let Some(i) = layer.find(key) {
+                        dep[e] = dep_cells.len() as u32;
+                        dep_cells.push((i, key));
+                    }
+                }
+            }
+            let rest_frames = dep_cells.par_iter().map(|&(_, key)| cell_frame(surface, key, k)).collect();
+            LayerValues { indep, dep, dep_cells, rest_frames }
+        })
+    }
+}
+
+/// The depth of a render camera (DESIGN.md §3), analytically: d = log4 of the mean number of image
+/// pixels a layer-0 cell covers, where each front-facing texel inside the image counts with its
+/// projected area (cell area / T² × fx·fy·cosθ·r / z³), clamped to [0, L]. `None` when no texel
+/// faces the camera inside its image.
+pub fn camera_depth(atlas: &Atlas, surface: &Surface, geometry: &TexelGeometry, camera: &Camera) -> Option<f64> {
+    let stride = (atlas.num_texels() / 65536).max(1);
+    let c = camera.position();
+    let (w, h) = camera.size();
+    let ffxy = camera.fx() * camera.fy();
+    let (sum, count) = (0..atlas.num_texels())
+        .into_par_iter()
+        .step_by(stride)
+        .filter_map(|t| {
+            let p = geometry.point[t].as_dvec3();
+            let to_cam = c - p;
+            let r = to_cam.length();
+            let cos = geometry.normal[t].as_dvec3().dot(to_cam) / r;
+            let (px, z) = camera.project(p);
+            let inside = z > 0.0 && px.x >= 0.0 && px.y >= 0.0 && px.x <= w as f64 && px.y <= h as f64;
+            (cos > 0.0 && inside).then(|| {
+                let a0 = surface.cell_area(atlas.sites()[t].cell, 0, 0, 0) as f64;
+                (a0 * ffxy * cos * r / (z * z * z), 1usize)
+            })
+        })
+        .reduce(|| (0.0, 0), |a, b| (a.0 + b.0, a.1 + b.1));
+    (count > 0).then(|| (sum / count as f64).max(1e-300).log(4.0).clamp(0.0, surface.layers() as f64))
+}
+
+/// One layer's part of a frame.
+struct Plan<'a> {
+    share: f32,
+    taps: &'a crate::atlas::Taps,
+    values: &'a LayerValues,
+    frames: std::borrow::Cow<'a, [Frame]>,
+    data: &'a [[f32; 4]],
+}
+
+/// One texture update: the camera and what to show, on which surface.
+pub struct Request<'a> {
+    pub camera: &'a Camera,
+    pub mode: Mode,
+    /// B of the blend function for this camera.
+    pub blend: f32,
+    /// The surface the texels lie on (deformed or not) and whether it is deformed.
+    pub surface: &'a Surface,
+    pub deformed: bool,
+}
+
+/// Refills the atlas for a camera: (size², RGBA) with alpha 1 on every tile texel (borders
+/// included) and 0 on unused atlas texels, and the camera depth used. `rest` is the surface the
+/// pyramid and atlas were made on.
+pub fn texture(
+    atlas: &Atlas,
+    rest: &Surface,
+    pyramid: &Pyramid,
+    resolved: &Resolved,
+    req: &Request<'_>,
+) -> Result<(Vec<[f32; 4]>, f64)> {
+    let surface = req.surface;
+    let geometry = atlas.geometry(surface, req.deformed);
+    let depth = camera_depth(atlas, surface, &geometry, req.camera).unwrap_or(0.0);
+    let layers = rest.layers();
+    let i = (depth.floor() as u32).min(layers);
+    let f = (depth - i as f64) as f32;
+    let mut shares = vec![(i, 1.0 - f)];
+    if f > 0.0 && i < layers {
+        shares.push((i + 1, f));
+    }
+    let n = pyramid.hemisphere;
+    let n2 = (n * n) as usize;
+    let need_dep = match req.mode {
+        Mode::Dependent => true,
+        Mode::Full => req.blend < 1.0,
+        Mode::Independent | Mode::Coverage => false,
+    };
+    let plans: Vec<Plan<'_>> = shares
+        .iter()
+        .map(|&(k, share)| {
+            let values = resolved.layer(atlas, rest, pyramid, k);
+            let frames = if req.deformed {
+                std::borrow::Cow::Owned(
+                    values.dep_cells.par_iter().map(|&(_, key)| cell_frame(surface, key, k)).collect::<Vec<_>>(),
+                )
+            } else {
+                std::borrow::Cow::Borrowed(values.rest_frames.as_slice())
+            };
+            let data = pyramid.dependent.get(k as usize).map_or(&[][..], |l| l.data.as_slice());
+            Plan { share, taps: atlas.taps(rest, k), values, frames, data }
+        })
+        .collect();
+    let cam = req.camera.position().as_vec3();
+    let (mode, blend) = (req.mode, req.blend);
+    let texel = |t: usize| -> [f32; 4] {
+        let to_cam = cam - geometry.point[t];
+        let want_dep = need_dep && to_cam.dot(geometry.normal[t]) > 0.0;
+        let omega = to_cam.normalize_or_zero();
+        let (mut ind, mut dep) = (Vec3::ZERO, Vec3::ZERO);
+        for plan in &plans {
+            let (idx, w) = (plan.taps.idx[t], plan.taps.w[t]);
+            for q in 0..4 {
+                let wq = w[q] * plan.share;
+                if wq == 0.0 {
+                    continue;
+                }
+                let e = idx[q] as usize;
+                let ic = Vec3::from(plan.values.indep[e]);
+                ind += wq * ic;
+                if want_dep {
+                    let d = plan.values.dep[e];
+                    dep += wq
+                        * if d == NO_DEPENDENT {
+                            ic
+                        } else {
+                            let (cell, _) = plan.values.dep_cells[d as usize];
+                            let st = hemisphere::to_disk(plan.frames[d as usize].to_local(omega));
+                            let arr = &plan.data[cell * n2..(cell + 1) * n2];
+                            let mut v = Vec3::ZERO;
+                            for (ix, bw) in hemisphere::bilinear(n, st) {
+                                let a = arr[ix];
+                                v += bw * Vec3::new(a[0], a[1], a[2]);
+                            }
+                            v
+                        };
+                }
+            }
+        }
+        let c = match mode {
+            Mode::Independent | Mode::Coverage => ind,
+            _ if !want_dep => ind,
+            Mode::Dependent => dep,
+            Mode::Full => blend * ind + (1.0 - blend) * dep,
+        };
+        [c.x, c.y, c.z, 1.0]
+    };
+    let size = atlas.size() as usize;
+    let tile = atlas.tile() as usize;
+    let per = tile * tile;
+    let cells = rest.num_base_cells();
+    let cols = size / tile;
+    let mut out = vec![[0.0f32; 4]; size * size];
+    // One slab of tile rows per task: contiguous in the atlas, so tasks write disjoint memory.
+    out.par_chunks_mut(tile * size).enumerate().for_each(|(row, slab)| {
+        for col in 0..cols {
+            let c = row * cols + col;
+            if c >= cells {
+                break;
+            }
+            for r in 0..per {
+                let (x, y) = (r % tile, r / tile);
+                slab[y * size + col * tile + x] = texel(c * per + r);
+            }
+        }
+    });
+    Ok((out, depth))
+}
