@@ -172,3 +172,42 @@ class Camera:
         )
 
     __hash__ = None  # type: ignore[assignment]
+
+
+def orbit(
+    n: int,
+    target: npt.ArrayLike = (0.0, 0.0, 0.0),
+    radius: float = 3.0,
+    *,
+    elevation_deg: float = 20.0,
+    up: npt.ArrayLike = (0.0, 1.0, 0.0),
+    fov_y_deg: float = 40.0,
+    size: Sequence[int] = (640, 480),
+    start_deg: float = 0.0,
+) -> list[Camera]:
+    """``n`` cameras evenly spaced around ``target`` at ``radius``, ``elevation_deg`` above the
+    plane perpendicular to ``up``, all looking at ``target``.
+
+    Returns
+    -------
+    list of Camera
+        Camera i at azimuth ``start_deg + 360·i/n`` degrees.
+    """
+    if int(n) < 1:
+        raise ValueError(f"an orbit needs at least 1 camera, got n={n}")
+    if not (math.isfinite(radius) and radius > 0):
+        raise ValueError(f"radius must be a positive distance, got {radius}")
+    g = np.asarray(target, np.float64).reshape(3)
+    u = np.asarray(up, np.float64).reshape(3)
+    u = u / np.linalg.norm(u)
+    a = np.cross(u, [1.0, 0.0, 0.0] if abs(u[0]) < 0.9 else [0.0, 0.0, 1.0])
+    a /= np.linalg.norm(a)
+    b = np.cross(a, u)
+    el = math.radians(elevation_deg)
+    out = []
+    for i in range(int(n)):
+        az = math.radians(start_deg + 360.0 * i / int(n))
+        d = math.cos(el) * (math.cos(az) * b + math.sin(az) * a) + math.sin(el) * u
+        out.append(Camera.look_at(g + radius * d, g, u, fov_y_deg=fov_y_deg, size=size))
+    return out
+

@@ -16,7 +16,13 @@ use vdtex_core::recon::Mode;
 
 #[pyclass(module = "vdtex._vdtex", name = "Model", frozen)]
 pub struct PyModel {
-    inner: Mutex<Model>,
+    pub(crate) inner: Mutex<Model>,
+}
+
+impl PyModel {
+    pub(crate) fn from_model(model: Model) -> PyModel {
+        PyModel { inner: Mutex::new(model) }
+    }
 }
 
 fn curve_of(fade: &Bound<'_, PyAny>) -> PyResult<FadeCurve> {
