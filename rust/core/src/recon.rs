@@ -88,32 +88,68 @@ impl Resolved {
     }
 }
 
-/// The depth of a render camera (DESIGN.md §3), analytically: d = log4 of the mean number of image
-/// pixels a layer-0 cell covers, where each front-facing texel inside the image counts with its
-/// projected area (cell area / T² × fx·fy·cosθ·r / z³), clamped to [0, L]. `None` when no texel
-/// faces the camera inside its image.
-pub fn camera_depth(atlas: &Atlas, surface: &Surface, geometry: &TexelGeometry, camera: &Camera) -> Option<f64> {
+/// The depth of a render camera (DESIGN.md §3), analytically, mirroring the id-buffer estimate of
+/// [`crate::view::depth_of`]: each front-facing texel inside the image stands for 1/T² of its
+/// layer-0 cell and projects to p = cell area × fx·fy·cosθ·r / z³ image pixels per layer-0
+/// cell there. With S = Σ p, a layer-k cell is counted visible with the chance that one of the
+/// s×s id-pixel centres per pixel lands in it, min(1, s²·p/4^k), so N_k = S / Σ min(4^k, s²·p);
+/// d = k + log4 N_k at the first layer where N_k < 1, clamped to [0, L]. Cells smaller than an
+/// id pixel (grazing angles) are undercounted by the id buffer; this counts them the same way.
+/// `None` when no texel faces the camera inside its image.
+pub fn camera_depth(
+    atlas: &Atlas,
+    surface: &Surface,
+    geometry: &TexelGeometry,
+    camera: &Camera,
+    supersample: u32,
+) -> Option<f64> {
+    let layers = surface.layers();
     let stride = (atlas.num_texels() / 65536).max(1);
     let c = camera.position();
     let (w, h) = camera.size();
     let ffxy = camera.fx() * camera.fy();
-    let (sum, count) = (0..atlas.num_texels())
+    let s2 = (supersample * supersample) as f64;
+    let zero = || (0.0f64, [0.0f64; crate::cells::MAX_LAYERS as usize + 1], 0usize);
+    let (sum, visible, count) = (0..atlas.num_texels())
         .into_par_iter()
         .step_by(stride)
-        .filter_map(|t| {
+        .fold(zero, |(mut sum, mut vis, mut n), t| {
             let p = geometry.point[t].as_dvec3();
             let to_cam = c - p;
             let r = to_cam.length();
             let cos = geometry.normal[t].as_dvec3().dot(to_cam) / r;
             let (px, z) = camera.project(p);
             let inside = z > 0.0 && px.x >= 0.0 && px.y >= 0.0 && px.x <= w as f64 && px.y <= h as f64;
-            (cos > 0.0 && inside).then(|| {
+            if cos > 0.0 && inside {
                 let a0 = surface.cell_area(atlas.sites()[t].cell, 0, 0, 0) as f64;
-                (a0 * ffxy * cos * r / (z * z * z), 1usize)
-            })
+                let pixels = a0 * ffxy * cos * r / (z * z * z);
+                sum += pixels;
+                for (k, v) in vis.iter_mut().enumerate().take(layers as usize + 1) {
+                    *v += (4f64.powi(k as i32)).min(s2 * pixels);
+                }
+                n += 1;
+            }
+            (sum, vis, n)
         })
-        .reduce(|| (0.0, 0), |a, b| (a.0 + b.0, a.1 + b.1));
-    (count > 0).then(|| (sum / count as f64).max(1e-300).log(4.0).clamp(0.0, surface.layers() as f64))
+        .reduce(zero, |a, b| {
+            let mut v = a.1;
+            for (x, y) in v.iter_mut().zip(b.1) {
+                *x += y;
+            }
+            (a.0 + b.0, v, a.2 + b.2)
+        });
+    if count == 0 || sum <= 0.0 {
+        return None;
+    }
+    let mut d = layers as f64;
+    for k in 0..=layers {
+        let n_k = sum / visible[k as usize];
+        if n_k < 1.0 || k == layers {
+            d = k as f64 + n_k.log(4.0);
+            break;
+        }
+    }
+    Some(d.clamp(0.0, layers as f64))
 }
 
 /// One layer's part of a frame.
@@ -134,6 +170,8 @@ pub struct Request<'a> {
     /// The surface the texels lie on (deformed or not) and whether it is deformed.
     pub surface: &'a Surface,
     pub deformed: bool,
+    /// The views' id-buffer supersampling, whose depth estimate the camera depth mirrors.
+    pub supersample: u32,
 }
 
 /// Refills the atlas for a camera: (size², RGBA) with alpha 1 on every tile texel (borders
@@ -148,7 +186,7 @@ pub fn texture(
 ) -> Result<(Vec<[f32; 4]>, f64)> {
     let surface = req.surface;
     let geometry = atlas.geometry(surface, req.deformed);
-    let depth = camera_depth(atlas, surface, &geometry, req.camera).unwrap_or(0.0);
+    let depth = camera_depth(atlas, surface, &geometry, req.camera, req.supersample).unwrap_or(0.0);
     let layers = rest.layers();
     let i = (depth.floor() as u32).min(layers);
     let f = (depth - i as f64) as f32;

@@ -179,7 +179,14 @@ impl Model {
         let r = camera.rotation();
         let look = glam::DVec3::new(r.x_axis.z, r.y_axis.z, r.z_axis.z);
         let blend = self.render.blend.eval(camera.position().as_vec3(), look.as_vec3());
-        let req = Request { camera, mode, blend, surface, deformed: deformed.is_some() };
+        let req = Request {
+            camera,
+            mode,
+            blend,
+            surface,
+            deformed: deformed.is_some(),
+            supersample: self.settings.supersample,
+        };
         let (rgba, depth) =
             crate::threads::install(threads, || recon::texture(&atlas, &self.surface, &pyramid, &resolved, &req))??;
         Ok(Texture { rgba, size: atlas.size(), depth, blend })
@@ -238,7 +245,7 @@ impl Model {
         let deformed = vertices.map(|v| self.surface.deformed(v)).transpose()?;
         let surface = deformed.as_ref().unwrap_or(&self.surface);
         let geometry = atlas.geometry(surface, deformed.is_some());
-        Ok(recon::camera_depth(&atlas, surface, &geometry, camera).unwrap_or(0.0))
+        Ok(recon::camera_depth(&atlas, surface, &geometry, camera, self.settings.supersample).unwrap_or(0.0))
     }
 
     /// Renders the textured surface from `camera` (see [`Model::texture`]) into a (w, h) RGBA
