@@ -4,8 +4,12 @@
 //!
 //! Run with `bash scripts/dev bench` or `cargo bench -p vdtex-core --bench pyramid`.
 
+#[path = "scene.rs"]
+mod scene;
+
 use criterion::{Criterion, criterion_group, criterion_main};
 use glam::{DMat3, DVec3, Vec3};
+use scene::image;
 use std::hint::black_box;
 use std::sync::{Arc, RwLock};
 use std::time::Duration;
@@ -13,7 +17,6 @@ use vdtex_core::fade::FadeCurve;
 use vdtex_core::gpu::GpuMesh;
 use vdtex_core::model::{Extreme, Model, Settings};
 use vdtex_core::pyramid::{fill, filter, flood};
-use vdtex_core::view::Image;
 use vdtex_core::{Camera, Mesh, Surface, View, ViewKind};
 
 const LAYERS: u32 = 5;
@@ -66,16 +69,6 @@ fn camera(i: usize, size: (u32, u32)) -> Camera {
     let f = 1.2 * size.0 as f64;
     let k = [[f, 0.0, size.0 as f64 / 2.0], [0.0, f, size.1 as f64 / 2.0], [0.0, 0.0, 1.0]];
     Camera::new(k, [x.to_array(), y.to_array(), z.to_array()], (-(r * eye)).to_array(), size).expect("camera")
-}
-
-fn image(i: usize, (w, h): (u32, u32)) -> Image {
-    let px = (0..w * h)
-        .map(|p| {
-            let (x, y) = ((p % w) as f32 / w as f32, (p / w) as f32 / h as f32);
-            [x, y, (i as f32 * 0.1) % 1.0, 1.0]
-        })
-        .collect();
-    Image::new(w, h, px).expect("image")
 }
 
 fn model(surface: &Arc<Surface>, mesh: &GpuMesh) -> Model {

@@ -15,6 +15,8 @@ from .errors import CameraError, FormatError, GpuError, MeshError, MeshWarning, 
 from .gpu import gpu_info
 from .image import read_image, save_image
 from .model import Layer, Model, Provenance
+from .paint import paint_template
+from .plot import contact_sheet, plot_views
 from .raster import Raster, rasterize
 from .surface import Surface
 from .view import View
@@ -36,8 +38,11 @@ __all__ = [
     "VdtexError",
     "View",
     "__version__",
+    "contact_sheet",
     "gpu_info",
     "io",
+    "paint_template",
+    "plot_views",
     "rasterize",
     "read_image",
     "save_image",

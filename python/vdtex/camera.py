@@ -210,4 +210,3 @@ def orbit(
         d = math.cos(el) * (math.cos(az) * b + math.sin(az) * a) + math.sin(el) * u
         out.append(Camera.look_at(g + radius * d, g, u, fov_y_deg=fov_y_deg, size=size))
     return out
-

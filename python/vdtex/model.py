@@ -16,11 +16,11 @@ from __future__ import annotations
 import os
 import sys
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Collection, Sequence
 from dataclasses import dataclass
 from enum import IntEnum
 from pathlib import Path
-from typing import Literal, NamedTuple
+from typing import TYPE_CHECKING, Any, Literal, NamedTuple
 
 import numpy as np
 import numpy.typing as npt
@@ -29,6 +29,9 @@ from . import _vdtex
 from .camera import Camera
 from .surface import Surface
 from .view import Kind, View
+
+if TYPE_CHECKING:
+    from .io import ViewRecord
 
 ProgressCallback = Callable[[str, int, int], None]
 
@@ -129,7 +132,8 @@ class Model:
         self._blend_points: list[BlendPoint] = []
         self._blend_falloff: tuple[float | None, float | None] = (None, None)
         self._views: dict[int, View] = {}
-        self._ids: dict[int, int] = {}
+        self._extremes: dict[int, Literal["auto"] | npt.NDArray[np.float64] | None] = {}
+        self._ids: dict[int, int] = {}  # (Model.load sets this state without __init__: keep it in step)
         self.hemisphere = int(hemisphere)
         self.supersample = int(supersample)
         self.unseen_color = c
@@ -164,6 +168,7 @@ class Model:
         View
             Setting its ``image`` later (painting) updates this model at the next build.
         """
+        self._check_editable()
         if extreme_points is not None and not isinstance(extreme_points, str):
             extreme_points = np.ascontiguousarray(extreme_points, np.float64)
         if not isinstance(fade, str):
@@ -171,16 +176,76 @@ class Model:
         view = View(self.surface, image, camera, kind=kind, mask=mask, supersample=self.supersample)
         vid = self._inner.add_view(view._inner, extreme_points, fade)
         self._views[vid] = view
+        self._extremes[vid] = extreme_points  # type: ignore[assignment]
         self._ids[id(view)] = vid
         return view
 
+    def add_records(
+        self,
+        records: Sequence[ViewRecord],
+        *,
+        dependent: Collection[int] = (),
+        progress: ProgressCallback | None = None,
+    ) -> list[View]:
+        """Add calibrated photos (from :func:`vdtex.io.read_colmap` or :func:`vdtex.io.read_transforms`),
+        decoding one image at a time.
+
+        Parameters
+        ----------
+        records : sequence of ViewRecord
+        dependent : collection of int
+            Indices into ``records`` that become dependent views (``extreme_points="auto"``).
+        progress : callable(stage, done, total), optional
+
+        Returns
+        -------
+        list of View
+            In the order of ``records``.
+        """
+        views = []
+        if progress:
+            progress("adding views", 0, len(records))
+        for i, rec in enumerate(records):
+            if i in dependent:
+                views.append(self.add_view(rec.image, rec.camera, kind="dependent", extreme_points="auto"))
+            else:
+                views.append(self.add_view(rec.image, rec.camera))
+            if progress:
+                progress("adding views", i + 1, len(records))
+        return views
+
     def remove_view(self, view: View) -> None:
         """Remove a view added with :meth:`add_view`."""
+        self._check_editable()
         vid = self._ids.pop(id(view), None)
         if vid is None:
             raise ValueError(f"{view!r} is not a view of this model")
         self._inner.remove_view(vid)
         del self._views[vid]
+        self._extremes.pop(vid, None)
+
+    def extreme_points(self, view: View) -> Literal["auto"] | npt.NDArray[np.float64] | None:
+        """The extreme points ``view`` was added with: None, ``"auto"`` or (k, 3) float64 positions."""
+        vid = self._ids.get(id(view))
+        if vid is None:
+            raise ValueError(f"{view!r} is not a view of this model")
+        e = self._extremes[vid]
+        return e if e is None or isinstance(e, str) else e.copy()
+
+    def paint_template(
+        self,
+        camera: Camera,
+        style: Literal["shaded", "current"] = "shaded",
+        size: tuple[int, int] | None = None,
+    ) -> npt.NDArray[np.float32]:
+        """The (h, w, 4) float32 image to paint a view from ``camera`` over (DESIGN.md §6).
+
+        "shaded": the object plain shaded in light grey, lit from the camera, alpha = coverage;
+        "current": ``self.render(camera, "full")``. See :func:`vdtex.paint.paint_template`.
+        """
+        from .paint import paint_template
+
+        return paint_template(self, camera, style, size)
 
     @property
     def views(self) -> list[View]:
@@ -362,13 +427,100 @@ class Model:
         self._inner.export_glb(os.fspath(path), camera._inner, _mode(mode), _vertices(vertices))
         return Path(path)
 
+    # ----- files -------------------------------------------------------------------------------
+
+    def save(self, path: str | os.PathLike[str], *, names: Sequence[str | None] | None = None) -> Path:
+        """Write the model to a ``.vdt`` file (builds first if views changed).
+
+        The file holds everything rendering needs — the surface, settings, pyramids, coverage
+        pyramid, blend points — and a summary of each view (:attr:`saved_views`), not the images.
+        It is versioned and checksummed, and written atomically: a failed save leaves no file
+        behind and an existing file is replaced whole.
+
+        Parameters
+        ----------
+        path : str or os.PathLike
+        names : sequence of str or None, optional
+            A name (image file, label) per view, in :attr:`views` order, kept in the summaries.
+
+        Returns
+        -------
+        pathlib.Path
+            ``path``.
+
+        Raises
+        ------
+        FileNotFoundError
+            If the folder does not exist.
+        """
+        self._ensure_built()
+        labels = None if names is None else [None if n is None else str(n) for n in names]
+        _vdtex.save_model(self._inner, os.fspath(path), labels)
+        return Path(path)
+
+    @classmethod
+    def load(cls, path: str | os.PathLike[str]) -> Model:
+        """Read a model written by :meth:`save`.
+
+        The model renders, textures and exports exactly like the one saved, without the source
+        images. It is render-only: it has no :attr:`views` (see :attr:`saved_views`), ``build``
+        does nothing, ``add_view`` and ``remove_view`` raise ``ValueError``.
+
+        Raises
+        ------
+        FileNotFoundError
+            If the file does not exist.
+        FormatError
+            If the file is not a vdtex model, is truncated or corrupt, or has another format
+            version; the message says which.
+        """
+        p = Path(path)
+        inner, surface_inner = _vdtex.load_model(os.fspath(p))
+        info: dict[str, Any] = _vdtex.saved_info(inner)
+        surface = Surface.__new__(Surface)
+        surface._inner = surface_inner
+        surface.source = os.fspath(p)
+        m = cls.__new__(cls)
+        m.surface = surface
+        m._inner = inner
+        m._blend_points = [BlendPoint(tuple(q), tuple(d), float(v)) for q, d, v in info["blend_points"]]
+        m._blend_falloff = (info["c_v"], info["c_p"])
+        m._views, m._extremes, m._ids = {}, {}, {}
+        m.hemisphere, m.supersample = int(info["hemisphere"]), int(info["supersample"])
+        m.unseen_color = tuple(info["unseen_color"])
+        m._source = p
+        m._saved_views = tuple(_saved_view(v) for v in info["views"])
+        return m
+
+    _source: Path | None = None
+    _saved_views: tuple[SavedView, ...] = ()
+
+    @property
+    def source(self) -> Path | None:
+        """The ``.vdt`` file this model was loaded from; None for a model built from views."""
+        return self._source
+
+    @property
+    def saved_views(self) -> list[SavedView]:
+        """What a ``.vdt`` file keeps of each view (kind, camera, depth, name): for a loaded model
+        the views it was built from, otherwise the current :attr:`views` (without names)."""
+        if self._source is not None:
+            return list(self._saved_views)
+        return [_saved_view(v) for v in _vdtex.saved_info(self._inner)["views"]]
+
+    def _check_editable(self) -> None:
+        if self._source is not None:
+            raise ValueError(f"a model loaded from {self._source} has no source views; build a new model to add views")
+
     def _ensure_built(self) -> None:
         if not self._inner.is_built():
             self.build()
 
     def __repr__(self) -> str:
-        kinds = [v.kind for v in self._views.values()]
+        kinds = [v.kind for v in (self._saved_views if self._source else self._views.values())]
         state = "built" if self._inner.is_built() else "not built"
+        if self._source is not None:
+            state = f"loaded from {self._source}"
         return (
             f"Model({self.surface.num_base_cells} base cells, layers 0..{self.surface.layers}, "
             f"{kinds.count('independent')} independent + {kinds.count('dependent')} dependent views, {state})"
@@ -377,6 +529,23 @@ class Model:
 
 Mode = Literal["full", "independent", "dependent", "coverage"]
 _MODES = ("full", "independent", "dependent", "coverage")
+
+
+class SavedView(NamedTuple):
+    """What a ``.vdt`` file keeps of a view (:attr:`Model.saved_views`)."""
+
+    kind: Kind
+    camera: Camera
+    depth: float
+    name: str | None
+    #: Its colour in ``mode="coverage"`` images (independent views), else None.
+    coverage_color: tuple[float, float, float] | None
+
+
+def _saved_view(v: dict[str, Any]) -> SavedView:
+    c = v["coverage_color"]
+    colour = None if c is None else (float(c[0]), float(c[1]), float(c[2]))
+    return SavedView(v["kind"], Camera._wrap(v["camera"]), float(v["depth"]), v["name"], colour)
 
 
 class BlendPoint(NamedTuple):
@@ -425,4 +594,4 @@ def _vertices(vertices: npt.ArrayLike | None) -> npt.NDArray[np.float32] | None:
     return v
 
 
-__all__ = ["BlendPoint", "Layer", "Mode", "Model", "Provenance"]
+__all__ = ["BlendPoint", "Layer", "Mode", "Model", "Provenance", "SavedView"]

@@ -17,6 +17,7 @@ pub mod hemisphere;
 pub mod image;
 pub mod mesh;
 pub mod model;
+pub mod persist;
 pub mod pyramid;
 pub mod recon;
 pub mod surface;

@@ -54,8 +54,17 @@ pub struct LayerValues {
     dep: Vec<u32>,
     /// (index in the pyramid's dependent layer, key) of the tap cells with arrays.
     dep_cells: Vec<(usize, u64)>,
-    /// Frames of `dep_cells` on the undeformed surface.
+    /// Tap-cell index of each of `dep_cells`.
+    dep_cells_tap: Vec<usize>,
+    /// Frames and centres of `dep_cells` on the undeformed surface.
     rest_frames: Vec<Frame>,
+    rest_centres: Vec<Vec3>,
+}
+
+/// Frame and centre of a layer-k cell on `surface`.
+fn frame_and_centre(surface: &Surface, key: u64, k: u32) -> (Frame, Vec3) {
+    let (c, i, j) = crate::cells::unkey(key, k);
+    (cell_frame(surface, key, k), surface.point(c, crate::pyramid::centre_uv(k, i, j)))
 }
 
 /// Tap-cell values of one pyramid for one atlas, resolved per layer on first use.
@@ -73,17 +82,19 @@ impl Resolved {
             let keys = &atlas.taps(surface, k).keys;
             let map = independent_at(&pyramid.independent, surface, k, keys, pyramid.unseen_color);
             let indep = keys.par_iter().map(|key| map[key]).collect();
-            let (mut dep, mut dep_cells) = (vec![NO_DEPENDENT; keys.len()], Vec::new());
+            let (mut dep, mut dep_cells, mut dep_cells_tap) = (vec![NO_DEPENDENT; keys.len()], Vec::new(), Vec::new());
             if let Some(layer) = pyramid.dependent.get(k as usize) {
                 for (e, &key) in keys.iter().enumerate() {
                     if let Some(i) = layer.find(key) {
                         dep[e] = dep_cells.len() as u32;
                         dep_cells.push((i, key));
+                        dep_cells_tap.push(e);
                     }
                 }
             }
-            let rest_frames = dep_cells.par_iter().map(|&(_, key)| cell_frame(surface, key, k)).collect();
-            LayerValues { indep, dep, dep_cells, rest_frames }
+            let (rest_frames, rest_centres) =
+                dep_cells.par_iter().map(|&(_, key)| frame_and_centre(surface, key, k)).unzip();
+            LayerValues { indep, dep, dep_cells, dep_cells_tap, rest_frames, rest_centres }
         })
     }
 }
@@ -104,7 +115,8 @@ pub fn camera_depth(
     supersample: u32,
 ) -> Option<f64> {
     let layers = surface.layers();
-    let stride = (atlas.num_texels() / 65536).max(1);
+    // An even subsample of the texels (about 100 per layer-0 cell on small surfaces).
+    let stride = (atlas.num_texels() / 16384).max(1);
     let c = camera.position();
     let (w, h) = camera.size();
     let ffxy = camera.fx() * camera.fy();
@@ -152,13 +164,31 @@ pub fn camera_depth(
     Some(d.clamp(0.0, layers as f64))
 }
 
-/// One layer's part of a frame.
+/// One layer's part of a frame: its share, taps, and per tap cell the colour to show — the
+/// independent colour, or for cells with a hemisphere array `dep_col[dep[e]]`.
 struct Plan<'a> {
     share: f32,
     taps: &'a crate::atlas::Taps,
-    values: &'a LayerValues,
-    frames: std::borrow::Cow<'a, [Frame]>,
-    data: &'a [[f32; 4]],
+    indep: &'a [[f32; 3]],
+    dep: &'a [u32],
+    dep_col: Vec<[f32; 3]>,
+}
+
+/// The colour a cell with a hemisphere array shows to a camera at `cam`: its array looked up
+/// bilinearly in the direction from the cell centre to the camera, in the cell's own frame, mixed
+/// with the independent colour by the blend value. The direction is taken per cell, not per
+/// texel: the camera depth picks layers whose cells cover about one image pixel, so across a
+/// cell the direction changes by about one pixel's angle (more only when the depth is clamped
+/// at L), far below the resolution of an n×n hemisphere array.
+fn dependent_colour(arr: &[[f32; 4]], n: u32, frame: &Frame, centre: Vec3, cam: Vec3) -> Vec3 {
+    let omega = (cam - centre).normalize_or_zero();
+    let st = hemisphere::to_disk(frame.to_local(omega));
+    let mut v = Vec3::ZERO;
+    for (ix, w) in hemisphere::bilinear(n, st) {
+        let a = arr[ix];
+        v += w * Vec3::new(a[0], a[1], a[2]);
+    }
+    v
 }
 
 /// One texture update: the camera and what to show, on which surface.
@@ -196,68 +226,64 @@ pub fn texture(
     }
     let n = pyramid.hemisphere;
     let n2 = (n * n) as usize;
-    let need_dep = match req.mode {
-        Mode::Dependent => true,
-        Mode::Full => req.blend < 1.0,
-        Mode::Independent | Mode::Coverage => false,
+    let cam = req.camera.position().as_vec3();
+    // What a cell with dependent data shows: the dependent colour, or its mix with the
+    // independent one; independent modes never look at the arrays.
+    let mix = match req.mode {
+        Mode::Dependent => Some(0.0),
+        Mode::Full if req.blend < 1.0 => Some(req.blend),
+        _ => None,
     };
     let plans: Vec<Plan<'_>> = shares
         .iter()
         .map(|&(k, share)| {
             let values = resolved.layer(atlas, rest, pyramid, k);
-            let frames = if req.deformed {
-                std::borrow::Cow::Owned(
-                    values.dep_cells.par_iter().map(|&(_, key)| cell_frame(surface, key, k)).collect::<Vec<_>>(),
-                )
-            } else {
-                std::borrow::Cow::Borrowed(values.rest_frames.as_slice())
-            };
             let data = pyramid.dependent.get(k as usize).map_or(&[][..], |l| l.data.as_slice());
-            Plan { share, taps: atlas.taps(rest, k), values, frames, data }
+            let dep_col = match mix {
+                None => Vec::new(),
+                Some(b) => values
+                    .dep_cells
+                    .par_iter()
+                    .enumerate()
+                    .map(|(d, &(cell, key))| {
+                        let (frame, centre) = if req.deformed {
+                            frame_and_centre(surface, key, k)
+                        } else {
+                            (values.rest_frames[d], values.rest_centres[d])
+                        };
+                        let e = values.dep_cells_tap[d];
+                        let ind = Vec3::from(values.indep[e]);
+                        // Back-facing cells show their independent colour: no lookup.
+                        let c = if frame.normal.dot(cam - centre) > 0.0 {
+                            let dc = dependent_colour(&data[cell * n2..(cell + 1) * n2], n, &frame, centre, cam);
+                            b * ind + (1.0 - b) * dc
+                        } else {
+                            ind
+                        };
+                        c.to_array()
+                    })
+                    .collect(),
+            };
+            Plan { share, taps: atlas.taps(rest, k), indep: &values.indep, dep: &values.dep, dep_col }
         })
         .collect();
-    let cam = req.camera.position().as_vec3();
-    let (mode, blend) = (req.mode, req.blend);
     let texel = |t: usize| -> [f32; 4] {
-        let to_cam = cam - geometry.point[t];
-        let want_dep = need_dep && to_cam.dot(geometry.normal[t]) > 0.0;
-        let omega = to_cam.normalize_or_zero();
-        let (mut ind, mut dep) = (Vec3::ZERO, Vec3::ZERO);
+        let mut c = Vec3::ZERO;
         for plan in &plans {
             let (idx, w) = (plan.taps.idx[t], plan.taps.w[t]);
-            for q in 0..4 {
-                let wq = w[q] * plan.share;
-                if wq == 0.0 {
-                    continue;
+            if plan.dep_col.is_empty() {
+                for q in 0..4 {
+                    c += (w[q] * plan.share) * Vec3::from(plan.indep[idx[q] as usize]);
                 }
-                let e = idx[q] as usize;
-                let ic = Vec3::from(plan.values.indep[e]);
-                ind += wq * ic;
-                if want_dep {
-                    let d = plan.values.dep[e];
-                    dep += wq
-                        * if d == NO_DEPENDENT {
-                            ic
-                        } else {
-                            let (cell, _) = plan.values.dep_cells[d as usize];
-                            let st = hemisphere::to_disk(plan.frames[d as usize].to_local(omega));
-                            let arr = &plan.data[cell * n2..(cell + 1) * n2];
-                            let mut v = Vec3::ZERO;
-                            for (ix, bw) in hemisphere::bilinear(n, st) {
-                                let a = arr[ix];
-                                v += bw * Vec3::new(a[0], a[1], a[2]);
-                            }
-                            v
-                        };
+            } else {
+                for q in 0..4 {
+                    let e = idx[q] as usize;
+                    let d = plan.dep[e];
+                    let v = if d == NO_DEPENDENT { plan.indep[e] } else { plan.dep_col[d as usize] };
+                    c += (w[q] * plan.share) * Vec3::from(v);
                 }
             }
         }
-        let c = match mode {
-            Mode::Independent | Mode::Coverage => ind,
-            _ if !want_dep => ind,
-            Mode::Dependent => dep,
-            Mode::Full => blend * ind + (1.0 - blend) * dep,
-        };
         [c.x, c.y, c.z, 1.0]
     };
     let size = atlas.size() as usize;

@@ -140,6 +140,11 @@ impl Surface {
         self.recipe.mesh.positions.len()
     }
 
+    /// The cleaned input mesh the cells were built from (`Surface::new` of it rebuilds them).
+    pub fn input_mesh(&self) -> &Mesh {
+        &self.recipe.mesh
+    }
+
     /// Builds the cells of a cleaned mesh with layers 0..=`layers`.
     pub fn new(mesh: &Mesh, report: MeshReport, layers: u32) -> Result<Surface> {
         if layers > cells::MAX_LAYERS {

@@ -12,6 +12,7 @@ mod errors;
 mod gpu;
 mod image;
 mod model;
+mod persist;
 mod surface;
 mod view;
 
@@ -29,6 +30,9 @@ fn _vdtex(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(image::write_png, m)?)?;
     m.add_function(wrap_pyfunction!(image::read_exr, m)?)?;
     m.add_function(wrap_pyfunction!(image::write_exr, m)?)?;
+    m.add_function(wrap_pyfunction!(persist::save_model, m)?)?;
+    m.add_function(wrap_pyfunction!(persist::load_model, m)?)?;
+    m.add_function(wrap_pyfunction!(persist::saved_info, m)?)?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     Ok(())
 }

@@ -21,6 +21,11 @@ impl PySurface {
         PySurface { inner: Arc::new(inner), gpu: Mutex::new(None) }
     }
 
+    /// Wraps a surface shared with a model (one loaded from a `.vdt` file).
+    pub(crate) fn from_shared(inner: Arc<vdtex_core::Surface>) -> Self {
+        PySurface { inner, gpu: Mutex::new(None) }
+    }
+
     pub fn gpu_mesh(&self) -> PyResult<Arc<GpuMesh>> {
         let mut g = self.gpu.lock().map_err(|_| PyValueError::new_err("surface lock poisoned"))?;
         if let Some(m) = g.as_ref() {

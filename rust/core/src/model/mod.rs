@@ -17,7 +17,9 @@ use std::collections::HashMap;
 use std::sync::{Arc, RwLock};
 
 mod render;
+mod saved;
 pub use render::Texture;
+pub use saved::{Loaded, SavedView};
 
 /// Where a dependent view is valid.
 #[derive(Clone, Debug, PartialEq)]
@@ -91,6 +93,8 @@ pub struct Model {
     built_views: Vec<u64>,
     /// Render-time state: atlas, resolved tap values, coverage pyramid, blend function.
     render: render::RenderState,
+    /// Set for a model loaded from a `.vdt` file: render-only, no source views.
+    loaded: Option<Loaded>,
 }
 
 /// Build stages reported to a progress callback: (stage, done, total).
@@ -116,6 +120,7 @@ impl Model {
             pyramid: None,
             sums: Vec::new(),
             built_views: Vec::new(),
+            loaded: None,
         })
     }
 
@@ -141,6 +146,7 @@ impl Model {
 
     /// Adds a rasterised view; returns its id. Explicit extreme points are checked here.
     pub fn add_view(&mut self, view: Arc<RwLock<View>>, extreme: Extreme, fade: FadeCurve) -> Result<u64> {
+        self.check_editable()?;
         {
             let v = read(&view)?;
             if v.supersample() != self.settings.supersample {
@@ -165,6 +171,7 @@ impl Model {
     }
 
     pub fn remove_view(&mut self, id: u64) -> Result<()> {
+        self.check_editable()?;
         let i = self
             .views
             .iter()
@@ -216,6 +223,9 @@ impl Model {
 
     /// Builds (or updates) the pyramids.
     pub fn build(&mut self, progress: Progress<'_>) -> Result<Arc<Pyramid>> {
+        if let Some(p) = self.loaded_pyramid() {
+            return Ok(p); // a loaded model is built and has nothing to rebuild from
+        }
         let surface = self.surface.clone();
         let (n, layers) = (self.settings.hemisphere, surface.layers());
         let extremes = self.resolve_extremes()?;

@@ -22,6 +22,8 @@ pub(super) struct RenderState {
     resolved: Mutex<Option<Arc<Resolved>>>,
     coverage: Mutex<Option<(Arc<Pyramid>, Arc<Resolved>)>>,
     blend: BlendFunction,
+    /// The c_v, c_p passed to `set_blend` (None: the default), kept for saving.
+    falloff: (Option<f32>, Option<f32>),
     centre: Vec3,
 }
 
@@ -33,7 +35,18 @@ impl RenderState {
             .fold((Vec3::splat(f32::MAX), Vec3::splat(f32::MIN)), |(lo, hi), p| (lo.min(*p), hi.max(*p)));
         let centre = 0.5 * (lo + hi);
         let blend = BlendFunction::new(Vec::new(), None, None, centre).unwrap_or_else(|_| unreachable!());
-        RenderState { atlas: OnceLock::new(), resolved: Mutex::new(None), coverage: Mutex::new(None), blend, centre }
+        RenderState {
+            atlas: OnceLock::new(),
+            resolved: Mutex::new(None),
+            coverage: Mutex::new(None),
+            blend,
+            falloff: (None, None),
+            centre,
+        }
+    }
+    /// Installs a coverage pyramid made elsewhere (a loaded model has no views to make it from).
+    pub(super) fn preset_coverage(&mut self, coverage: Arc<Pyramid>, layers: u32) {
+        *self.coverage.get_mut().unwrap_or_else(|e| e.into_inner()) = Some((coverage, Arc::new(Resolved::new(layers))));
     }
     pub(super) fn invalidate(&mut self) {
         *self.resolved.get_mut().unwrap_or_else(|e| e.into_inner()) = None;
@@ -83,11 +96,16 @@ impl Model {
     pub fn blend(&self) -> &BlendFunction {
         &self.render.blend
     }
+    /// The (c_v, c_p) given to [`Model::set_blend`]; None where the default is in use.
+    pub fn blend_overrides(&self) -> (Option<f32>, Option<f32>) {
+        self.render.falloff
+    }
 
     /// Sets the blend points and falloffs (`None`: the defaults of DESIGN.md §5; with one point c_p
     /// is its distance to the centre of the surface's bounding box).
     pub fn set_blend(&mut self, points: Vec<BlendPoint>, c_v: Option<f32>, c_p: Option<f32>) -> Result<()> {
         self.render.blend = BlendFunction::new(points, c_v, c_p, self.render.centre)?;
+        self.render.falloff = (c_v, c_p);
         Ok(())
     }
 
@@ -118,7 +136,7 @@ impl Model {
 
     /// The coverage pyramid: the independent views' contributions with each view's colours
     /// replaced by its coverage colour, gap-filled like the real one.
-    fn coverage(&self) -> Result<(Arc<Pyramid>, Arc<Resolved>)> {
+    pub(super) fn coverage(&self) -> Result<(Arc<Pyramid>, Arc<Resolved>)> {
         let pyramid = self.current()?;
         let mut c = lock(&self.render.coverage)?;
         if let Some(c) = c.as_ref() {

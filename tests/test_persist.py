@@ -1,0 +1,234 @@
+"""The model file ``.vdt`` (DESIGN.md §8): a loaded model renders exactly like the saved one
+without the source images; damaged, foreign and newer files are clear errors; writes are atomic."""
+
+from __future__ import annotations
+
+import struct
+import zlib
+from pathlib import Path
+
+import numpy as np
+import pytest
+from conftest import sphere_mesh
+
+import vdtex
+
+RED, GREEN, BLUE, WHITE = (1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0), (1.0, 1.0, 1.0)
+MODES = ("full", "independent", "dependent", "coverage")
+HEADER = 24  # magic, version, header CRC, payload length
+
+
+def flat(colour, size=(96, 72)) -> np.ndarray:
+    img = np.empty((size[1], size[0], 3), np.float32)
+    img[...] = colour
+    return img
+
+
+def cam(azimuth: float, dist: float = 3.2, size=(96, 72)) -> vdtex.Camera:
+    a = np.radians(azimuth)
+    return vdtex.Camera.look_at((dist * np.sin(a), 0.4, dist * np.cos(a)), (0, 0, 0), fov_y_deg=45, size=size)
+
+
+@pytest.fixture(scope="module")
+def surface() -> vdtex.Surface:
+    return vdtex.Surface(*sphere_mesh(12, 16), layers=4)
+
+
+@pytest.fixture(scope="module")
+def model(surface) -> vdtex.Model:
+    """Independent and dependent views, a blend point and a falloff override."""
+    m = vdtex.Model(surface, hemisphere=4, unseen_color=(0.1, 0.2, 0.3))
+    for az, colour in [(0, RED), (120, GREEN), (240, BLUE)]:
+        m.add_view(flat(colour), cam(az))
+    m.add_view(flat(WHITE), cam(30), kind="dependent", extreme_points="auto")
+    m.add_view(flat(GREEN), cam(-30), kind="dependent", extreme_points="auto")
+    m.add_blend_point(cam(0).position, -cam(0).position, 0.6)
+    m.blend_falloff = (None, 2.5)
+    return m.build()
+
+
+@pytest.fixture(scope="module")
+def saved(model, tmp_path_factory) -> Path:
+    path = tmp_path_factory.mktemp("vdt") / "sphere.vdt"
+    assert model.save(path, names=["red.png", "green.png", "blue.png", None, "dep.png"]) == path
+    return path
+
+
+@pytest.fixture(scope="module")
+def loaded(saved) -> vdtex.Model:
+    return vdtex.Model.load(saved)
+
+
+def damaged(saved: Path, tmp_path: Path, data: bytes, name: str = "bad.vdt") -> Path:
+    p = tmp_path / name
+    p.write_bytes(data)
+    return p
+
+
+# ----- round trip --------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("mode", MODES)
+def test_a_loaded_model_renders_and_textures_identically(model, loaded, mode) -> None:
+    for c in (cam(15), cam(200, dist=5.0), cam(-30)):
+        assert np.array_equal(model.texture(c, mode), loaded.texture(c, mode))
+        assert np.array_equal(model.render(c, mode), loaded.render(c, mode))
+    # Deformed (same topology): the texels follow the moved vertices in both alike.
+    v = np.asarray(sphere_mesh(12, 16)[0], np.float32) * np.float32(1.1)
+    assert np.array_equal(model.texture(cam(15), mode, v), loaded.texture(cam(15), mode, v))
+
+
+def test_layers_settings_and_blend_survive(model, loaded) -> None:
+    s = model.surface
+    assert loaded.surface.layers == s.layers and loaded.surface.num_base_cells == s.num_base_cells
+    assert np.array_equal(loaded.surface.positions, s.positions) and np.array_equal(loaded.surface.cells, s.cells)
+    for k in range(s.layers + 1):
+        a, b = model.layer(k), loaded.layer(k)
+        for field in ("independent", "weight", "provenance", "dependent_cells", "dependent", "dependent_provenance"):
+            assert np.array_equal(getattr(a, field), getattr(b, field)), (k, field)
+        assert model.provenance_counts(k) == loaded.provenance_counts(k)
+    assert loaded.nbytes == model.nbytes
+    assert (loaded.hemisphere, loaded.supersample) == (4, 2)
+    assert np.array_equal(np.float32(loaded.unseen_color), np.float32(model.unseen_color))  # float32 in the model
+    assert (loaded.atlas_size, loaded.texels_per_cell) == (model.atlas_size, model.texels_per_cell)
+    assert loaded.blend_falloff == model.blend_falloff
+    assert loaded._blend_falloff == (None, 2.5)
+    assert [np.float32(p.value) for p in loaded.blend_points] == [np.float32(0.6)]
+    assert np.allclose(loaded.blend_points[0].direction, model.blend_points[0].direction, atol=1e-6)
+    c = cam(10)
+    assert loaded.camera_depth(c) == model.camera_depth(c)
+
+
+def test_a_loaded_model_is_render_only(model, loaded, saved, tmp_path) -> None:
+    assert loaded.is_built and loaded.views == [] and loaded.source == saved
+    assert loaded.build() is loaded and loaded.is_built
+    assert f"loaded from {saved}" in repr(loaded) and "3 independent + 2 dependent" in repr(loaded)
+    with pytest.raises(ValueError, match=r"a model loaded from .*sphere\.vdt has no source views; build a new model"):
+        loaded.add_view(flat(RED), cam(0))
+    with pytest.raises(ValueError, match="has no source views"):
+        loaded.remove_view(model.views[0])
+    # Exports work without the images.
+    files = loaded.export_obj(tmp_path / "obj", cam(15))
+    assert [f.suffix for f in files] == [".obj", ".mtl", ".png"]
+    loaded.export_glb(tmp_path / "m.glb", cam(15), mode="coverage")
+    assert (tmp_path / "m.glb").stat().st_size > 0
+
+
+def test_saved_views_summarise_the_source_views(model, loaded) -> None:
+    sv = loaded.saved_views
+    assert [v.kind for v in sv] == [v.kind for v in model.views]
+    assert [v.name for v in sv] == ["red.png", "green.png", "blue.png", None, "dep.png"]
+    for s, v in zip(sv, model.views):
+        assert s.depth == v.depth
+        assert s.camera == v.camera and s.camera.size == v.camera.size
+        assert np.array_equal(s.camera.K, v.camera.K) and np.array_equal(s.camera.t, v.camera.t)
+    colours = model.coverage_colors()
+    assert [s.coverage_color for s in sv] == [colours.get(v) for v in model.views]
+    # A model built from views lists them too (without names).
+    assert [(s.kind, s.depth, s.name) for s in model.saved_views] == [(v.kind, v.depth, None) for v in model.views]
+
+
+def test_saving_a_loaded_model_writes_the_same_bytes(loaded, saved, tmp_path) -> None:
+    again = loaded.save(tmp_path / "again.vdt")
+    assert again.read_bytes() == saved.read_bytes()
+
+
+def test_names_must_match_the_views(model, tmp_path) -> None:
+    with pytest.raises(ValueError, match=r"names: expected one per view \(5\), got 2"):
+        model.save(tmp_path / "m.vdt", names=["a", "b"])
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_saving_builds_first(surface, tmp_path) -> None:
+    m = vdtex.Model(surface, hemisphere=2)
+    m.add_view(flat(RED), cam(0))
+    assert not m.is_built
+    back = vdtex.Model.load(m.save(tmp_path / "m.vdt"))
+    assert m.is_built
+    assert np.array_equal(back.render(cam(10), "independent"), m.render(cam(10), "independent"))
+
+
+# ----- damaged and foreign files ----------------------------------------------------------------
+
+
+def test_truncated_files_say_so(saved, tmp_path) -> None:
+    data = saved.read_bytes()
+    for cut in (1, 5, 8, 12, 20, HEADER - 1, HEADER, HEADER + 3, 100, len(data) // 2, len(data) - 4, len(data) - 1):
+        p = damaged(saved, tmp_path, data[:cut])
+        with pytest.raises(vdtex.FormatError, match="truncated: expected") as e:
+            vdtex.Model.load(p)
+        assert "bad.vdt" in str(e.value)
+        if cut >= HEADER:
+            assert f"expected {len(data)} bytes, found {cut}" in str(e.value)
+
+
+def test_a_flipped_byte_is_a_checksum_mismatch(saved, tmp_path) -> None:
+    data = saved.read_bytes()
+    for i in (HEADER, HEADER + 9, len(data) // 3, len(data) // 2, len(data) - 5, len(data) - 1):
+        b = bytearray(data)
+        b[i] ^= 0x04
+        with pytest.raises(vdtex.FormatError, match="corrupt: checksum mismatch"):
+            vdtex.Model.load(damaged(saved, tmp_path, bytes(b)))
+    for i in (9, 17, 23):  # version, length: the header has its own checksum
+        b = bytearray(data)
+        b[i] ^= 0x01
+        with pytest.raises(vdtex.FormatError, match="corrupt: header checksum mismatch"):
+            vdtex.Model.load(damaged(saved, tmp_path, bytes(b)))
+    with pytest.raises(vdtex.FormatError, match=r"corrupt: expected \d+ bytes, found \d+ \(data after the end\)"):
+        vdtex.Model.load(damaged(saved, tmp_path, data + b"\0"))
+
+
+def test_another_format_version_says_which(saved, tmp_path) -> None:
+    b = bytearray(saved.read_bytes())
+    b[8:12] = struct.pack("<I", 2)
+    b[12:16] = struct.pack("<I", zlib.crc32(bytes(b[:12]) + bytes(b[16:24])))
+    with pytest.raises(vdtex.FormatError, match="format version 2, this vdtex reads 1; upgrade vdtex"):
+        vdtex.Model.load(damaged(saved, tmp_path, bytes(b)))
+
+
+def test_foreign_and_missing_files(saved, tmp_path) -> None:
+    png = tmp_path / "image.vdt"
+    vdtex.save_image(tmp_path / "image.png", np.zeros((4, 4, 3), np.uint8))
+    (tmp_path / "image.png").rename(png)
+    assert png.read_bytes()[:4] == b"\x89PNG"
+    with pytest.raises(vdtex.FormatError, match=r"image\.vdt: not a vdtex model file \(it starts with b\"\\x89PNG"):
+        vdtex.Model.load(png)
+    with pytest.raises(vdtex.FormatError, match=r"not a vdtex model file \(the file is empty\)"):
+        vdtex.Model.load(damaged(saved, tmp_path, b""))
+    with pytest.raises(vdtex.FormatError, match="not a vdtex model file"):
+        vdtex.Model.load(damaged(saved, tmp_path, b"# an OBJ file\nv 0 0 0\n"))
+    with pytest.raises(vdtex.FormatError, match=r"not a vdtex model file \(it is a folder\)"):
+        vdtex.Model.load(tmp_path)
+    with pytest.raises(FileNotFoundError, match="missing.vdt"):
+        vdtex.Model.load(tmp_path / "missing.vdt")
+
+
+# ----- atomic writes ------------------------------------------------------------------------------
+
+
+def test_saving_into_a_missing_folder_is_a_clear_error(model, tmp_path) -> None:
+    target = tmp_path / "no" / "such" / "m.vdt"
+    with pytest.raises(FileNotFoundError, match=r"the folder .*such does not exist; create it first"):
+        model.save(target)
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_a_failed_save_leaves_no_partial_file(model, tmp_path) -> None:
+    (tmp_path / "m.vdt").mkdir()  # the rename onto it fails after the whole file was written
+    with pytest.raises(OSError, match="m.vdt"):
+        model.save(tmp_path / "m.vdt")
+    assert [p.name for p in tmp_path.iterdir()] == ["m.vdt"] and (tmp_path / "m.vdt").is_dir()
+
+
+def test_an_existing_file_is_replaced_whole(model, surface, saved, tmp_path) -> None:
+    path = tmp_path / "m.vdt"
+    path.write_bytes(saved.read_bytes())
+    before = path.stat().st_ino
+    other = vdtex.Model(surface, hemisphere=2, unseen_color=(1.0, 0.0, 1.0))
+    other.add_view(flat(BLUE), cam(90))
+    other.save(path)
+    assert path.stat().st_ino != before  # renamed over, not rewritten in place
+    assert [p.name for p in tmp_path.iterdir()] == ["m.vdt"]
+    back = vdtex.Model.load(path)
+    assert back.hemisphere == 2 and len(back.saved_views) == 1
+    assert np.array_equal(back.render(cam(80), "full"), other.render(cam(80), "full"))
