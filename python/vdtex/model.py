@@ -63,7 +63,9 @@ class Layer:
         Keys of the cells that hold hemisphere arrays.
     dependent : (m, n, n, 4) float32
         Their arrays: ``dependent[c, a, b]`` is RGB + weight of the element centred at
-        (s, t) = (−1 + (2a+1)/n, −1 + (2b+1)/n) on the hemisphere disk.
+        (s, t) = (−1 + (2a+1)/n, −1 + (2b+1)/n) on the hemisphere disk. The weight is
+        min(α, 1) for the views' total weight α there; the RGB is the colour shown: the
+        dependent colour where α ≥ 1, else α·dependent + (1 − α)·independent (§6.1).
     dependent_provenance : (m,) uint8
     """
 

@@ -11,7 +11,7 @@ use crate::atlas::{Atlas, TexelGeometry};
 use crate::camera::Camera;
 use crate::error::{Error, Result};
 use crate::hemisphere::{self, Frame};
-use crate::pyramid::{Pyramid, cell_frame, upsample::independent_at};
+use crate::pyramid::{Pyramid, cell_frame, upsample::independent_at_sorted};
 use crate::surface::Surface;
 use glam::Vec3;
 use rayon::prelude::*;
@@ -80,8 +80,7 @@ impl Resolved {
     pub fn layer(&self, atlas: &Atlas, surface: &Surface, pyramid: &Pyramid, k: u32) -> &LayerValues {
         self.layers[k as usize].get_or_init(|| {
             let keys = &atlas.taps(surface, k).keys;
-            let map = independent_at(&pyramid.independent, surface, k, keys, pyramid.unseen_color);
-            let indep = keys.par_iter().map(|key| map[key]).collect();
+            let indep = independent_at_sorted(&pyramid.independent, surface, k, keys, pyramid.unseen_color);
             let (mut dep, mut dep_cells, mut dep_cells_tap) = (vec![NO_DEPENDENT; keys.len()], Vec::new(), Vec::new());
             if let Some(layer) = pyramid.dependent.get(k as usize) {
                 for (e, &key) in keys.iter().enumerate() {
@@ -180,15 +179,17 @@ struct Plan<'a> {
 /// texel: the camera depth picks layers whose cells cover about one image pixel, so across a
 /// cell the direction changes by about one pixel's angle (more only when the depth is clamped
 /// at L), far below the resolution of an n×n hemisphere array.
-fn dependent_colour(arr: &[[f32; 4]], n: u32, frame: &Frame, centre: Vec3, cam: Vec3) -> Vec3 {
+fn dependent_colour(arr: &[[f32; 4]], n: u32, frame: &Frame, centre: Vec3, cam: Vec3, indep: [f32; 3]) -> Vec3 {
     let omega = (cam - centre).normalize_or_zero();
     let st = hemisphere::to_disk(frame.to_local(omega));
-    let mut v = Vec3::ZERO;
+    // (P, a) interpolate linearly, and so does the colour they show, P + (1 − a)·independent.
+    let mut e = [0.0f32; 4];
     for (ix, w) in hemisphere::bilinear(n, st) {
-        let a = arr[ix];
-        v += w * Vec3::new(a[0], a[1], a[2]);
+        for (x, v) in e.iter_mut().zip(arr[ix]) {
+            *x += w * v;
+        }
     }
-    v
+    Vec3::from(crate::pyramid::fill::shown(e, indep))
 }
 
 /// One texture update: the camera and what to show, on which surface.
@@ -255,7 +256,14 @@ pub fn texture(
                         let ind = Vec3::from(values.indep[e]);
                         // Back-facing cells show their independent colour: no lookup.
                         let c = if frame.normal.dot(cam - centre) > 0.0 {
-                            let dc = dependent_colour(&data[cell * n2..(cell + 1) * n2], n, &frame, centre, cam);
+                            let dc = dependent_colour(
+                                &data[cell * n2..(cell + 1) * n2],
+                                n,
+                                &frame,
+                                centre,
+                                cam,
+                                values.indep[e],
+                            );
                             b * ind + (1.0 - b) * dc
                         } else {
                             ind

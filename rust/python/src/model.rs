@@ -163,7 +163,21 @@ impl PyModel {
         let l = &p.dependent[k as usize];
         let n = p.hemisphere as usize;
         let keys: Vec<i64> = l.keys.iter().map(|&k| k as i64).collect();
-        let data = Array4::from_shape_vec((l.keys.len(), n, n, 4), l.data.concat()).expect("m×n×n×4");
+        // The colours the elements show (the α rule applied against the independent colour).
+        let shown: Vec<f32> = py.detach(|| {
+            let indep = upsample::independent_at_sorted(&p.independent, &s, k, &l.keys, p.unseen_color);
+            l.data
+                .chunks(n * n)
+                .zip(&indep)
+                .flat_map(|(arr, &ic)| {
+                    arr.iter().flat_map(move |&e| {
+                        let c = vdtex_core::pyramid::fill::shown(e, ic);
+                        [c[0], c[1], c[2], e[3]]
+                    })
+                })
+                .collect()
+        });
+        let data = Array4::from_shape_vec((l.keys.len(), n, n, 4), shown).expect("m×n×n×4");
         Ok((keys.into_pyarray(py), data.into_pyarray(py), l.provenance.clone().into_pyarray(py)))
     }
     /// Cells of layer k by provenance [unseen, view, flood, filtered, upsampled], without materialising.

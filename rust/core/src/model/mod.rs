@@ -8,7 +8,7 @@ use crate::error::{Error, Result};
 use crate::fade::FadeCurve;
 use crate::hemisphere::{self, Frame};
 use crate::pyramid::fill::{self, DependentPart, IndependentPart, Validity};
-use crate::pyramid::{DependentLayer, IndependentLayer, Pyramid, filter, flood, update, upsample};
+use crate::pyramid::{DependentLayer, IndependentLayer, Pyramid, filter, flood, update};
 use crate::surface::Surface;
 use crate::view::{View, ViewKind};
 use glam::{DVec3, Vec2};
@@ -91,6 +91,8 @@ pub struct Model {
     /// incremental rebuilds after re-imaging.
     sums: Vec<fill::Sums>,
     built_views: Vec<u64>,
+    /// The dependent views of the last build.
+    built_dependent: Vec<u64>,
     /// Render-time state: atlas, resolved tap values, coverage pyramid, blend function.
     render: render::RenderState,
     /// Set for a model loaded from a `.vdt` file: render-only, no source views.
@@ -120,6 +122,7 @@ impl Model {
             pyramid: None,
             sums: Vec::new(),
             built_views: Vec::new(),
+            built_dependent: Vec::new(),
             loaded: None,
         })
     }
@@ -279,6 +282,7 @@ impl Model {
                 break;
             }
         }
+        let fresh_dependent = fresh.iter().any(|(_, c)| matches!(c.parts, Parts::Dependent(_)));
         self.cache.extend(fresh);
         let (mut ind_parts, mut dep_parts): (Vec<&[IndependentPart]>, Vec<&[DependentPart]>) = (Vec::new(), Vec::new());
         for mv in &self.views {
@@ -289,7 +293,18 @@ impl Model {
         }
         progress("independent", 0, 1);
         let unseen = self.settings.unseen_color;
-        let independent = match (changed, self.pyramid.take()) {
+        let prev = self.pyramid.take();
+        // The dependent pyramid depends on the dependent views alone (see fill::normalise):
+        // keep it when none of them changed.
+        let dep_ids: Vec<u64> = self
+            .views
+            .iter()
+            .filter(|mv| matches!(self.cache[&mv.id].parts, Parts::Dependent(_)))
+            .map(|mv| mv.id)
+            .collect();
+        let dep_fresh = fresh_dependent || dep_ids != self.built_dependent;
+        let kept_dependent = prev.as_ref().filter(|_| !dep_fresh).map(|p| p.dependent.clone());
+        let independent = match (changed, prev) {
             (Some(mut ch), Some(prev)) => {
                 // Re-imaged independent views only: redo what depends on the cells they see.
                 for c in ch.iter_mut() {
@@ -307,9 +322,13 @@ impl Model {
             }
         };
         progress("dependent", 0, 1);
-        let dependent = build_dependent(&surface, &independent, &dep_parts, n, unseen);
+        let dependent = match kept_dependent {
+            Some(d) => d,
+            None => Arc::new(build_dependent(&surface, &dep_parts, n)),
+        };
         progress("done", 1, 1);
         self.built_views = ids;
+        self.built_dependent = dep_ids;
         let pyr = Arc::new(Pyramid { hemisphere: n, unseen_color: unseen, independent, dependent });
         self.set_pyramid(Some(pyr.clone()));
         Ok(pyr)
@@ -333,28 +352,19 @@ pub(crate) fn fill_gaps(surface: &Surface, mut independent: Vec<IndependentLayer
     independent
 }
 
-/// The dependent pyramid from the views' parts: summed, normalised with the α rule against the
-/// finished independent pyramid, then flooded and filtered top-down.
-fn build_dependent(
-    surface: &Surface,
-    independent: &[IndependentLayer],
-    parts: &[&[DependentPart]],
-    n: u32,
-    unseen: [f32; 3],
-) -> Vec<DependentLayer> {
+/// The dependent pyramid from the views' parts: summed, turned into (P, a) elements by the α rule
+/// (fill::normalise), then flooded and filtered top-down. It needs no independent colour.
+fn build_dependent(surface: &Surface, parts: &[&[DependentPart]], n: u32) -> Vec<DependentLayer> {
     let layers = surface.layers();
     let mut dependent = fill::accumulate_dependent(parts, layers, n);
-    for (k, layer) in dependent.iter_mut().enumerate() {
-        let colours = upsample::independent_at(independent, surface, k as u32, &layer.keys, unseen);
-        fill::normalise(layer, n, |key| colours[&key]);
+    for layer in dependent.iter_mut() {
+        fill::normalise(layer);
     }
     for k in (0..=layers).rev() {
         flood::flood_dependent(surface, &mut dependent[k as usize], k, flood::flood_rings(k, layers), n);
         if k < layers {
             let (lo, hi) = dependent.split_at_mut(k as usize + 1);
-            let fine_parents: Vec<u64> = hi[0].keys.iter().map(|x| x >> 2).collect();
-            let colours = upsample::independent_at(independent, surface, k, &fine_parents, unseen);
-            filter::filter_dependent(surface, &hi[0], &mut lo[k as usize], k, n, |key| colours[&key]);
+            filter::filter_dependent(surface, &hi[0], &mut lo[k as usize], k, n);
         }
     }
     dependent

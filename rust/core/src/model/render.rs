@@ -170,7 +170,7 @@ impl Model {
             hemisphere: pyramid.hemisphere,
             unseen_color: pyramid.unseen_color,
             independent,
-            dependent: Vec::new(),
+            dependent: Default::default(),
         });
         let out = (p, Arc::new(Resolved::new(self.surface.layers())));
         *c = Some(out.clone());

@@ -242,7 +242,7 @@ fn write_pyramid(e: &mut Encoder<'_>, p: &Pyramid) -> io::Result<()> {
     }
     e.u32(p.dependent.len() as u32)?;
     let n2 = (p.hemisphere * p.hemisphere) as usize;
-    for l in &p.dependent {
+    for l in p.dependent.iter() {
         let m = l.keys.len();
         if l.data.len() != m * n2 || l.provenance.len() != m {
             return Err(inconsistent("dependent layer"));
@@ -316,7 +316,12 @@ fn read_pyramid(d: &mut Decoder<'_>, surface: &Surface, n: u32, what: &str) -> R
         check_cells(d, &w, &keys, &provenance, surface.num_cells(k))?;
         dependent.push(DependentLayer { keys, data, provenance });
     }
-    Ok(Pyramid { hemisphere, unseen_color: [unseen[0], unseen[1], unseen[2]], independent, dependent })
+    Ok(Pyramid {
+        hemisphere,
+        unseen_color: [unseen[0], unseen[1], unseen[2]],
+        independent,
+        dependent: dependent.into(),
+    })
 }
 
 type Blend = (Vec<BlendPoint>, Option<f32>, Option<f32>);

@@ -236,26 +236,25 @@ pub fn accumulate_dependent(parts: &[&[DependentPart]], layers: u32, n: u32) -> 
         .collect()
 }
 
-/// The α rule of §6.1: where the summed weight α ≥ 1 the element is normalised; where α < 1 it
-/// takes (1 − α) of the cell's independent colour `indep(key)`.
-pub fn normalise(layer: &mut DependentLayer, n: u32, indep: impl Fn(u64) -> [f32; 3] + Sync) {
-    let n2 = (n * n) as usize;
-    let keys = &layer.keys;
-    layer.data.par_chunks_mut(n2).zip(keys.par_iter()).for_each(|(arr, &key)| {
-        let ic = indep(key);
-        for e in arr.iter_mut() {
-            let alpha = e[3];
-            if alpha >= 1.0 {
-                for c in 0..3 {
-                    e[c] /= alpha;
-                }
-            } else {
-                for c in 0..3 {
-                    e[c] += (1.0 - alpha) * ic[c];
-                }
-            }
+/// The α rule of §6.1, stored so that it needs no independent colour: each element becomes
+/// (P, a) with a = min(α, 1) and P = the dependent colour × a — where α ≥ 1 the normalised colour
+/// (a = 1), where α < 1 the weighted sum itself. The colour shown is P + (1 − a)·independent
+/// ([`shown`]), exactly the report's rule, and (P, a) average linearly under flood fill and
+/// filtering, so the dependent pyramid never depends on the independent one.
+pub fn normalise(layer: &mut DependentLayer) {
+    layer.data.par_iter_mut().for_each(|e| {
+        let alpha = e[3];
+        if alpha >= 1.0 {
+            *e = [e[0] / alpha, e[1] / alpha, e[2] / alpha, 1.0];
         }
     });
+}
+
+/// The colour a stored element (P, a) shows over the cell's independent colour.
+#[inline]
+pub fn shown(e: [f32; 4], indep: [f32; 3]) -> [f32; 3] {
+    let rest = 1.0 - e[3];
+    [e[0] + rest * indep[0], e[1] + rest * indep[1], e[2] + rest * indep[2]]
 }
 
 #[cfg(test)]
@@ -284,12 +283,14 @@ mod tests {
             data: vec![[0.2, 0.0, 0.0, 0.4], [1.5, 0.0, 3.0, 3.0]],
             provenance: vec![1, 1],
         };
-        normalise(&mut l, 1, |_| [0.0, 1.0, 0.5]);
+        normalise(&mut l);
+        let indep = [0.0, 1.0, 0.5];
         // α = 0.4 with colour (0.5, 0, 0): 0.4·(0.5, 0, 0) + 0.6·(0, 1, 0.5).
-        let e = l.data[0];
+        let e = shown(l.data[0], indep);
         assert!((e[0] - 0.2).abs() < 1e-6 && (e[1] - 0.6).abs() < 1e-6 && (e[2] - 0.3).abs() < 1e-6);
-        assert_eq!(e[3], 0.4);
+        assert_eq!(l.data[0][3], 0.4);
         // α ≥ 1: normalised, the independent colour plays no part.
-        assert_eq!(l.data[1], [0.5, 0.0, 1.0, 3.0]);
+        assert_eq!(l.data[1], [0.5, 0.0, 1.0, 1.0]);
+        assert_eq!(shown(l.data[1], indep), [0.5, 0.0, 1.0]);
     }
 }

@@ -51,23 +51,16 @@ pub fn filter_independent(surface: &Surface, fine: &IndependentLayer, coarse: &m
 }
 
 /// Fills cells of the dependent `coarse` layer (k) from `fine` (k + 1), each child's array
-/// resampled into the parent's frame. `indep(key)` is the cell's independent colour at layer k.
-pub fn filter_dependent(
-    surface: &Surface,
-    fine: &DependentLayer,
-    coarse: &mut DependentLayer,
-    k: u32,
-    n: u32,
-    indep: impl Fn(u64) -> [f32; 3] + Sync,
-) {
+/// resampled into the parent's frame: the area-weighted mean of the (P, a) elements, missing
+/// children counting as weightless, i.e. the mean of the colours the children show.
+pub fn filter_dependent(surface: &Surface, fine: &DependentLayer, coarse: &mut DependentLayer, k: u32, n: u32) {
     let n2 = (n * n) as usize;
     let parents = missing_parents(&fine.keys, |p| coarse.find(p).is_some());
     let arrays: Vec<Vec<[f32; 4]>> = parents
         .par_iter()
         .map(|&p| {
             let to = cell_frame(surface, p, k);
-            let mut num = vec![[0.0f32; 4]; n2]; // Σ a·α·rgb, Σ a·α
-            let mut pre = vec![[0.0f32; 4]; n2];
+            let mut num = vec![[0.0f32; 4]; n2]; // Σ area·P, Σ area·a
             let mut tmp = vec![[0.0f32; 4]; n2];
             let mut area_all = 0.0f32;
             for q in 0..4 {
@@ -75,11 +68,8 @@ pub fn filter_dependent(
                 let a = cell_area(surface, child, k + 1);
                 area_all += a;
                 if let Some(i) = fine.find(child) {
-                    // Resample α-premultiplied colour, so weightless elements add nothing.
-                    for (p, e) in pre.iter_mut().zip(fine.array(i, n2)) {
-                        *p = [e[3] * e[0], e[3] * e[1], e[3] * e[2], e[3]];
-                    }
-                    resample(&pre, &cell_frame(surface, child, k + 1), &to, n, &mut tmp);
+                    // (P, a) is premultiplied already: weightless elements add nothing.
+                    resample(fine.array(i, n2), &cell_frame(surface, child, k + 1), &to, n, &mut tmp);
                     for (s, t) in num.iter_mut().zip(&tmp) {
                         for c in 0..4 {
                             s[c] += a * t[c];
@@ -87,16 +77,10 @@ pub fn filter_dependent(
                     }
                 }
             }
-            let ic = indep(p);
-            num.iter()
-                .map(|s| {
-                    if s[3] > 0.0 {
-                        [s[0] / s[3], s[1] / s[3], s[2] / s[3], s[3] / area_all.max(f32::MIN_POSITIVE)]
-                    } else {
-                        [ic[0], ic[1], ic[2], 0.0]
-                    }
-                })
-                .collect()
+            // Missing children count as weightless: where nothing is left (a = 0) the element
+            // shows the cell's independent colour.
+            let inv = 1.0 / area_all.max(f32::MIN_POSITIVE);
+            num.iter().map(|s| s.map(|v| v * inv)).collect()
         })
         .collect();
     let start = coarse.keys.len();
@@ -152,7 +136,7 @@ mod tests {
     }
 
     #[test]
-    fn dependent_filtering_keeps_independent_colour_where_no_child_has_weight() {
+    fn dependent_filtering_shows_independent_colour_where_no_child_has_weight() {
         let s = cube();
         let n = 2;
         let child = crate::cells::key(2, 1, 1, 2);
@@ -161,16 +145,21 @@ mod tests {
         arr[0] = [1.0, 0.0, 0.0, 1.0];
         let fine = DependentLayer { keys: vec![child], data: arr, provenance: vec![provenance::VIEW] };
         let mut coarse = DependentLayer::default();
-        filter_dependent(&s, &fine, &mut coarse, 1, n, |_| [0.0, 0.0, 1.0]);
+        filter_dependent(&s, &fine, &mut coarse, 1, n);
         assert_eq!(coarse.keys, vec![child >> 2]);
         let has = coarse.data.iter().filter(|e| e[3] > 0.0).count();
         assert!(has >= 1);
+        let blue = [0.0, 0.0, 1.0];
         for e in &coarse.data {
+            let shown = crate::pyramid::fill::shown(*e, blue);
             if e[3] > 0.0 {
-                assert!((e[0] - 1.0).abs() < 1e-5 && e[2].abs() < 1e-5);
+                // Red premultiplied by the weight that came down, the rest independent blue.
+                assert!((e[0] - e[3]).abs() < 1e-5 && e[2].abs() < 1e-5);
                 assert!(e[3] <= 0.25 + 1e-5); // one child of four by area, cube cells equal
+                assert!((shown[0] - e[3]).abs() < 1e-5 && (shown[2] - (1.0 - e[3])).abs() < 1e-5);
             } else {
-                assert_eq!(*e, [0.0, 0.0, 1.0, 0.0]);
+                assert_eq!(*e, [0.0; 4]);
+                assert_eq!(shown, blue);
             }
         }
     }

@@ -118,7 +118,8 @@ pub struct Pyramid {
     pub hemisphere: u32,
     pub unseen_color: [f32; 3],
     pub independent: Vec<IndependentLayer>,
-    pub dependent: Vec<DependentLayer>,
+    /// Shared between builds that changed independent views only.
+    pub dependent: std::sync::Arc<Vec<DependentLayer>>,
 }
 
 /// Centre (u, v) of a layer-k cell (i, j).

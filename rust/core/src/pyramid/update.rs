@@ -87,14 +87,21 @@ pub fn refill_independent(surface: &Surface, layers: &mut [IndependentLayer], su
         let flooded: Vec<usize> = if k == top && top > 0 {
             (0..layer.len()).filter(|&i| layer.provenance[i] == provenance::FLOOD).collect()
         } else {
+            // Flood cells (one ring) with a changed neighbour: scan the layer's flood cells
+            // against a set of the changed keys rather than sorting every changed cell's
+            // neighbours.
             let l: &IndependentLayer = layer;
-            let mut nbrs: Vec<u64> = dirty
-                .par_iter()
-                .flat_map_iter(|&i| (0..4u8).filter_map(move |d| surface.step(l.keys[i], kk, d).map(|x| x.0)))
-                .collect();
-            nbrs.par_sort_unstable();
-            nbrs.dedup();
-            positions(&nbrs, &l.keys).into_iter().flatten().filter(|&i| l.provenance[i] == provenance::FLOOD).collect()
+            let mut set = super::CellSet::new(surface.num_cells(kk));
+            for &i in &dirty {
+                set.insert(l.keys[i]);
+            }
+            (0..l.len())
+                .into_par_iter()
+                .filter(|&i| {
+                    l.provenance[i] == provenance::FLOOD
+                        && (0..4u8).any(|d| surface.step(l.keys[i], kk, d).is_some_and(|(nk, _)| set.contains(nk)))
+                })
+                .collect()
         };
         if k == top && top > 0 && !flooded.is_empty() && !changed[k].is_empty() {
             // Redo the top layer's flood from its view cells.
@@ -155,8 +162,12 @@ pub fn refill_independent(surface: &Surface, layers: &mut [IndependentLayer], su
                 dirty.push(i);
             }
         }
-        dirty.sort_unstable();
-        dirty.dedup();
+        // Sorted and unique without a sort: mark, then collect in order.
+        let mut mark = vec![false; layers[k].len()];
+        for &i in &dirty {
+            mark[i] = true;
+        }
+        let dirty: Vec<usize> = (0..mark.len()).filter(|&i| mark[i]).collect();
         below = dirty;
     }
 }

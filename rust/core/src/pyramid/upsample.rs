@@ -148,3 +148,82 @@ pub fn independent_at(
     }
     keys.iter().map(|&key| (key, value(layers, surface, &mut memo, k, key).unwrap_or(unseen))).collect()
 }
+
+/// Independent colours of the sorted cells `keys` of layer `k` (stored, upsampled or unseen),
+/// as [`independent_at`] but layer by layer over sorted key lists: the cells each layer needs are
+/// gathered top-down, their values computed bottom-up in parallel. For the millions of cells an
+/// atlas refers to at fine layers.
+pub fn independent_at_sorted(
+    layers: &[IndependentLayer],
+    surface: &Surface,
+    k: u32,
+    keys: &[u64],
+    unseen: [f32; 3],
+) -> Vec<[f32; 3]> {
+    let seen = |key: u64, j: u32| layers[0].find(key >> (2 * j)).is_some();
+    let mut needed: Vec<Vec<u64>> = vec![Vec::new(); k as usize + 1];
+    needed[k as usize] = keys.to_vec();
+    for j in (1..=k).rev() {
+        let stored = &layers[j as usize];
+        let mut parents: Vec<u64> = needed[j as usize]
+            .par_iter()
+            .filter(|&&key| stored.find(key).is_none() && seen(key, j))
+            .flat_map_iter(|&key| hat_parents(surface, key, j).into_iter().map(|p| p.0))
+            .collect();
+        parents.par_sort_unstable();
+        parents.dedup();
+        needed[j as usize - 1] = parents;
+    }
+    let stored_at = |j: u32, key: u64| layers[j as usize].find(key).map(|i| layers[j as usize].rgb[i]);
+    let mut below: Vec<Option<[f32; 3]>> = needed[0].par_iter().map(|&key| stored_at(0, key)).collect();
+    for j in 1..=k {
+        let prev = &needed[j as usize - 1];
+        let values: Vec<Option<[f32; 3]>> = needed[j as usize]
+            .par_iter()
+            .map(|&key| {
+                if let Some(v) = stored_at(j, key) {
+                    return Some(v);
+                }
+                if !seen(key, j) {
+                    return None;
+                }
+                let (rgb, _) = hat(&hat_parents(surface, key, j), |p| {
+                    prev.binary_search(&p).ok().and_then(|i| below[i]).map(|c| (c, 0.0))
+                });
+                Some(rgb)
+            })
+            .collect();
+        below = values;
+    }
+    below.into_iter().map(|v| v.unwrap_or(unseen)).collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::surface::tests::cube;
+
+    #[test]
+    fn sorted_resolution_matches_the_memoised_one() {
+        // Cube at L = 3: five faces seen at layer 0, scattered cells stored at layers 1 and 3.
+        let s = cube();
+        let layer = |keys: Vec<u64>| IndependentLayer {
+            rgb: keys.iter().map(|&k| [(k % 7) as f32 / 7.0, (k % 5) as f32 / 5.0, 0.5]).collect(),
+            weight: vec![1.0; keys.len()],
+            provenance: vec![provenance::VIEW; keys.len()],
+            keys,
+        };
+        let layers = vec![
+            layer(vec![0, 1, 2, 3, 4]),
+            layer((0..20).step_by(3).collect()),
+            layer(Vec::new()),
+            layer((0..320).step_by(7).collect()),
+        ];
+        let keys: Vec<u64> = (0..s.num_cells(3)).collect();
+        let memo = independent_at(&layers, &s, 3, &keys, [0.5; 3]);
+        let sorted = independent_at_sorted(&layers, &s, 3, &keys, [0.5; 3]);
+        for (i, key) in keys.iter().enumerate() {
+            assert_eq!(memo[key], sorted[i], "key {key}");
+        }
+    }
+}
