@@ -49,10 +49,11 @@ fn benches(c: &mut Criterion) {
         let atlas = m.atlas().expect("atlas");
         let _ = m.texture(&cam, Mode::Full, None, None).expect("warm");
         g.throughput(Throughput::Elements(atlas.num_texels() as u64));
-        g.bench_function(
-            format!("{:.1} megatexels (4096 cells, T={t}), 9+4 views", atlas.num_texels() as f64 / 1e6),
-            |b| b.iter(|| black_box(m.texture(&cam, Mode::Full, None, None).expect("texture"))),
-        );
+        for mode in [Mode::Full, Mode::Independent] {
+            let name =
+                format!("{:.1} megatexels (4096 cells, T={t}), 9+4 views, {mode:?}", atlas.num_texels() as f64 / 1e6);
+            g.bench_function(name, |b| b.iter(|| black_box(m.texture(&cam, mode, None, None).expect("texture"))));
+        }
     }
     g.finish();
 

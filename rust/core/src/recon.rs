@@ -59,12 +59,28 @@ pub struct LayerValues {
     /// Frames and centres of `dep_cells` on the undeformed surface.
     rest_frames: Vec<Frame>,
     rest_centres: Vec<Vec3>,
+    /// Per `dep_cells`, the element range [a0, a1] × [b0, b1] holding any weight: a camera
+    /// direction whose bilinear taps all fall outside sees the independent colour, and the array
+    /// is not read at all (a view's extreme points usually leave most of the disk empty).
+    extent: Vec<[u8; 4]>,
 }
 
 /// Frame and centre of a layer-k cell on `surface`.
 fn frame_and_centre(surface: &Surface, key: u64, k: u32) -> (Frame, Vec3) {
     let (c, i, j) = crate::cells::unkey(key, k);
     (cell_frame(surface, key, k), surface.point(c, crate::pyramid::centre_uv(k, i, j)))
+}
+
+/// [a0, a1, b0, b1] of the elements with weight (element (a, b) at index a·n + b), or `None`.
+fn weighted_extent(arr: &[[f32; 4]], n: u32) -> Option<[u8; 4]> {
+    let mut x = [u8::MAX, 0, u8::MAX, 0];
+    for (i, e) in arr.iter().enumerate() {
+        if e[3] != 0.0 {
+            let (a, b) = ((i as u32 / n) as u8, (i as u32 % n) as u8);
+            x = [x[0].min(a), x[1].max(a), x[2].min(b), x[3].max(b)];
+        }
+    }
+    (x[0] != u8::MAX).then_some(x)
 }
 
 /// Tap-cell values of one pyramid for one atlas, resolved per layer on first use.
@@ -82,18 +98,30 @@ impl Resolved {
             let keys = &atlas.taps(surface, k).keys;
             let indep = independent_at_sorted(&pyramid.independent, surface, k, keys, pyramid.unseen_color);
             let (mut dep, mut dep_cells, mut dep_cells_tap) = (vec![NO_DEPENDENT; keys.len()], Vec::new(), Vec::new());
+            let mut extent = Vec::new();
+            let n = pyramid.hemisphere;
             if let Some(layer) = pyramid.dependent.get(k as usize) {
-                for (e, &key) in keys.iter().enumerate() {
-                    if let Some(i) = layer.find(key) {
+                let found: Vec<Option<(usize, [u8; 4])>> = keys
+                    .par_iter()
+                    .map(|&key| {
+                        layer
+                            .find(key)
+                            .and_then(|i| weighted_extent(layer.array(i, (n * n) as usize), n).map(|x| (i, x)))
+                    })
+                    .collect();
+                for (e, f) in found.into_iter().enumerate() {
+                    // Arrays without any weight show the independent colour everywhere.
+                    if let Some((i, x)) = f {
                         dep[e] = dep_cells.len() as u32;
-                        dep_cells.push((i, key));
+                        dep_cells.push((i, keys[e]));
                         dep_cells_tap.push(e);
+                        extent.push(x);
                     }
                 }
             }
             let (rest_frames, rest_centres) =
                 dep_cells.par_iter().map(|&(_, key)| frame_and_centre(surface, key, k)).unzip();
-            LayerValues { indep, dep, dep_cells, dep_cells_tap, rest_frames, rest_centres }
+            LayerValues { indep, dep, dep_cells, dep_cells_tap, rest_frames, rest_centres, extent }
         })
     }
 }
@@ -179,12 +207,27 @@ struct Plan<'a> {
 /// texel: the camera depth picks layers whose cells cover about one image pixel, so across a
 /// cell the direction changes by about one pixel's angle (more only when the depth is clamped
 /// at L), far below the resolution of an n×n hemisphere array.
-fn dependent_colour(arr: &[[f32; 4]], n: u32, frame: &Frame, centre: Vec3, cam: Vec3, indep: [f32; 3]) -> Vec3 {
+fn dependent_colour(
+    arr: &[[f32; 4]],
+    n: u32,
+    extent: [u8; 4],
+    frame: &Frame,
+    centre: Vec3,
+    cam: Vec3,
+    indep: [f32; 3],
+) -> Vec3 {
     let omega = (cam - centre).normalize_or_zero();
     let st = hemisphere::to_disk(frame.to_local(omega));
+    let taps = hemisphere::bilinear(n, st);
+    // Taps (a0, b0), (a1, b0), (a0, b1), (a1, b1): all outside the weighted extent → no weight.
+    let (a0, b0) = ((taps[0].0 as u32 / n) as u8, (taps[0].0 as u32 % n) as u8);
+    let (a1, b1) = ((taps[3].0 as u32 / n) as u8, (taps[3].0 as u32 % n) as u8);
+    if a1 < extent[0] || a0 > extent[1] || b1 < extent[2] || b0 > extent[3] {
+        return Vec3::from(indep);
+    }
     // (P, a) interpolate linearly, and so does the colour they show, P + (1 − a)·independent.
     let mut e = [0.0f32; 4];
-    for (ix, w) in hemisphere::bilinear(n, st) {
+    for (ix, w) in taps {
         for (x, v) in e.iter_mut().zip(arr[ix]) {
             *x += w * v;
         }
@@ -259,6 +302,7 @@ pub fn texture(
                             let dc = dependent_colour(
                                 &data[cell * n2..(cell + 1) * n2],
                                 n,
+                                values.extent[d],
                                 &frame,
                                 centre,
                                 cam,

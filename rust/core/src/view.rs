@@ -220,59 +220,127 @@ impl View {
         Ok(self.cell_colors_at(&[k])?.remove(0))
     }
 
-    /// Cell colours at several layers from one pass over the cache: sums are taken per cell of
-    /// the finest layer asked for, then merged into their ancestors (Σ α, Σ α·rgb and the id
-    /// pixel count add up exactly, up to f64 rounding).
+    /// Cell colours at several layers from one pass over the cache, in parallel over chunks of
+    /// it cut at cell boundaries of the coarsest layer asked for: each chunk sums Σ α, Σ α·rgb and
+    /// the id-pixel count per cell of the finest layer and merges them into their ancestors as it
+    /// goes (exact, up to f64 rounding; the same for any thread count).
     pub fn cell_colors_at(&self, ks: &[u32]) -> Result<Vec<CellColors>> {
         if let Some(&k) = ks.iter().find(|&&k| k > self.layers) {
             return Err(Error::Value(format!("layer must be in 0..={}, got {k}", self.layers)));
         }
-        let Some(&finest) = ks.iter().max() else { return Ok(Vec::new()) };
-        let shift = 2 * (self.layers - finest) + self.pixel_bits;
-        let mask = (1u64 << self.pixel_bits) - 1;
-        let runs = runs(&self.samples, shift);
-        // (key at `finest`, Σ α, Σ α·rgb, id pixels)
-        let fine: Vec<(u64, f64, [f64; 3], usize)> = runs
+        if ks.is_empty() {
+            return Ok(Vec::new());
+        }
+        // Layers from finest to coarsest, and where each of `ks` lands among them.
+        let mut order: Vec<u32> = ks.to_vec();
+        order.sort_unstable_by(|a, b| b.cmp(a));
+        order.dedup();
+        let shifts: Vec<u32> = order.iter().map(|&k| 2 * (self.layers - k) + self.pixel_bits).collect();
+        let chunks = chunk_starts(&self.samples, shifts[shifts.len() - 1], 16 * rayon::current_num_threads());
+        let parts: Vec<Vec<CellColors>> = chunks
             .par_windows(2)
-            .map(|w| {
-                let (a, b) = (w[0], w[1]);
-                let (mut sa, mut rgb) = (0.0f64, [0.0f64; 3]);
-                for &x in &self.samples[a..b] {
-                    let c = self.image.rgba((x & mask) as usize);
-                    let al = c[3] as f64;
-                    sa += al;
-                    for i in 0..3 {
-                        rgb[i] += al * c[i] as f64;
-                    }
-                }
-                (self.samples[a] >> shift, sa, rgb, b - a)
+            .map(|w| match &self.image.pixels {
+                Pixels::U8(p) => sum_cells(&self.samples[w[0]..w[1]], self.pixel_bits, &shifts, |i| {
+                    p[i].map(|c| c as f32 * (1.0 / 255.0))
+                }),
+                Pixels::F32(p) => sum_cells(&self.samples[w[0]..w[1]], self.pixel_bits, &shifts, |i| p[i]),
             })
             .collect();
+        let mut merged: Vec<CellColors> = vec![CellColors::default(); order.len()];
+        for part in parts {
+            for (m, p) in merged.iter_mut().zip(part) {
+                m.keys.extend(p.keys);
+                m.rgb.extend(p.rgb);
+                m.mask.extend(p.mask);
+            }
+        }
         Ok(ks
             .iter()
-            .map(|&k| {
-                let up = 2 * (finest - k);
-                let mut out = CellColors::default();
-                let mut i = 0;
-                while i < fine.len() {
-                    let key = fine[i].0 >> up;
-                    let (mut sa, mut rgb, mut n) = (0.0f64, [0.0f64; 3], 0usize);
-                    while i < fine.len() && fine[i].0 >> up == key {
-                        sa += fine[i].1;
-                        for c in 0..3 {
-                            rgb[c] += fine[i].2[c];
-                        }
-                        n += fine[i].3;
-                        i += 1;
-                    }
-                    out.keys.push(key);
-                    out.rgb.push(if sa > 0.0 { rgb.map(|v| (v / sa) as f32) } else { [0.0; 3] });
-                    out.mask.push((sa / n as f64) as f32);
-                }
-                out
+            .map(|k| {
+                let i = order.iter().position(|o| o == k).unwrap_or(0);
+                merged[i].clone()
             })
             .collect())
     }
+}
+
+/// Chunk boundaries of sorted `samples` near `pieces` equal parts, each moved forward to where
+/// `sample >> shift` changes, so no cell of that layer (or finer) spans two chunks.
+fn chunk_starts(samples: &[u64], shift: u32, pieces: usize) -> Vec<usize> {
+    let n = samples.len();
+    let mut starts = vec![0];
+    for c in 1..pieces {
+        let mut i = (c * n / pieces).max(*starts.last().unwrap_or(&0));
+        if i == 0 {
+            continue;
+        }
+        let key = samples[i - 1] >> shift;
+        // The run's end: gallop, then bisect.
+        let rest = &samples[i..];
+        i += rest.partition_point(|&x| x >> shift == key);
+        if i < n && i > *starts.last().unwrap_or(&0) {
+            starts.push(i);
+        }
+    }
+    starts.push(n);
+    starts.dedup();
+    starts
+}
+
+/// Per-cell sums of one chunk at the layers of `shifts` (finest first): keys, colour, mask.
+fn sum_cells(samples: &[u64], pixel_bits: u32, shifts: &[u32], px: impl Fn(usize) -> [f32; 4]) -> Vec<CellColors> {
+    let mask = (1u64 << pixel_bits) - 1;
+    let levels = shifts.len();
+    let mut out = vec![CellColors::default(); levels];
+    // Running (key, Σ α, Σ α·rgb, id pixels) per level.
+    let mut acc: Vec<(u64, f64, [f64; 3], usize)> = vec![(u64::MAX, 0.0, [0.0; 3], 0); levels];
+    let flush = |out: &mut CellColors, a: &(u64, f64, [f64; 3], usize)| {
+        out.keys.push(a.0);
+        out.rgb.push(if a.1 > 0.0 { a.2.map(|v| (v / a.1) as f32) } else { [0.0; 3] });
+        out.mask.push((a.1 / a.3 as f64) as f32);
+    };
+    let mut i = 0;
+    while i < samples.len() {
+        let key = samples[i] >> shifts[0];
+        let (mut sa, mut rgb, start) = (0.0f64, [0.0f64; 3], i);
+        while i < samples.len() && samples[i] >> shifts[0] == key {
+            let c = px((samples[i] & mask) as usize);
+            let al = c[3] as f64;
+            sa += al;
+            for ch in 0..3 {
+                rgb[ch] += al * c[ch] as f64;
+            }
+            i += 1;
+        }
+        let run = (key, sa, rgb, i - start);
+        // Into every level: finest directly, coarser ones through their running sums.
+        for l in 0..levels {
+            let k = samples[start] >> shifts[l];
+            if l == 0 {
+                flush(&mut out[0], &run);
+                continue;
+            }
+            if acc[l].0 != k {
+                if acc[l].3 > 0 {
+                    let a = acc[l];
+                    flush(&mut out[l], &a);
+                }
+                acc[l] = (k, 0.0, [0.0; 3], 0);
+            }
+            acc[l].1 += run.1;
+            for ch in 0..3 {
+                acc[l].2[ch] += run.2[ch];
+            }
+            acc[l].3 += run.3;
+        }
+    }
+    for l in 1..levels {
+        if acc[l].3 > 0 {
+            let a = acc[l];
+            flush(&mut out[l], &a);
+        }
+    }
+    out
 }
 
 fn check_size(camera: &Camera, image: &Image) -> Result<()> {
