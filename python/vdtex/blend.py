@@ -51,10 +51,13 @@ class BlendFunction:
 
     @property
     def c_v(self) -> float:
+        """The direction falloff in use: a blend point counts for cameras whose viewing
+        direction has a cosine above c_v with its own."""
         return float(self._inner.c_v)
 
     @property
     def c_p(self) -> float:
+        """The distance falloff in use: a blend point counts for cameras nearer than c_p."""
         return float(self._inner.c_p)
 
     def __call__(self, position: npt.ArrayLike, direction: npt.ArrayLike) -> float:

@@ -81,6 +81,7 @@ class View:
 
     @property
     def supersample(self) -> int:
+        """Id pixels per image pixel along each axis (1–4) the view was rasterised at."""
         return self._inner.supersample
 
     @property
