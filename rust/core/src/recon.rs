@@ -50,6 +50,11 @@ const NO_DEPENDENT: u32 = u32::MAX;
 /// unseen) and, where the cell has a hemisphere array, its index and frame.
 pub struct LayerValues {
     pub indep: Vec<[f32; 3]>,
+    /// Per texel, the layer's reconstructed independent colour (camera-independent): the
+    /// per-frame pass reads 12 bytes instead of its taps and their cells.
+    texel_indep: Vec<[f32; 3]>,
+    /// Per texel, a bit: does any of its taps have a hemisphere array?
+    texel_dep: Vec<u64>,
     /// Per tap cell: index into `dep_cells`, or none.
     dep: Vec<u32>,
     /// (index in the pyramid's dependent layer, key) of the tap cells with arrays.
@@ -121,7 +126,44 @@ impl Resolved {
             }
             let (rest_frames, rest_centres) =
                 dep_cells.par_iter().map(|&(_, key)| frame_and_centre(surface, key, k)).unzip();
-            LayerValues { indep, dep, dep_cells, dep_cells_tap, rest_frames, rest_centres, extent }
+            let taps = atlas.taps(surface, k);
+            let texel_indep = (0..taps.idx.len())
+                .into_par_iter()
+                .map(|t| {
+                    let (idx, w) = (taps.idx[t], taps.w[t]);
+                    let mut c = Vec3::ZERO;
+                    for q in 0..4 {
+                        c += w[q] * Vec3::from(indep[idx[q] as usize]);
+                    }
+                    c.to_array()
+                })
+                .collect();
+            let texel_dep = (0..taps.idx.len().div_ceil(64))
+                .into_par_iter()
+                .map(|word| {
+                    let mut bits = 0u64;
+                    for b in 0..64 {
+                        let t = word * 64 + b;
+                        if t < taps.idx.len()
+                            && (0..4).any(|q| taps.w[t][q] > 0.0 && dep[taps.idx[t][q] as usize] != NO_DEPENDENT)
+                        {
+                            bits |= 1 << b;
+                        }
+                    }
+                    bits
+                })
+                .collect();
+            LayerValues {
+                indep,
+                texel_indep,
+                texel_dep,
+                dep,
+                dep_cells,
+                dep_cells_tap,
+                rest_frames,
+                rest_centres,
+                extent,
+            }
         })
     }
 }
@@ -197,6 +239,8 @@ struct Plan<'a> {
     share: f32,
     taps: &'a crate::atlas::Taps,
     indep: &'a [[f32; 3]],
+    texel_indep: &'a [[f32; 3]],
+    texel_dep: &'a [u64],
     dep: &'a [u32],
     dep_col: Vec<[f32; 3]>,
 }
@@ -316,18 +360,24 @@ pub fn texture(
                     })
                     .collect(),
             };
-            Plan { share, taps: atlas.taps(rest, k), indep: &values.indep, dep: &values.dep, dep_col }
+            Plan {
+                share,
+                taps: atlas.taps(rest, k),
+                indep: &values.indep,
+                texel_indep: &values.texel_indep,
+                texel_dep: &values.texel_dep,
+                dep: &values.dep,
+                dep_col,
+            }
         })
         .collect();
     let texel = |t: usize| -> [f32; 4] {
         let mut c = Vec3::ZERO;
         for plan in &plans {
-            let (idx, w) = (plan.taps.idx[t], plan.taps.w[t]);
-            if plan.dep_col.is_empty() {
-                for q in 0..4 {
-                    c += (w[q] * plan.share) * Vec3::from(plan.indep[idx[q] as usize]);
-                }
+            if plan.dep_col.is_empty() || plan.texel_dep[t / 64] & (1 << (t % 64)) == 0 {
+                c += plan.share * Vec3::from(plan.texel_indep[t]);
             } else {
+                let (idx, w) = (plan.taps.idx[t], plan.taps.w[t]);
                 for q in 0..4 {
                     let e = idx[q] as usize;
                     let d = plan.dep[e];

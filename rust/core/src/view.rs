@@ -254,11 +254,14 @@ impl View {
                 m.mask.extend(p.mask);
             }
         }
+        // Hand each layer's result out once; a layer asked for twice is cloned.
+        let mut slots: Vec<Option<CellColors>> = merged.into_iter().map(Some).collect();
         Ok(ks
             .iter()
             .map(|k| {
                 let i = order.iter().position(|o| o == k).unwrap_or(0);
-                merged[i].clone()
+                let again = ks.iter().filter(|x| *x == k).count() > 1;
+                if again { slots[i].clone().unwrap_or_default() } else { slots[i].take().unwrap_or_default() }
             })
             .collect())
     }
