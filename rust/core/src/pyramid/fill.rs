@@ -30,7 +30,7 @@ pub fn independent_parts(view: &View) -> Result<Vec<IndependentPart>> {
     for (&(k, w), c) in shares.iter().zip(colours) {
         let entries = c
             .keys
-            .iter()
+            .par_iter()
             .zip(&c.rgb)
             .zip(&c.mask)
             .filter(|(_, m)| **m > 0.0)

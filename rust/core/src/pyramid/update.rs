@@ -44,24 +44,30 @@ pub fn swap_parts(sums: &mut [Sums], old: &[IndependentPart], new: &[Independent
     Some(changed)
 }
 
-/// Where each of the sorted `queries` stands in the sorted `keys`: one merge walk instead of a
-/// binary search per query.
+/// Where each of the sorted `queries` stands in the sorted `keys`: merge walks (galloping over
+/// long stretches no query asks for) instead of a binary search per query, in parallel over
+/// chunks of the queries.
 fn positions(queries: &[u64], keys: &[u64]) -> Vec<Option<usize>> {
-    let mut out = Vec::with_capacity(queries.len());
-    let mut j = 0;
-    for &q in queries {
-        // Gallop: big steps over long stretches of keys no query asks for.
-        let mut step = 1;
-        while j + step < keys.len() && keys[j + step] < q {
-            j += step;
-            step *= 2;
-        }
-        while j < keys.len() && keys[j] < q {
-            j += 1;
-        }
-        out.push((j < keys.len() && keys[j] == q).then_some(j));
-    }
-    out
+    let chunk = queries.len().div_ceil(4 * rayon::current_num_threads()).max(1024);
+    queries
+        .par_chunks(chunk)
+        .flat_map_iter(|qs| {
+            let mut out = Vec::with_capacity(qs.len());
+            let mut j = qs.first().map_or(0, |&q| keys.partition_point(|&k| k < q));
+            for &q in qs {
+                let mut step = 1;
+                while j + step < keys.len() && keys[j + step] < q {
+                    j += step;
+                    step *= 2;
+                }
+                while j < keys.len() && keys[j] < q {
+                    j += 1;
+                }
+                out.push((j < keys.len() && keys[j] == q).then_some(j));
+            }
+            out
+        })
+        .collect()
 }
 
 /// Recomputes, top-down, every stored independent colour that depends on the view cells in
@@ -75,12 +81,15 @@ pub fn refill_independent(surface: &Surface, layers: &mut [IndependentLayer], su
         let mut dirty: Vec<usize> = Vec::new();
         // View cells: colour from the sums.
         let in_sums = positions(&changed[k], &sums[k].keys);
-        for (i, j) in positions(&changed[k], &layer.keys).into_iter().zip(in_sums) {
-            if let (Some(i), Some(j)) = (i, j) {
-                layer.rgb[i] = colour(&sums[k].sums[j]);
-                layer.weight[i] = sums[k].sums[j][3] as f32;
-                dirty.push(i);
-            }
+        let updates: Vec<(usize, [f32; 3], f32)> = positions(&changed[k], &layer.keys)
+            .into_par_iter()
+            .zip(in_sums)
+            .filter_map(|(i, j)| Some((i?, colour(&sums[k].sums[j?]), sums[k].sums[j?][3] as f32)))
+            .collect();
+        for (i, rgb, w) in updates {
+            layer.rgb[i] = rgb;
+            layer.weight[i] = w;
+            dirty.push(i);
         }
         // Flood cells next to changed view cells (one ring below the top layer; several at the
         // top, where the whole flood is redone in the order it was built).
