@@ -93,6 +93,8 @@ pub struct Model {
     built_views: Vec<u64>,
     /// The dependent views of the last build.
     built_dependent: Vec<u64>,
+    /// Which view cells each flood cell averages, for incremental refills.
+    flood_sources: update::FloodSources,
     /// Render-time state: atlas, resolved tap values, coverage pyramid, blend function.
     render: render::RenderState,
     /// Set for a model loaded from a `.vdt` file: render-only, no source views.
@@ -123,6 +125,7 @@ impl Model {
             sums: Vec::new(),
             built_views: Vec::new(),
             built_dependent: Vec::new(),
+            flood_sources: Default::default(),
             loaded: None,
         })
     }
@@ -313,11 +316,12 @@ impl Model {
                 }
                 let mut independent =
                     Arc::try_unwrap(prev).map(|p| p.independent).unwrap_or_else(|p| p.independent.clone());
-                update::refill_independent(&surface, &mut independent, &self.sums, &ch);
+                update::refill_independent(&surface, &mut independent, &self.sums, &ch, &mut self.flood_sources);
                 independent
             }
             _ => {
                 self.sums = fill::accumulate_independent(&ind_parts, layers);
+                self.flood_sources = Default::default();
                 fill_gaps(&surface, self.sums.iter().map(fill::Sums::to_layer).collect())
             }
         };

@@ -24,16 +24,15 @@ pub fn swap_parts(sums: &mut [Sums], old: &[IndependentPart], new: &[Independent
     let mut changed = vec![Vec::new(); sums.len()];
     for ((k, eo), (_, en)) in old.iter().zip(new) {
         let layer = &mut sums[*k as usize];
-        // Both sorted by key: a merge join.
-        let mut i = 0;
-        for (o, n) in eo.iter().zip(en) {
-            while i < layer.keys.len() && layer.keys[i] < o.0 {
-                i += 1;
-            }
-            if i == layer.keys.len() || layer.keys[i] != o.0 {
-                return None;
-            }
+        // Both sorted by key: where each entry sits (parallel merge walks), then the updates.
+        let keys: Vec<u64> = eo.iter().map(|e| e.0).collect();
+        let at = positions(&keys, &layer.keys);
+        if at.iter().any(Option::is_none) {
+            return None;
+        }
+        for ((o, n), i) in eo.iter().zip(en).zip(at) {
             if o.1 != n.1 {
+                let i = i?;
                 for c in 0..4 {
                     layer.sums[i][c] += n.1[c] as f64 - o.1[c] as f64;
                 }
@@ -42,6 +41,47 @@ pub fn swap_parts(sums: &mut [Sums], old: &[IndependentPart], new: &[Independent
         }
     }
     Some(changed)
+}
+
+const NONE: u32 = u32::MAX;
+
+/// Per layer (below the top), each flood cell's index and the indices of its view neighbours
+/// (up to 4, `NONE` for fewer): what its flooded value is the mean of. The cells and their
+/// provenance do not change between incremental rebuilds, so this is found once and kept until
+/// the next full build.
+#[derive(Default)]
+pub struct FloodSources {
+    layers: Vec<Option<Vec<FloodSource>>>,
+}
+
+/// A flood cell's index and its view neighbours' indices.
+type FloodSource = (u32, [u32; 4]);
+
+impl FloodSources {
+    fn layer(&mut self, surface: &Surface, l: &IndependentLayer, k: u32) -> &[FloodSource] {
+        if self.layers.len() <= k as usize {
+            self.layers.resize(k as usize + 1, None);
+        }
+        self.layers[k as usize].get_or_insert_with(|| {
+            (0..l.len())
+                .into_par_iter()
+                .filter(|&i| l.provenance[i] == provenance::FLOOD)
+                .map(|i| {
+                    let mut nb = [NONE; 4];
+                    let mut n = 0;
+                    for d in 0..4u8 {
+                        if let Some(j) = surface.step(l.keys[i], k, d).and_then(|(nk, _)| l.find(nk)) {
+                            if l.provenance[j] == provenance::VIEW {
+                                nb[n] = j as u32;
+                                n += 1;
+                            }
+                        }
+                    }
+                    (i as u32, nb)
+                })
+                .collect()
+        })
+    }
 }
 
 /// Where each of the sorted `queries` stands in the sorted `keys`: merge walks (galloping over
@@ -72,7 +112,13 @@ fn positions(queries: &[u64], keys: &[u64]) -> Vec<Option<usize>> {
 
 /// Recomputes, top-down, every stored independent colour that depends on the view cells in
 /// `changed` (per layer, sorted), from the updated `sums`.
-pub fn refill_independent(surface: &Surface, layers: &mut [IndependentLayer], sums: &[Sums], changed: &[Vec<u64>]) {
+pub fn refill_independent(
+    surface: &Surface,
+    layers: &mut [IndependentLayer],
+    sums: &[Sums],
+    changed: &[Vec<u64>],
+    sources: &mut FloodSources,
+) {
     let top = layers.len() - 1;
     let mut below: Vec<usize> = Vec::new(); // indices of changed cells at layer k + 1
     for k in (0..=top).rev() {
@@ -96,20 +142,17 @@ pub fn refill_independent(surface: &Surface, layers: &mut [IndependentLayer], su
         let flooded: Vec<usize> = if k == top && top > 0 {
             (0..layer.len()).filter(|&i| layer.provenance[i] == provenance::FLOOD).collect()
         } else {
-            // Flood cells (one ring) with a changed neighbour: scan the layer's flood cells
-            // against a set of the changed keys rather than sorting every changed cell's
-            // neighbours.
+            // Flood cells (one ring) with a changed view neighbour, through the cached lists of
+            // each flood cell's view neighbours: no cell steps or key searches per rebuild.
             let l: &IndependentLayer = layer;
-            let mut set = super::CellSet::new(surface.num_cells(kk));
+            let src = sources.layer(surface, l, kk);
+            let mut mark = vec![false; l.len()];
             for &i in &dirty {
-                set.insert(l.keys[i]);
+                mark[i] = true;
             }
-            (0..l.len())
-                .into_par_iter()
-                .filter(|&i| {
-                    l.provenance[i] == provenance::FLOOD
-                        && (0..4u8).any(|d| surface.step(l.keys[i], kk, d).is_some_and(|(nk, _)| set.contains(nk)))
-                })
+            src.par_iter()
+                .filter(|(_, nb)| nb.iter().any(|&j| j != NONE && mark[j as usize]))
+                .map(|(i, _)| *i as usize)
                 .collect()
         };
         if k == top && top > 0 && !flooded.is_empty() && !changed[k].is_empty() {
@@ -128,14 +171,13 @@ pub fn refill_independent(surface: &Surface, layers: &mut [IndependentLayer], su
             dirty = (0..layer.len()).collect();
         } else if k < top || top == 0 {
             let l: &IndependentLayer = layer;
+            let src = sources.layer(surface, l, kk);
             let vals: Vec<(usize, [f32; 3], f32)> = flooded
                 .par_iter()
                 .map(|&i| {
                     // Flood values came from the view cells around (one ring, before filtering).
-                    let nb: Vec<usize> = (0..4u8)
-                        .filter_map(|d| surface.step(l.keys[i], kk, d).and_then(|(nk, _)| l.find(nk)))
-                        .filter(|&j| l.provenance[j] == provenance::VIEW)
-                        .collect();
+                    let at = src.binary_search_by_key(&(i as u32), |x| x.0).unwrap_or(0);
+                    let nb: Vec<usize> = src[at].1.iter().filter(|&&j| j != NONE).map(|&j| j as usize).collect();
                     let (rgb, w) = super::flood::mean(l, &nb);
                     (i, rgb, w)
                 })
