@@ -321,8 +321,9 @@ impl Model {
             }
             _ => {
                 self.sums = fill::accumulate_independent(&ind_parts, layers);
-                self.flood_sources = Default::default();
-                fill_gaps(&surface, self.sums.iter().map(fill::Sums::to_layer).collect())
+                let independent = fill_gaps(&surface, self.sums.iter().map(fill::Sums::to_layer).collect());
+                self.flood_sources = update::FloodSources::prepare(&surface, &independent);
+                independent
             }
         };
         progress("dependent", 0, 1);

@@ -58,6 +58,19 @@ pub struct FloodSources {
 type FloodSource = (u32, [u32; 4]);
 
 impl FloodSources {
+    /// Finds them for every layer below the top (all of a one-layer pyramid) right after a full
+    /// build, so the first re-image is as fast as the next.
+    pub fn prepare(surface: &Surface, layers: &[IndependentLayer]) -> FloodSources {
+        let top = layers.len() - 1;
+        let mut f = FloodSources::default();
+        for (k, l) in layers.iter().enumerate() {
+            if k < top || top == 0 {
+                f.layer(surface, l, k as u32);
+            }
+        }
+        f
+    }
+
     fn layer(&mut self, surface: &Surface, l: &IndependentLayer, k: u32) -> &[FloodSource] {
         if self.layers.len() <= k as usize {
             self.layers.resize(k as usize + 1, None);
