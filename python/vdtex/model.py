@@ -27,6 +27,7 @@ import numpy.typing as npt
 
 from . import _vdtex
 from .camera import Camera
+from .gpu import ensure_runtime_dir
 from .surface import Surface
 from .view import Kind, View
 
@@ -392,6 +393,7 @@ class Model:
             RGBA, transparent (alpha 0) where the surface is not.
         """
         self._ensure_built()
+        ensure_runtime_dir()  # the GPU may not have been used yet (a loaded model)
         if size is not None:
             size = (int(size[0]), int(size[1]))
         return self._inner.render(camera._inner, _mode(mode), _vertices(vertices), size, threads)
