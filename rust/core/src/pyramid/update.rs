@@ -45,6 +45,15 @@ pub fn swap_parts(sums: &mut [Sums], old: &[IndependentPart], new: &[Independent
 
 const NONE: u32 = u32::MAX;
 
+/// Writes recomputed (index, colour, weight) values into a layer and records the indices.
+fn store(layer: &mut IndependentLayer, vals: Vec<(usize, [f32; 3], f32)>, dirty: &mut Vec<usize>) {
+    for (i, rgb, w) in vals {
+        layer.rgb[i] = rgb;
+        layer.weight[i] = w;
+        dirty.push(i);
+    }
+}
+
 /// Per layer (below the top), each flood cell's index and the indices of its view neighbours
 /// (up to 4, `NONE` for fewer): what its flooded value is the mean of. The cells and their
 /// provenance do not change between incremental rebuilds, so this is found once and kept until
@@ -145,15 +154,12 @@ pub fn refill_independent(
             .zip(in_sums)
             .filter_map(|(i, j)| Some((i?, colour(&sums[k].sums[j?]), sums[k].sums[j?][3] as f32)))
             .collect();
-        for (i, rgb, w) in updates {
-            layer.rgb[i] = rgb;
-            layer.weight[i] = w;
-            dirty.push(i);
-        }
+        store(layer, updates, &mut dirty);
         // Flood cells next to changed view cells (one ring below the top layer; several at the
         // top, where the whole flood is redone in the order it was built).
-        let flooded: Vec<usize> = if k == top && top > 0 {
-            (0..layer.len()).filter(|&i| layer.provenance[i] == provenance::FLOOD).collect()
+        // (layer index, position in the flood sources) of the flood cells to redo.
+        let flooded: Vec<(usize, usize)> = if k == top && top > 0 {
+            (0..layer.len()).filter(|&i| layer.provenance[i] == provenance::FLOOD).map(|i| (i, 0)).collect()
         } else {
             // Flood cells (one ring) with a changed view neighbour, through the cached lists of
             // each flood cell's view neighbours: no cell steps or key searches per rebuild.
@@ -164,8 +170,9 @@ pub fn refill_independent(
                 mark[i] = true;
             }
             src.par_iter()
-                .filter(|(_, nb)| nb.iter().any(|&j| j != NONE && mark[j as usize]))
-                .map(|(i, _)| *i as usize)
+                .enumerate()
+                .filter(|(_, (_, nb))| nb.iter().any(|&j| j != NONE && mark[j as usize]))
+                .map(|(at, (i, _))| (*i as usize, at))
                 .collect()
         };
         if k == top && top > 0 && !flooded.is_empty() && !changed[k].is_empty() {
@@ -187,19 +194,14 @@ pub fn refill_independent(
             let src = sources.layer(surface, l, kk);
             let vals: Vec<(usize, [f32; 3], f32)> = flooded
                 .par_iter()
-                .map(|&i| {
+                .map(|&(i, at)| {
                     // Flood values came from the view cells around (one ring, before filtering).
-                    let at = src.binary_search_by_key(&(i as u32), |x| x.0).unwrap_or(0);
                     let nb: Vec<usize> = src[at].1.iter().filter(|&&j| j != NONE).map(|&j| j as usize).collect();
                     let (rgb, w) = super::flood::mean(l, &nb);
                     (i, rgb, w)
                 })
                 .collect();
-            for (i, rgb, w) in vals {
-                layer.rgb[i] = rgb;
-                layer.weight[i] = w;
-                dirty.push(i);
-            }
+            store(layer, vals, &mut dirty);
         }
         // Filtered cells above changed cells of layer k + 1.
         if k < top {
@@ -220,11 +222,7 @@ pub fn refill_independent(
                     (i, rgb, w)
                 })
                 .collect();
-            for (i, rgb, w) in vals {
-                layer.rgb[i] = rgb;
-                layer.weight[i] = w;
-                dirty.push(i);
-            }
+            store(layer, vals, &mut dirty);
         }
         // Sorted and unique without a sort: mark, then collect in order.
         let mut mark = vec![false; layers[k].len()];
