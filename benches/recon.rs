@@ -1,7 +1,10 @@
 //! Render time (DESIGN.md §5): the per-frame texture update for the report's fish configuration
 //! (144 layer-0 cells, L = 4, 30×30 texels per cell, 9 independent + 4 dependent views,
 //! hemisphere 8), for 1 and 4 megatexel atlases, its growth with texels and with views, and a
-//! 1024² textured render. Figures in benches/README.md.
+//! 1024² textured render. Figures in benches/README.md. Updates refill one atlas buffer kept
+//! between frames (as a renderer does; `Model::texture_into`), except the lines marked "fresh
+//! buffer" (`Model::texture`). The camera sits between the dependent views, as most cameras do;
+//! "at a dependent view" puts it next to one, where most arrays are looked up (the upper end).
 //!
 //! Run with `cargo bench -p vdtex-core --bench recon`.
 
@@ -33,13 +36,20 @@ fn benches(c: &mut Criterion) {
         m.pyramid().map_or(0, |p| p.dependent.iter().map(|l| l.keys.len()).sum::<usize>())
     );
     g.throughput(Throughput::Elements(atlas.num_texels() as u64));
-    for mode in [Mode::Full, Mode::Independent] {
-        g.bench_function(format!("fish 144 cells, T=30, 9+4 views, {mode:?}"), |b| {
-            b.iter(|| black_box(m.texture(&cam, mode, None, None).expect("texture")))
+    let mut buf = t.rgba.clone();
+    let at_view = scene::ring_camera(11, 13, 3.2, (640, 480));
+    for (name, cam, mode, threads) in [
+        ("Full", &cam, Mode::Full, None),
+        ("Independent", &cam, Mode::Independent, None),
+        ("Full, 1 thread", &cam, Mode::Full, Some(1)),
+        ("Full, at a dependent view", &at_view, Mode::Full, None),
+    ] {
+        g.bench_function(format!("fish 144 cells, T=30, 9+4 views, {name}"), |b| {
+            b.iter(|| black_box(m.texture_into(cam, mode, None, threads, &mut buf).expect("texture")))
         });
     }
-    g.bench_function("fish, 1 thread", |b| {
-        b.iter(|| black_box(m.texture(&cam, Mode::Full, None, Some(1)).expect("t")))
+    g.bench_function("fish, Full, fresh buffer", |b| {
+        b.iter(|| black_box(m.texture(&cam, Mode::Full, None, None).expect("t")))
     });
 
     // 1 and 4 megatexel atlases on a 64×64 torus (4096 cells): tiles of 16² and 32².
@@ -47,13 +57,21 @@ fn benches(c: &mut Criterion) {
     for t in [14u32, 30] {
         let m = scene::model(&big, Some(t), 9, 4, (512, 512));
         let atlas = m.atlas().expect("atlas");
-        let _ = m.texture(&cam, Mode::Full, None, None).expect("warm");
+        let mut buf = m.texture(&cam, Mode::Full, None, None).expect("warm").rgba;
         g.throughput(Throughput::Elements(atlas.num_texels() as u64));
-        for mode in [Mode::Full, Mode::Independent] {
-            let name =
-                format!("{:.1} megatexels (4096 cells, T={t}), 9+4 views, {mode:?}", atlas.num_texels() as f64 / 1e6);
-            g.bench_function(name, |b| b.iter(|| black_box(m.texture(&cam, mode, None, None).expect("texture"))));
+        let mt = atlas.num_texels() as f64 / 1e6;
+        for (name, cam, mode) in [
+            ("Full", &cam, Mode::Full),
+            ("Independent", &cam, Mode::Independent),
+            ("Full, at a dependent view", &at_view, Mode::Full),
+        ] {
+            g.bench_function(format!("{mt:.1} megatexels (4096 cells, T={t}), 9+4 views, {name}"), |b| {
+                b.iter(|| black_box(m.texture_into(cam, mode, None, None, &mut buf).expect("texture")))
+            });
         }
+        g.bench_function(format!("{mt:.1} megatexels, Full, fresh buffer"), |b| {
+            b.iter(|| black_box(m.texture(&cam, Mode::Full, None, None).expect("texture")))
+        });
     }
     g.finish();
 
@@ -64,17 +82,17 @@ fn benches(c: &mut Criterion) {
     for t in [8u32, 16, 32] {
         let m = scene::model(&mid, Some(t), 6, 2, (384, 384));
         let n = m.atlas().expect("atlas").num_texels();
-        let _ = m.texture(&cam, Mode::Full, None, None).expect("warm");
+        let mut buf = m.texture(&cam, Mode::Full, None, None).expect("warm").rgba;
         g.throughput(Throughput::Elements(n as u64));
         g.bench_with_input(BenchmarkId::new("texels", n), &m, |b, m| {
-            b.iter(|| black_box(m.texture(&cam, Mode::Full, None, None).expect("texture")))
+            b.iter(|| black_box(m.texture_into(&cam, Mode::Full, None, None, &mut buf).expect("texture")))
         });
     }
     for views in [4usize, 16, 64] {
         let m = scene::model(&mid, Some(16), views - views / 4, views / 4, (256, 256));
-        let _ = m.texture(&cam, Mode::Full, None, None).expect("warm");
+        let mut buf = m.texture(&cam, Mode::Full, None, None).expect("warm").rgba;
         g.bench_with_input(BenchmarkId::new("views", views), &m, |b, m| {
-            b.iter(|| black_box(m.texture(&cam, Mode::Full, None, None).expect("texture")))
+            b.iter(|| black_box(m.texture_into(&cam, Mode::Full, None, None, &mut buf).expect("texture")))
         });
     }
     g.finish();

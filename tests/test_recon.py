@@ -139,6 +139,58 @@ def test_each_dependent_view_wins_from_its_own_camera(sphere) -> None:
     assert np.abs(px - 0.5).max(axis=1).mean() < 0.05
 
 
+def two_dependent_views(surface: vdtex.Surface) -> vdtex.Model:
+    """Grey independent views all around, a red and a blue dependent view 90° apart ("auto")."""
+    m = vdtex.Model(surface)
+    for cam in around():
+        m.add_view(np.full((SIZE[1], SIZE[0], 3), 0.5, np.float32), cam)
+    for deg, rgb in [(0, (1.0, 0.1, 0.1)), (90, (0.1, 0.1, 1.0))]:
+        cam = vdtex.camera.orbit(1, radius=4.0, elevation_deg=15, start_deg=deg, size=SIZE)[0]
+        img = np.broadcast_to(np.array(rgb, np.float32), (SIZE[1], SIZE[0], 3)).copy()
+        m.add_view(img, cam, kind="dependent", extreme_points="auto")
+    m.build()
+    return m
+
+
+def test_skipped_lookups_change_no_texel(sphere) -> None:
+    """Per frame, groups of cells whose arrays the camera cannot reach are not looked up
+    (rust/core/src/cull.rs). With `vertices=` at rest every array is looked up: same atlas."""
+    m = two_dependent_views(sphere)
+    rest, _ = sphere_mesh(12, 16)
+    cams = around(12) + around(6, radius=2.2) + around(6, radius=12.0)
+    shows = 0
+    for cam in cams:
+        skipped = m.texture(cam, "dependent")
+        np.testing.assert_allclose(skipped, m.texture(cam, "dependent", vertices=rest), atol=1e-5)
+        shows += np.abs(skipped - m.texture(cam, "independent")).max() > 0.1
+    # Both outcomes occur: cameras that see a dependent colour and cameras that see none.
+    assert 0 < shows < len(cams), shows
+
+
+def test_texture_into_a_kept_buffer(sphere) -> None:
+    m = two_dependent_views(sphere)
+    cam = around(2)[0]
+    buf = np.full((m.atlas_size, m.atlas_size, 4), np.nan, np.float32)
+    assert m.texture(cam, out=buf) is buf
+    np.testing.assert_array_equal(buf, m.texture(cam))  # unused texels overwritten with 0
+    other = around(2)[1]
+    m.texture(other, out=buf)
+    np.testing.assert_array_equal(buf, m.texture(other))
+    a = m.atlas_size
+    for bad, what in [
+        (np.zeros((a, a, 4), np.float64), "float64"),
+        (np.zeros((a, a - 1, 4), np.float32), "shape"),
+        (np.zeros((a, a, 8), np.float32)[..., ::2], "C-contiguous"),
+        ([[0.0]], "list"),
+    ]:
+        with pytest.raises(ValueError, match=f"out: expected .*{what}"):
+            m.texture(cam, out=bad)
+    frozen = np.zeros((a, a, 4), np.float32)
+    frozen.flags.writeable = False
+    with pytest.raises(ValueError, match="not writable"):
+        m.texture(cam, out=frozen)
+
+
 def test_blend_points_mix_independent_and_dependent(sphere) -> None:
     m = vdtex.Model(sphere)
     cams = around()

@@ -146,6 +146,7 @@ class Model:
         mode: str,
         vertices: npt.NDArray[np.float32] | None = None,
         threads: int | None = None,
+        out: npt.NDArray[np.float32] | None = None,
     ) -> tuple[npt.NDArray[np.float32], float, float]: ...
     def export_obj(
         self,

@@ -345,6 +345,7 @@ class Model:
         vertices: npt.ArrayLike | None = None,
         *,
         threads: int | None = None,
+        out: npt.NDArray[np.float32] | None = None,
     ) -> npt.NDArray[np.float32]:
         """Refill the texture atlas for a camera (builds first if views changed).
 
@@ -359,6 +360,10 @@ class Model:
             Moved input vertices (same topology): the texels' points and frames follow.
         threads : int, optional
             Thread count; default ``VDTEX_NUM_THREADS`` or all cores.
+        out : (A, A, 4) float32 array, optional
+            Written in place and returned: an animation loop that refills one atlas per frame
+            skips allocating (and the system zeroing) a fresh one, which at 4 M texels is a third
+            of the update. Must be C-contiguous and writable.
 
         Returns
         -------
@@ -366,7 +371,9 @@ class Model:
             RGBA atlas, row 0 at the top; alpha 0 on texels no tile uses.
         """
         self._ensure_built()
-        rgba, _, _ = self._inner.texture(camera._inner, _mode(mode), _vertices(vertices), threads)
+        if out is not None:
+            _check_out(out, self.atlas_size)
+        rgba, _, _ = self._inner.texture(camera._inner, _mode(mode), _vertices(vertices), threads, out)
         return rgba
 
     def render(
@@ -587,6 +594,17 @@ def _mode(mode: str) -> str:
     if mode not in _MODES:
         raise ValueError(f"mode must be one of {', '.join(map(repr, _MODES))}, got {mode!r}")
     return mode
+
+
+def _check_out(out: object, size: int) -> None:
+    """A clear error for an ``out=`` atlas buffer that cannot take the texture."""
+    want = f"a writable C-contiguous ({size}, {size}, 4) float32 array"
+    if not isinstance(out, np.ndarray):
+        raise ValueError(f"out: expected {want}, got {type(out).__name__}")
+    if out.dtype != np.float32 or out.shape != (size, size, 4):
+        raise ValueError(f"out: expected {want}, got {out.dtype} with shape {out.shape}")
+    if not out.flags.c_contiguous or not out.flags.writeable:
+        raise ValueError(f"out: expected {want}, got one that is not C-contiguous or not writable")
 
 
 def _vertices(vertices: npt.ArrayLike | None) -> npt.NDArray[np.float32] | None:

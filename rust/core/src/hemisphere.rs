@@ -74,7 +74,8 @@ pub fn element_centre(n: u32, a: u32, b: u32) -> Vec2 {
 pub fn bilinear(n: u32, p: Vec2) -> [(usize, f32); 4] {
     let f = |x: f32| ((x + 1.0) * 0.5 * n as f32 - 0.5).clamp(0.0, (n - 1) as f32);
     let (fa, fb) = (f(p.x), f(p.y));
-    let (a0, b0) = (fa.floor() as u32, fb.floor() as u32);
+    // fa, fb ≥ 0: truncation is the floor, without a libm call on baseline x86-64.
+    let (a0, b0) = (fa as u32, fb as u32);
     let (a1, b1) = ((a0 + 1).min(n - 1), (b0 + 1).min(n - 1));
     let (wa, wb) = (fa - a0 as f32, fb - b0 as f32);
     let idx = |a: u32, b: u32| (a * n + b) as usize;

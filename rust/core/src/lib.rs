@@ -9,6 +9,7 @@ pub mod atlas;
 pub mod blend;
 pub mod camera;
 pub mod cells;
+pub mod cull;
 pub mod error;
 pub mod export;
 pub mod fade;

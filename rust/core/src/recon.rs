@@ -9,6 +9,7 @@
 
 use crate::atlas::{Atlas, TexelGeometry};
 use crate::camera::Camera;
+use crate::cull::{self, Bound};
 use crate::error::{Error, Result};
 use crate::hemisphere::{self, Frame};
 use crate::pyramid::{Pyramid, cell_frame, upsample::independent_at_sorted};
@@ -68,7 +69,27 @@ pub struct LayerValues {
     /// direction whose bilinear taps all fall outside sees the independent colour, and the array
     /// is not read at all (a view's extreme points usually leave most of the disk empty).
     extent: Vec<[u8; 4]>,
+    /// Per layer-0 cell c, its cells among `dep_cells` (a contiguous range: keys sort by c) and
+    /// their cull bound on the undeformed surface.
+    groups: Vec<(std::ops::Range<usize>, Option<Bound>)>,
+    /// Per tile (layer-0 cell), the groups whose cells its texels tap (CSR: `tile_groups[
+    /// tile_group_start[c]..tile_group_start[c + 1]]`): where none is reachable from a camera,
+    /// the tile shows its camera-independent colours.
+    tile_group_start: Vec<usize>,
+    tile_groups: Vec<u32>,
 }
+
+impl LayerValues {
+    fn groups_of_tile(&self, c: usize) -> &[u32] {
+        &self.tile_groups[self.tile_group_start[c]..self.tile_group_start[c + 1]]
+    }
+}
+
+/// The layer whose cells group layer-k cells for culling: groups of up to 8×8 cells.
+fn group_layer(k: u32) -> u32 {
+    k.saturating_sub(GROUP_DEPTH)
+}
+const GROUP_DEPTH: u32 = 3;
 
 /// Frame and centre of a layer-k cell on `surface`.
 fn frame_and_centre(surface: &Surface, key: u64, k: u32) -> (Frame, Vec3) {
@@ -91,11 +112,31 @@ fn weighted_extent(arr: &[[f32; 4]], n: u32) -> Option<[u8; 4]> {
 /// Tap-cell values of one pyramid for one atlas, resolved per layer on first use.
 pub struct Resolved {
     layers: Vec<OnceLock<LayerValues>>,
+    /// Per-frame buffers of dependent colours, kept for the next frame: refilling memory already
+    /// mapped is cheaper than zeroing fresh pages (one per layer of a frame).
+    scratch: std::sync::Mutex<Vec<Vec<[f32; 3]>>>,
 }
 
 impl Resolved {
     pub fn new(layers: u32) -> Resolved {
-        Resolved { layers: (0..=layers).map(|_| OnceLock::new()).collect() }
+        Resolved { layers: (0..=layers).map(|_| OnceLock::new()).collect(), scratch: Default::default() }
+    }
+
+    /// A kept buffer for `len` values: the smallest that holds them (no reallocation), else any.
+    fn take_scratch(&self, len: usize) -> Vec<[f32; 3]> {
+        let Ok(mut kept) = self.scratch.lock() else { return Vec::new() };
+        let fits = (0..kept.len()).filter(|&i| kept[i].capacity() >= len).min_by_key(|&i| kept[i].capacity());
+        match fits.or(kept.len().checked_sub(1)) {
+            Some(i) => kept.swap_remove(i),
+            None => Vec::new(),
+        }
+    }
+    fn give_scratch(&self, v: Vec<[f32; 3]>) {
+        if let Ok(mut s) = self.scratch.lock()
+            && s.len() < 4
+        {
+            s.push(v);
+        }
     }
 
     pub fn layer(&self, atlas: &Atlas, surface: &Surface, pyramid: &Pyramid, k: u32) -> &LayerValues {
@@ -103,30 +144,75 @@ impl Resolved {
             let keys = &atlas.taps(surface, k).keys;
             let indep = independent_at_sorted(&pyramid.independent, surface, k, keys, pyramid.unseen_color);
             let (mut dep, mut dep_cells, mut dep_cells_tap) = (vec![NO_DEPENDENT; keys.len()], Vec::new(), Vec::new());
-            let mut extent = Vec::new();
+            let (mut extent, mut masks) = (Vec::new(), Vec::new());
             let n = pyramid.hemisphere;
             if let Some(layer) = pyramid.dependent.get(k as usize) {
-                let found: Vec<Option<(usize, [u8; 4])>> = keys
+                let found: Vec<Option<(usize, [u8; 4], u64)>> = keys
                     .par_iter()
                     .map(|&key| {
-                        layer
-                            .find(key)
-                            .and_then(|i| weighted_extent(layer.array(i, (n * n) as usize), n).map(|x| (i, x)))
+                        let i = layer.find(key)?;
+                        let arr = layer.array(i, (n * n) as usize);
+                        weighted_extent(arr, n).map(|x| (i, x, cull::mask_of(arr, n)))
                     })
                     .collect();
                 for (e, f) in found.into_iter().enumerate() {
                     // Arrays without any weight show the independent colour everywhere.
-                    if let Some((i, x)) = f {
+                    if let Some((i, x, m)) = f {
                         dep[e] = dep_cells.len() as u32;
                         dep_cells.push((i, keys[e]));
                         dep_cells_tap.push(e);
                         extent.push(x);
+                        masks.push(m);
                     }
                 }
             }
-            let (rest_frames, rest_centres) =
+            let (rest_frames, rest_centres): (Vec<Frame>, Vec<Vec3>) =
                 dep_cells.par_iter().map(|&(_, key)| frame_and_centre(surface, key, k)).unzip();
             let taps = atlas.taps(surface, k);
+            let base_cells = surface.num_base_cells();
+            let g_layer = group_layer(k);
+            let num_groups = base_cells << (2 * g_layer);
+            let group_of = |key: u64| (key >> (2 * (k - g_layer))) as usize;
+            let mut start = vec![0usize; num_groups + 1];
+            for &(_, key) in &dep_cells {
+                start[group_of(key) + 1] += 1;
+            }
+            for c in 0..num_groups {
+                start[c + 1] += start[c];
+            }
+            let groups = (0..num_groups)
+                .into_par_iter()
+                .map(|c| {
+                    let range = start[c]..start[c + 1];
+                    let cells = range.clone().map(|d| (rest_centres[d], rest_frames[d], masks[d]));
+                    let reference = cell_frame(surface, c as u64, g_layer);
+                    (range, Bound::of(n, reference, cells))
+                })
+                .collect();
+            let per = (atlas.tile() * atlas.tile()) as usize;
+            let tile_lists: Vec<Vec<u32>> = (0..base_cells)
+                .into_par_iter()
+                .map(|c| {
+                    let mut g: Vec<u32> = Vec::new();
+                    for t in c * per..(c + 1) * per {
+                        for q in 0..4 {
+                            let e = taps.idx[t][q] as usize;
+                            if taps.w[t][q] > 0.0 && dep[e] != NO_DEPENDENT {
+                                g.push(group_of(keys[e]) as u32);
+                            }
+                        }
+                    }
+                    g.sort_unstable();
+                    g.dedup();
+                    g
+                })
+                .collect();
+            let mut tile_group_start = Vec::with_capacity(base_cells + 1);
+            tile_group_start.push(0);
+            for l in &tile_lists {
+                tile_group_start.push(tile_group_start.last().copied().unwrap_or(0) + l.len());
+            }
+            let tile_groups = tile_lists.concat();
             let texel_indep = (0..taps.idx.len())
                 .into_par_iter()
                 .map(|t| {
@@ -163,6 +249,9 @@ impl Resolved {
                 rest_frames,
                 rest_centres,
                 extent,
+                groups,
+                tile_group_start,
+                tile_groups,
             }
         })
     }
@@ -243,35 +332,38 @@ struct Plan<'a> {
     texel_dep: &'a [u64],
     dep: &'a [u32],
     dep_col: Vec<[f32; 3]>,
+    /// Per tile: does it tap a group of cells the camera may see weight in?
+    tile_live: Vec<bool>,
 }
 
-/// The colour a cell with a hemisphere array shows to a camera at `cam`: its array looked up
-/// bilinearly in the direction from the cell centre to the camera, in the cell's own frame, mixed
-/// with the independent colour by the blend value. The direction is taken per cell, not per
-/// texel: the camera depth picks layers whose cells cover about one image pixel, so across a
-/// cell the direction changes by about one pixel's angle (more only when the depth is clamped
-/// at L), far below the resolution of an n×n hemisphere array.
-fn dependent_colour(
-    arr: &[[f32; 4]],
-    n: u32,
-    extent: [u8; 4],
-    frame: &Frame,
-    centre: Vec3,
-    cam: Vec3,
-    indep: [f32; 3],
-) -> Vec3 {
-    let omega = (cam - centre).normalize_or_zero();
-    let st = hemisphere::to_disk(frame.to_local(omega));
+/// Where a cell with a hemisphere array looks its array up for a camera at `cam`: the bilinear
+/// taps of the direction from the cell centre to the camera, in the cell's own frame; `None`
+/// when the cell faces away or every tap lies outside the weighted extent (it then shows its
+/// independent colour). The direction is taken per cell, not per texel: the camera depth picks
+/// layers whose cells cover about one image pixel, so across a cell the direction changes by
+/// about one pixel's angle (more only when the depth is clamped at L), far below the
+/// resolution of an n×n hemisphere array.
+#[inline]
+fn lookup(n: u32, extent: [u8; 4], frame: &Frame, centre: Vec3, cam: Vec3) -> Option<[(usize, f32); 4]> {
+    let to_cam = cam - centre;
+    if frame.normal.dot(to_cam) <= 0.0 {
+        return None;
+    }
+    let st = hemisphere::to_disk(frame.to_local(to_cam.normalize_or_zero()));
     let taps = hemisphere::bilinear(n, st);
     // Taps (a0, b0), (a1, b0), (a0, b1), (a1, b1): all outside the weighted extent → no weight.
     let (a0, b0) = ((taps[0].0 as u32 / n) as u8, (taps[0].0 as u32 % n) as u8);
     let (a1, b1) = ((taps[3].0 as u32 / n) as u8, (taps[3].0 as u32 % n) as u8);
-    if a1 < extent[0] || a0 > extent[1] || b1 < extent[2] || b0 > extent[3] {
-        return Vec3::from(indep);
-    }
-    // (P, a) interpolate linearly, and so does the colour they show, P + (1 − a)·independent.
+    let outside = a1 < extent[0] || a0 > extent[1] || b1 < extent[2] || b0 > extent[3];
+    (!outside).then_some(taps)
+}
+
+/// The colour an array shows at `taps`: (P, a) interpolate linearly, and so does the colour
+/// they show, P + (1 − a)·independent.
+#[inline]
+fn shown_at(arr: &[[f32; 4]], taps: &[(usize, f32); 4], indep: [f32; 3]) -> Vec3 {
     let mut e = [0.0f32; 4];
-    for (ix, w) in taps {
+    for &(ix, w) in taps {
         for (x, v) in e.iter_mut().zip(arr[ix]) {
             *x += w * v;
         }
@@ -292,16 +384,25 @@ pub struct Request<'a> {
     pub supersample: u32,
 }
 
-/// Refills the atlas for a camera: (size², RGBA) with alpha 1 on every tile texel (borders
-/// included) and 0 on unused atlas texels, and the camera depth used. `rest` is the surface the
-/// pyramid and atlas were made on.
+/// Refills the atlas for a camera into `out` (size² RGBA, row-major): alpha 1 on every tile
+/// texel (borders included), 0 on unused atlas texels. Returns the camera depth used. `rest` is
+/// the surface the pyramid and atlas were made on. Writing into the caller's buffer lets a
+/// renderer refill one texture frame after frame without touching fresh memory.
 pub fn texture(
     atlas: &Atlas,
     rest: &Surface,
     pyramid: &Pyramid,
     resolved: &Resolved,
     req: &Request<'_>,
-) -> Result<(Vec<[f32; 4]>, f64)> {
+    out: &mut [[f32; 4]],
+) -> Result<f64> {
+    let size = atlas.size() as usize;
+    if out.len() != size * size {
+        return Err(Error::Value(format!(
+            "texture buffer: expected {size}×{size} RGBA texels, got {} texels",
+            out.len()
+        )));
+    }
     let surface = req.surface;
     let geometry = atlas.geometry(surface, req.deformed);
     let depth = camera_depth(atlas, surface, &geometry, req.camera, req.supersample).unwrap_or(0.0);
@@ -312,8 +413,6 @@ pub fn texture(
     if f > 0.0 && i < layers {
         shares.push((i + 1, f));
     }
-    let n = pyramid.hemisphere;
-    let n2 = (n * n) as usize;
     let cam = req.camera.position().as_vec3();
     // What a cell with dependent data shows: the dependent colour, or its mix with the
     // independent one; independent modes never look at the arrays.
@@ -326,39 +425,13 @@ pub fn texture(
         .iter()
         .map(|&(k, share)| {
             let values = resolved.layer(atlas, rest, pyramid, k);
-            let data = pyramid.dependent.get(k as usize).map_or(&[][..], |l| l.data.as_slice());
-            let dep_col = match mix {
-                None => Vec::new(),
-                Some(b) => values
-                    .dep_cells
-                    .par_iter()
-                    .enumerate()
-                    .map(|(d, &(cell, key))| {
-                        let (frame, centre) = if req.deformed {
-                            frame_and_centre(surface, key, k)
-                        } else {
-                            (values.rest_frames[d], values.rest_centres[d])
-                        };
-                        let e = values.dep_cells_tap[d];
-                        let ind = Vec3::from(values.indep[e]);
-                        // Back-facing cells show their independent colour: no lookup.
-                        let c = if frame.normal.dot(cam - centre) > 0.0 {
-                            let dc = dependent_colour(
-                                &data[cell * n2..(cell + 1) * n2],
-                                n,
-                                values.extent[d],
-                                &frame,
-                                centre,
-                                cam,
-                                values.indep[e],
-                            );
-                            b * ind + (1.0 - b) * dc
-                        } else {
-                            ind
-                        };
-                        c.to_array()
-                    })
-                    .collect(),
+            let (dep_col, tile_live) = match mix {
+                None => (Vec::new(), Vec::new()),
+                Some(b) => {
+                    let mut dep_col = resolved.take_scratch(values.dep_cells.len());
+                    let live = dependent_colours(values, pyramid, k, surface, req.deformed, cam, b, &mut dep_col);
+                    (dep_col, live)
+                }
             };
             Plan {
                 share,
@@ -368,44 +441,128 @@ pub fn texture(
                 texel_dep: &values.texel_dep,
                 dep: &values.dep,
                 dep_col,
+                tile_live,
             }
         })
         .collect();
-    let texel = |t: usize| -> [f32; 4] {
-        let mut c = Vec3::ZERO;
+    let texel = |c: usize, t: usize| -> [f32; 4] {
+        let mut col = Vec3::ZERO;
         for plan in &plans {
-            if plan.dep_col.is_empty() || plan.texel_dep[t / 64] & (1 << (t % 64)) == 0 {
-                c += plan.share * Vec3::from(plan.texel_indep[t]);
+            if plan.dep_col.is_empty() || !plan.tile_live[c] || plan.texel_dep[t / 64] & (1 << (t % 64)) == 0 {
+                col += plan.share * Vec3::from(plan.texel_indep[t]);
             } else {
                 let (idx, w) = (plan.taps.idx[t], plan.taps.w[t]);
                 for q in 0..4 {
                     let e = idx[q] as usize;
                     let d = plan.dep[e];
                     let v = if d == NO_DEPENDENT { plan.indep[e] } else { plan.dep_col[d as usize] };
-                    c += (w[q] * plan.share) * Vec3::from(v);
+                    col += (w[q] * plan.share) * Vec3::from(v);
                 }
             }
         }
-        [c.x, c.y, c.z, 1.0]
+        [col.x, col.y, col.z, 1.0]
     };
-    let size = atlas.size() as usize;
     let tile = atlas.tile() as usize;
     let per = tile * tile;
     let cells = rest.num_base_cells();
     let cols = size / tile;
-    let mut out = vec![[0.0f32; 4]; size * size];
     // One slab of tile rows per task: contiguous in the atlas, so tasks write disjoint memory.
     out.par_chunks_mut(tile * size).enumerate().for_each(|(row, slab)| {
         for col in 0..cols {
             let c = row * cols + col;
-            if c >= cells {
-                break;
-            }
-            for r in 0..per {
-                let (x, y) = (r % tile, r / tile);
-                slab[y * size + col * tile + x] = texel(c * per + r);
+            for y in 0..tile {
+                let line = &mut slab[y * size + col * tile..][..tile];
+                if c >= cells {
+                    line.fill([0.0; 4]);
+                    continue;
+                }
+                let first = c * per + y * tile;
+                for (x, o) in line.iter_mut().enumerate() {
+                    *o = texel(c, first + x);
+                }
             }
         }
     });
-    Ok((out, depth))
+    for plan in plans {
+        resolved.give_scratch(plan.dep_col);
+    }
+    Ok(depth)
+}
+
+/// Per frame, for one layer: the colour each cell with a hemisphere array shows (its array
+/// looked up, see [`lookup`]) mixed with its independent colour by `b`, into `dep_col`; and per
+/// tile whether any cell it taps shows something else than its independent colour. Only groups
+/// the cull bound cannot rule out are looked up; the others show their independent colour, and
+/// are filled only where a live tile reads them. On a deformed surface the bounds (made at
+/// rest) do not hold, and every group is looked up.
+#[allow(clippy::too_many_arguments)]
+fn dependent_colours(
+    values: &LayerValues,
+    pyramid: &Pyramid,
+    k: u32,
+    surface: &Surface,
+    deformed: bool,
+    cam: Vec3,
+    b: f32,
+    dep_col: &mut Vec<[f32; 3]>,
+) -> Vec<bool> {
+    let n = pyramid.hemisphere;
+    let n2 = (n * n) as usize;
+    let data = pyramid.dependent.get(k as usize).map_or(&[][..], |l| l.data.as_slice());
+    let groups = values.groups.len();
+    let tiles = values.tile_group_start.len() - 1;
+    let reach: Vec<bool> =
+        values.groups.par_iter().map(|(_, bound)| bound.is_some_and(|g| deformed || g.reachable_from(cam))).collect();
+    // Stale values from an earlier frame are never read: every cell a live tile reads is written.
+    dep_col.resize(values.dep_cells.len(), [0.0; 3]);
+    let mut slices = Vec::with_capacity(groups);
+    let mut rest = dep_col.as_mut_slice();
+    for (range, _) in &values.groups {
+        let (head, tail) = rest.split_at_mut(range.len());
+        slices.push(Some(head));
+        rest = tail;
+    }
+    // Reachable groups, in two passes per group: first every cell's taps, then the array reads,
+    // independent of each other so that many cache misses into the (large) dependent layer are
+    // in flight at once. A group changes when any cell's lookup runs.
+    let changed: Vec<bool> = slices
+        .par_iter_mut()
+        .enumerate()
+        .map_init(Vec::new, |looked, (g, slice)| {
+            let Some(slice) = slice.as_deref_mut().filter(|_| reach[g]) else { return false };
+            looked.clear();
+            for (j, d) in values.groups[g].0.clone().enumerate() {
+                let (frame, centre) = if deformed {
+                    frame_and_centre(surface, values.dep_cells[d].1, k)
+                } else {
+                    (values.rest_frames[d], values.rest_centres[d])
+                };
+                slice[j] = values.indep[values.dep_cells_tap[d]];
+                if let Some(taps) = lookup(n, values.extent[d], &frame, centre, cam) {
+                    looked.push((j, values.dep_cells[d].0, taps));
+                }
+            }
+            for (j, cell, taps) in looked.iter() {
+                let ind = Vec3::from(slice[*j]);
+                let dc = shown_at(&data[cell * n2..(cell + 1) * n2], taps, slice[*j]);
+                slice[*j] = (b * ind + (1.0 - b) * dc).to_array();
+            }
+            !looked.is_empty()
+        })
+        .collect();
+    let tile_live: Vec<bool> =
+        (0..tiles).map(|c| values.groups_of_tile(c).iter().any(|&g| changed[g as usize])).collect();
+    // Groups that were not looked up but that a live tile reads show their independent colour.
+    let mut fill = vec![false; groups];
+    for c in (0..tiles).filter(|&c| tile_live[c]) {
+        for &g in values.groups_of_tile(c) {
+            fill[g as usize] = !reach[g as usize];
+        }
+    }
+    slices.into_par_iter().enumerate().filter(|(g, _)| fill[*g]).for_each(|(g, slice)| {
+        for (d, o) in values.groups[g].0.clone().zip(slice.into_iter().flatten()) {
+            *o = values.indep[values.dep_cells_tap[d]];
+        }
+    });
+    tile_live
 }

@@ -5,7 +5,9 @@ use crate::errors::IntoPy;
 use crate::surface::PySurface;
 use crate::view::PyView;
 use numpy::ndarray::{Array2, Array3, Array4};
-use numpy::{IntoPyArray, PyArray1, PyArray2, PyArray3, PyArray4, PyReadonlyArray2};
+use numpy::{
+    IntoPyArray, PyArray1, PyArray2, PyArray3, PyArray4, PyArrayMethods, PyReadonlyArray2, PyUntypedArrayMethods,
+};
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use std::sync::{Arc, Mutex};
@@ -211,8 +213,9 @@ impl PyModel {
     fn coverage_colors(&self) -> PyResult<Vec<(u64, (f32, f32, f32))>> {
         Ok(self.lock()?.coverage_colors().py_err()?.into_iter().map(|(i, c)| (i, (c[0], c[1], c[2]))).collect())
     }
-    /// The atlas for a camera: ((A, A, 4) float32, depth, blend value).
-    #[pyo3(signature = (camera, mode, vertices=None, threads=None))]
+    /// The atlas for a camera: ((A, A, 4) float32, depth, blend value), written into `out` when
+    /// given (a C-contiguous (A, A, 4) float32 array, reused frame after frame).
+    #[pyo3(signature = (camera, mode, vertices=None, threads=None, out=None))]
     fn texture<'py>(
         &self,
         py: Python<'py>,
@@ -220,14 +223,23 @@ impl PyModel {
         mode: &str,
         vertices: Option<PyReadonlyArray2<'py, f32>>,
         threads: Option<usize>,
+        out: Option<Bound<'py, PyArray3<f32>>>,
     ) -> PyResult<(Bound<'py, PyArray3<f32>>, f64, f32)> {
         let mode: Mode = mode.parse().py_err()?;
         let verts = vertices.map(|v| vec3s(&v, "vertices")).transpose()?;
         let cam = camera.inner;
-        let t = py.detach(|| self.lock_core()?.texture(&cam, mode, verts.as_deref(), threads)).py_err()?;
-        let a = t.size as usize;
-        let arr = Array3::from_shape_vec((a, a, 4), bytemuck_flat(t.rgba)).expect("A×A×4");
-        Ok((arr.into_pyarray(py), t.depth, t.blend))
+        let a = py.detach(|| self.lock_core()?.atlas()).py_err()?.size() as usize;
+        let arr = out.unwrap_or_else(|| PyArray3::<f32>::zeros(py, [a, a, 4], false));
+        if arr.shape() != [a, a, 4] {
+            return Err(PyValueError::new_err(format!("out must have shape ({a}, {a}, 4), got {:?}", arr.shape())));
+        }
+        let (depth, blend) = {
+            let mut rw = arr.try_readwrite().map_err(|e| PyValueError::new_err(format!("out is not writable: {e}")))?;
+            let flat = rw.as_slice_mut().map_err(|_| PyValueError::new_err("out must be C-contiguous"))?;
+            let texels: &mut [[f32; 4]] = bytemuck::cast_slice_mut(flat);
+            py.detach(|| self.lock_core()?.texture_into(&cam, mode, verts.as_deref(), threads, texels)).py_err()?
+        };
+        Ok((arr, depth, blend))
     }
     /// Writes {name}.obj/.mtl/.png into folder; returns their paths.
     #[pyo3(signature = (folder, name, camera, mode, vertices=None))]

@@ -21,6 +21,8 @@ pub(super) struct RenderState {
     atlas: OnceLock<Arc<Atlas>>,
     resolved: Mutex<Option<Arc<Resolved>>>,
     coverage: Mutex<Option<(Arc<Pyramid>, Arc<Resolved>)>>,
+    /// The atlas buffer [`Model::render`] refills frame after frame.
+    scratch: Mutex<Vec<[f32; 4]>>,
     blend: BlendFunction,
     /// The c_v, c_p passed to `set_blend` (None: the default), kept for saving.
     falloff: (Option<f32>, Option<f32>),
@@ -39,6 +41,7 @@ impl RenderState {
             atlas: OnceLock::new(),
             resolved: Mutex::new(None),
             coverage: Mutex::new(None),
+            scratch: Mutex::new(Vec::new()),
             blend,
             falloff: (None, None),
             centre,
@@ -187,6 +190,22 @@ impl Model {
         vertices: Option<&[Vec3]>,
         threads: Option<usize>,
     ) -> Result<Texture> {
+        let size = self.atlas()?.size();
+        let mut rgba = vec![[0.0f32; 4]; (size as usize).pow(2)];
+        let (depth, blend) = self.texture_into(camera, mode, vertices, threads, &mut rgba)?;
+        Ok(Texture { rgba, size, depth, blend })
+    }
+
+    /// [`Model::texture`] into a buffer of size² texels the caller keeps between frames (the
+    /// per-frame update of an interactive renderer); returns the camera depth and blend value.
+    pub fn texture_into(
+        &self,
+        camera: &Camera,
+        mode: Mode,
+        vertices: Option<&[Vec3]>,
+        threads: Option<usize>,
+        out: &mut [[f32; 4]],
+    ) -> Result<(f64, f32)> {
         let atlas = self.atlas()?;
         let (pyramid, resolved) = match mode {
             Mode::Coverage => self.coverage()?,
@@ -205,9 +224,10 @@ impl Model {
             deformed: deformed.is_some(),
             supersample: self.settings.supersample,
         };
-        let (rgba, depth) =
-            crate::threads::install(threads, || recon::texture(&atlas, &self.surface, &pyramid, &resolved, &req))??;
-        Ok(Texture { rgba, size: atlas.size(), depth, blend })
+        let depth = crate::threads::install(threads, || {
+            recon::texture(&atlas, &self.surface, &pyramid, &resolved, &req, out)
+        })??;
+        Ok((depth, blend))
     }
 
     /// The surface as an exportable mesh: four corners per layer-0 cell with smooth normals and
@@ -276,9 +296,15 @@ impl Model {
         size: Option<(u32, u32)>,
         threads: Option<usize>,
     ) -> Result<(u32, u32, Vec<[f32; 4]>)> {
-        let tex = self.texture(camera, mode, vertices, threads)?;
+        // The atlas buffer is kept between renders (a concurrent render makes its own).
+        let mut rgba = std::mem::take(&mut *lock(&self.render.scratch)?);
+        let atlas = self.atlas()?;
+        rgba.resize((atlas.size() as usize).pow(2), [0.0; 4]);
+        self.texture_into(camera, mode, vertices, threads, &mut rgba)?;
         let deformed = vertices.map(|v| self.surface.deformed(v)).transpose()?;
         let surface = deformed.as_ref().unwrap_or(&self.surface);
-        crate::gpu::render::render(surface, &*self.atlas()?, &tex.rgba, camera, size)
+        let image = crate::gpu::render::render(surface, &atlas, &rgba, camera, size);
+        *lock(&self.render.scratch)? = rgba;
+        image
     }
 }
