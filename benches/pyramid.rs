@@ -146,12 +146,22 @@ fn benches(c: &mut Criterion) {
             black_box(fresh.build(&mut |_, _, _| {}).expect("build"))
         })
     });
-    let painted = image(99, SIZE);
+    // Two paintings in turn: every iteration changes every pixel the view sees (repainting the
+    // same image again would change nothing and measure only the bookkeeping).
+    let paintings = [image(99, SIZE), image(98, SIZE)];
+    let mut turn = 0;
     g.bench_function("re-image one 1 MP view and rebuild", |b| {
-        b.iter(|| {
-            views[1].write().expect("lock").set_image(painted.clone()).expect("image");
-            black_box(m.build(&mut |_, _, _| {}).expect("build"))
-        })
+        b.iter_batched(
+            || {
+                turn += 1;
+                paintings[turn % 2].clone()
+            },
+            |painted| {
+                views[1].write().expect("lock").set_image(painted).expect("image");
+                black_box(m.build(&mut |_, _, _| {}).expect("build"))
+            },
+            criterion::BatchSize::LargeInput,
+        )
     });
     g.finish();
 }

@@ -227,6 +227,23 @@ def test_bad_model_input(surface) -> None:
         m.layer(0)
 
 
+def assert_matches_a_fresh_build(m: vdtex.Model, surface, images, cams, step: object = None) -> None:
+    """`m` (independent `images` from `cams` plus one red dependent view) equals a model built
+    from scratch, up to float rounding."""
+    fresh = vdtex.Model(surface, hemisphere=4)
+    for img, c in zip(images, cams):
+        fresh.add_view(img, c)
+    fresh.add_view(flat(RED), cam(2.5, 10), kind="dependent")
+    fresh.build()
+    for k in range(surface.layers + 1):
+        a, b = m.layer(k), fresh.layer(k)
+        assert np.array_equal(a.provenance, b.provenance), (step, k)
+        assert np.allclose(a.independent, b.independent, atol=1e-5), (step, k)
+        assert np.allclose(a.weight, b.weight, rtol=1e-5, atol=1e-6), (step, k)
+        assert np.array_equal(a.dependent_cells, b.dependent_cells)
+        assert np.allclose(a.dependent, b.dependent, atol=1e-5), (step, k)
+
+
 def test_repainting_an_independent_view_updates_incrementally(surface) -> None:
     """Re-imaging an independent view redoes only what depends on its cells; the result matches a
     model built from scratch up to float rounding."""
@@ -239,21 +256,10 @@ def test_repainting_an_independent_view_updates_incrementally(surface) -> None:
     m.build()
     k1 = views[1].bracketing_layers[0]
     before = m.layer(k1).independent
-    painted = rng.random((120, 160, 3)).astype(np.float32)
-    views[1].image = painted
+    images[1] = rng.random((120, 160, 3)).astype(np.float32)
+    views[1].image = images[1]
     m.build()
-    fresh = vdtex.Model(surface, hemisphere=4)
-    for img, c in zip([images[0], painted, *images[2:]], cams):
-        fresh.add_view(img, c)
-    fresh.add_view(flat(RED), cam(2.5, 10), kind="dependent")
-    fresh.build()
-    for k in range(surface.layers + 1):
-        a, b = m.layer(k), fresh.layer(k)
-        assert np.array_equal(a.provenance, b.provenance), k
-        assert np.allclose(a.independent, b.independent, atol=1e-5), k
-        assert np.allclose(a.weight, b.weight, rtol=1e-5, atol=1e-6), k
-        assert np.array_equal(a.dependent_cells, b.dependent_cells)
-        assert np.allclose(a.dependent, b.dependent, atol=1e-5), k
+    assert_matches_a_fresh_build(m, surface, images, cams)
     # The painted colours reached the model: the cells view 1 sees changed, others did not.
     keys, _, mask = views[1].cell_colors(k1)
     after = m.layer(k1).independent
@@ -264,3 +270,11 @@ def test_repainting_an_independent_view_updates_incrementally(surface) -> None:
     prov = m.layer(k1).provenance
     untouched = ~seen_by_1 & (prov == Provenance.VIEW)
     assert untouched.any() and not moved[untouched].any()
+    # Painting again (the view's entry slots are kept from the first repaint), and two views at
+    # once, still matches.
+    for step, paint in enumerate([[1], [1, 2]]):
+        for i in paint:
+            images[i] = rng.random((120, 160, 3)).astype(np.float32)
+            views[i].image = images[i]
+        m.build()
+        assert_matches_a_fresh_build(m, surface, images, cams, step)

@@ -151,7 +151,8 @@ impl View {
             samples.extend(part);
             Ok(())
         })?;
-        // Whole samples are unique, so the order is too: deterministic.
+        // Equal samples (id pixels of one image pixel in one cell) are interchangeable, so the
+        // order is deterministic.
         samples.par_sort_unstable();
         let depth = depth_of(&samples, pixel_bits, layers, supersample);
         let mean_z = mean_depth(surface, &camera, &samples, pixel_bits + 2 * layers);

@@ -95,6 +95,9 @@ pub struct Model {
     built_dependent: Vec<u64>,
     /// Which view cells each flood cell averages, for incremental refills.
     flood_sources: update::FloodSources,
+    /// Where re-imaged views' part entries sit in the sums and layers (found on a view's first
+    /// re-image, dropped at every full build, which may change both key sets).
+    slots: HashMap<u64, update::Slots>,
     /// Render-time state: atlas, resolved tap values, coverage pyramid, blend function.
     render: render::RenderState,
     /// Set for a model loaded from a `.vdt` file: render-only, no source views.
@@ -126,6 +129,7 @@ impl Model {
             built_views: Vec::new(),
             built_dependent: Vec::new(),
             flood_sources: Default::default(),
+            slots: HashMap::new(),
             loaded: None,
         })
     }
@@ -264,28 +268,38 @@ impl Model {
         progress("views", total, total);
         let ids: Vec<u64> = self.views.iter().map(|v| v.id).collect();
         let incremental = self.pyramid.is_some() && ids == self.built_views;
-        let mut changed: Option<Vec<Vec<u64>>> = incremental.then(|| vec![Vec::new(); layers as usize + 1]);
+        let mut changed: Option<Vec<Vec<(u32, u32)>>> = incremental.then(|| vec![Vec::new(); layers as usize + 1]);
         for (id, cached) in &fresh {
-            let (Some(ch), Some(old)) = (changed.as_mut(), self.cache.get(id)) else {
+            let (Some(ch), Some(old), Some(prev)) = (changed.as_mut(), self.cache.get(id), self.pyramid.as_ref())
+            else {
                 changed = None;
                 break;
             };
-            match (&old.parts, &cached.parts) {
-                (Parts::Independent(o), Parts::Independent(n)) => match update::swap_parts(&mut self.sums, o, n) {
-                    Some(c) => {
-                        for (all, c) in ch.iter_mut().zip(c) {
-                            all.extend(c);
-                        }
+            let swapped = match (&old.parts, &cached.parts) {
+                (Parts::Independent(o), Parts::Independent(n)) => {
+                    if !self.slots.contains_key(id)
+                        && let Some(s) = update::Slots::find(o, &self.sums, &prev.independent)
+                    {
+                        self.slots.insert(*id, s);
                     }
-                    None => changed = None,
-                },
-                _ => changed = None,
-            }
-            if changed.is_none() {
-                break;
+                    self.slots.get(id).and_then(|s| update::swap_parts(&mut self.sums, o, n, s))
+                }
+                _ => None,
+            };
+            match swapped {
+                Some(c) => {
+                    for (all, c) in ch.iter_mut().zip(c) {
+                        all.extend(c);
+                    }
+                }
+                None => {
+                    changed = None;
+                    break;
+                }
             }
         }
         let fresh_dependent = fresh.iter().any(|(_, c)| matches!(c.parts, Parts::Dependent(_)));
+        let fresh_views = fresh.len();
         self.cache.extend(fresh);
         let (mut ind_parts, mut dep_parts): (Vec<&[IndependentPart]>, Vec<&[DependentPart]>) = (Vec::new(), Vec::new());
         for mv in &self.views {
@@ -310,9 +324,12 @@ impl Model {
         let independent = match (changed, prev) {
             (Some(mut ch), Some(prev)) => {
                 // Re-imaged independent views only: redo what depends on the cells they see.
-                for c in ch.iter_mut() {
-                    c.sort_unstable();
-                    c.dedup();
+                if fresh_views > 1 {
+                    // Several views: one sorted list per layer (one view's is sorted already).
+                    for c in ch.iter_mut() {
+                        c.sort_unstable_by_key(|&(_, li)| li);
+                        c.dedup_by_key(|&mut (_, li)| li);
+                    }
                 }
                 let mut independent =
                     Arc::try_unwrap(prev).map(|p| p.independent).unwrap_or_else(|p| p.independent.clone());
@@ -321,6 +338,7 @@ impl Model {
             }
             _ => {
                 self.sums = fill::accumulate_independent(&ind_parts, layers);
+                self.slots.clear();
                 let independent = fill_gaps(&surface, self.sums.iter().map(fill::Sums::to_layer).collect());
                 self.flood_sources = update::FloodSources::prepare(&surface, &independent);
                 independent

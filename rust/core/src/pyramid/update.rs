@@ -9,34 +9,57 @@ use super::{IndependentLayer, provenance};
 use crate::surface::Surface;
 use rayon::prelude::*;
 
-/// Replaces `old` by `new` (one view's parts, the same keys layer by layer) in `sums`. Returns,
-/// per layer, the keys whose sums changed, or `None` if the key sets differ (a mask went to or
-/// from zero somewhere) and a full rebuild is needed.
-pub fn swap_parts(sums: &mut [Sums], old: &[IndependentPart], new: &[IndependentPart]) -> Option<Vec<Vec<u64>>> {
-    if old.len() != new.len() {
+/// Where one view's part entries sit, layer by layer: the index of each entry's key in the
+/// summed layer and in the pyramid's independent layer. Re-imaging keeps a view's keys, and
+/// incremental builds keep both key sets, so a painted view finds them once and reuses them
+/// until the next full build (no key searches per repaint).
+pub struct Slots {
+    layers: Vec<(Vec<u32>, Vec<u32>)>,
+}
+
+impl Slots {
+    /// The slots of `part` in `sums` and `layers`; `None` if a key is missing from either.
+    pub fn find(part: &[IndependentPart], sums: &[Sums], layers: &[IndependentLayer]) -> Option<Slots> {
+        let mut out = Vec::with_capacity(part.len());
+        for (k, entries) in part {
+            let keys: Vec<u64> = entries.iter().map(|e| e.0).collect();
+            let at = |within: &[u64]| -> Option<Vec<u32>> {
+                positions(&keys, within).into_iter().map(|i| i.map(|i| i as u32)).collect()
+            };
+            out.push((at(&sums.get(*k as usize)?.keys)?, at(&layers.get(*k as usize)?.keys)?));
+        }
+        Some(Slots { layers: out })
+    }
+}
+
+/// Replaces `old` by `new` (one view's parts, the same keys layer by layer, at `slots`) in `sums`.
+/// Returns, per layer, (index in the sums, index in the independent layer) of the cells whose
+/// sums changed, in key order; or `None` if the key sets differ (a mask went to or from zero
+/// somewhere) and a full rebuild is needed.
+pub fn swap_parts(
+    sums: &mut [Sums],
+    old: &[IndependentPart],
+    new: &[IndependentPart],
+    slots: &Slots,
+) -> Option<Vec<Vec<(u32, u32)>>> {
+    if old.len() != new.len() || old.len() != slots.layers.len() {
         return None;
     }
     for ((ko, eo), (kn, en)) in old.iter().zip(new) {
-        if ko != kn || eo.len() != en.len() || eo.iter().zip(en).any(|(a, b)| a.0 != b.0) {
+        if ko != kn || eo.len() != en.len() || eo.par_iter().zip(en).any(|(a, b)| a.0 != b.0) {
             return None;
         }
     }
     let mut changed = vec![Vec::new(); sums.len()];
-    for ((k, eo), (_, en)) in old.iter().zip(new) {
+    for (((k, eo), (_, en)), (in_sums, in_layer)) in old.iter().zip(new).zip(&slots.layers) {
         let layer = &mut sums[*k as usize];
-        // Both sorted by key: where each entry sits (parallel merge walks), then the updates.
-        let keys: Vec<u64> = eo.iter().map(|e| e.0).collect();
-        let at = positions(&keys, &layer.keys);
-        if at.iter().any(Option::is_none) {
-            return None;
-        }
-        for ((o, n), i) in eo.iter().zip(en).zip(at) {
+        for (((o, n), &si), &li) in eo.iter().zip(en).zip(in_sums).zip(in_layer) {
             if o.1 != n.1 {
-                let i = i?;
+                let s = &mut layer.sums[si as usize];
                 for c in 0..4 {
-                    layer.sums[i][c] += n.1[c] as f64 - o.1[c] as f64;
+                    s[c] += n.1[c] as f64 - o.1[c] as f64;
                 }
-                changed[*k as usize].push(o.0);
+                changed[*k as usize].push((si, li));
             }
         }
     }
@@ -133,12 +156,13 @@ fn positions(queries: &[u64], keys: &[u64]) -> Vec<Option<usize>> {
 }
 
 /// Recomputes, top-down, every stored independent colour that depends on the view cells in
-/// `changed` (per layer, sorted), from the updated `sums`.
+/// `changed` (per layer, (index in the sums, index in the layer) sorted by the latter, as
+/// [`swap_parts`] gives them), from the updated `sums`.
 pub fn refill_independent(
     surface: &Surface,
     layers: &mut [IndependentLayer],
     sums: &[Sums],
-    changed: &[Vec<u64>],
+    changed: &[Vec<(u32, u32)>],
     sources: &mut FloodSources,
 ) {
     let top = layers.len() - 1;
@@ -148,13 +172,16 @@ pub fn refill_independent(
         let layer = &mut layers[k];
         let mut dirty: Vec<usize> = Vec::new();
         // View cells: colour from the sums.
-        let in_sums = positions(&changed[k], &sums[k].keys);
-        let updates: Vec<(usize, [f32; 3], f32)> = positions(&changed[k], &layer.keys)
-            .into_par_iter()
-            .zip(in_sums)
-            .filter_map(|(i, j)| Some((i?, colour(&sums[k].sums[j?]), sums[k].sums[j?][3] as f32)))
+        let updates: Vec<(usize, [f32; 3], f32)> = changed[k]
+            .par_iter()
+            .map(|&(si, li)| {
+                let s = &sums[k].sums[si as usize];
+                (li as usize, colour(s), s[3] as f32)
+            })
             .collect();
         store(layer, updates, &mut dirty);
+        // `dirty` is a concatenation of sorted runs (view, flood, filtered cells): their ends.
+        let mut runs = vec![dirty.len()];
         // Flood cells next to changed view cells (one ring below the top layer; several at the
         // top, where the whole flood is redone in the order it was built).
         // (layer index, position in the flood sources) of the flood cells to redo.
@@ -189,6 +216,7 @@ pub fn refill_independent(
             super::flood::flood_independent(surface, &mut view_only, kk, super::flood::flood_rings(kk, top as u32));
             *layer = view_only;
             dirty = (0..layer.len()).collect();
+            runs = vec![dirty.len()];
         } else if k < top || top == 0 {
             let l: &IndependentLayer = layer;
             let src = sources.layer(surface, l, kk);
@@ -202,6 +230,7 @@ pub fn refill_independent(
                 })
                 .collect();
             store(layer, vals, &mut dirty);
+            runs.push(dirty.len());
         }
         // Filtered cells above changed cells of layer k + 1.
         if k < top {
@@ -223,13 +252,46 @@ pub fn refill_independent(
                 })
                 .collect();
             store(layer, vals, &mut dirty);
+            runs.push(dirty.len());
         }
-        // Sorted and unique without a sort: mark, then collect in order.
-        let mut mark = vec![false; layers[k].len()];
-        for &i in &dirty {
-            mark[i] = true;
-        }
-        let dirty: Vec<usize> = (0..mark.len()).filter(|&i| mark[i]).collect();
-        below = dirty;
+        below = sorted_union(&dirty, runs);
     }
+}
+
+/// The sorted, duplicate-free union of the sorted runs `v[0..ends[0]]`, `v[ends[0]..ends[1]]`, …
+fn sorted_union(v: &[usize], ends: Vec<usize>) -> Vec<usize> {
+    let mut out: Vec<usize> = Vec::new();
+    let mut start = 0;
+    for end in ends {
+        let run = &v[start..end];
+        start = end;
+        if out.is_empty() {
+            out = run.to_vec();
+            continue;
+        }
+        let mut merged = Vec::with_capacity(out.len() + run.len());
+        let (mut a, mut b) = (0, 0);
+        while a < out.len() || b < run.len() {
+            let next = match (out.get(a), run.get(b)) {
+                (Some(&x), Some(&y)) if x <= y => {
+                    a += 1;
+                    b += usize::from(x == y);
+                    x
+                }
+                (_, Some(&y)) => {
+                    b += 1;
+                    y
+                }
+                (Some(&x), None) => {
+                    a += 1;
+                    x
+                }
+                (None, None) => break,
+            };
+            merged.push(next);
+        }
+        out = merged;
+    }
+    out.dedup();
+    out
 }
