@@ -67,14 +67,17 @@ def main() -> None:
     print(f"build pyramids {t_build:.2f} s; stored data {model.nbytes / 2**20:.1f} MiB; peak RSS {peak:.0f} MiB")
 
     # Re-image one view (painting) and rebuild: only that view's contributions are redone.
+    # The first repaint of a view also finds where its entries sit (kept for the next ones).
     view = model.views[len(model.views) // 2]
-    painted = view.image.copy()
+    original = view.image.copy()
+    painted = original.copy()
     painted[..., :3] = 1.0 - painted[..., :3]
-    t0 = time.perf_counter()
-    view.image = painted
-    model.build()
     w, h = view.camera.size
-    print(f"re-image one {w}×{h} view and rebuild: {(time.perf_counter() - t0) * 1000:.0f} ms")
+    for which, image in [("first", painted), ("second", original), ("third", painted)]:
+        t0 = time.perf_counter()
+        view.image = image
+        model.build()
+        print(f"re-image one {w}×{h} view and rebuild ({which} time): {(time.perf_counter() - t0) * 1000:.0f} ms")
 
 
 if __name__ == "__main__":

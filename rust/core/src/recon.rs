@@ -5,7 +5,11 @@
 //!
 //! The cost per frame is a flat pass over the texels with ≤ 8 taps each: it depends on the atlas
 //! size, not on how many views went into the pyramids. Everything camera-independent — the taps
-//! ([`crate::atlas`]) and the per-tap cell values ([`Resolved`]) — is computed once.
+//! ([`crate::atlas`]), the per-tap cell values and each texel's independent colour per layer
+//! ([`Resolved`]) — is computed once. Per frame, only cells whose hemisphere array the camera can
+//! reach are looked up ([`crate::cull`] rules out whole groups of cells at once), and tiles that
+//! tap none of them copy their independent colours: the cost follows how much of the surface
+//! shows dependent data to this camera.
 
 use crate::atlas::{Atlas, TexelGeometry};
 use crate::camera::Camera;
