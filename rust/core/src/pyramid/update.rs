@@ -8,6 +8,7 @@ use super::fill::{IndependentPart, Sums, colour};
 use super::{IndependentLayer, provenance};
 use crate::surface::Surface;
 use rayon::prelude::*;
+use std::ops::Range;
 
 /// Where one view's part entries sit, layer by layer: the index of each entry's key in the
 /// summed layer and in the pyramid's independent layer. Re-imaging keeps a view's keys, and
@@ -52,29 +53,70 @@ pub fn swap_parts(
     }
     let mut changed = vec![Vec::new(); sums.len()];
     for (((k, eo), (_, en)), (in_sums, in_layer)) in old.iter().zip(new).zip(&slots.layers) {
-        let layer = &mut sums[*k as usize];
-        for (((o, n), &si), &li) in eo.iter().zip(en).zip(in_sums).zip(in_layer) {
-            if o.1 != n.1 {
-                let s = &mut layer.sums[si as usize];
-                for c in 0..4 {
-                    s[c] += n.1[c] as f64 - o.1[c] as f64;
+        // Entries are in key order, so their slots increase: updated in parallel pieces.
+        let pieces = split_sorted(&mut sums[*k as usize].sums, eo.len(), |i| in_sums[i] as usize);
+        let found: Vec<Vec<(u32, u32)>> = pieces
+            .into_par_iter()
+            .map(|(items, offset, part)| {
+                let mut out = Vec::new();
+                for i in items {
+                    let (o, n) = (eo[i].1, en[i].1);
+                    if o != n {
+                        let s = &mut part[in_sums[i] as usize - offset];
+                        for c in 0..4 {
+                            s[c] += n[c] as f64 - o[c] as f64;
+                        }
+                        out.push((in_sums[i], in_layer[i]));
+                    }
                 }
-                changed[*k as usize].push((si, li));
-            }
-        }
+                out
+            })
+            .collect();
+        changed[*k as usize].extend(found.into_iter().flatten());
     }
     Some(changed)
 }
 
 const NONE: u32 = u32::MAX;
 
-/// Writes recomputed (index, colour, weight) values into a layer and records the indices.
+/// Writes recomputed (index, colour, weight) values into a layer and records the indices. The
+/// values come sorted by index (they are found in layer order), so they are written in parallel.
 fn store(layer: &mut IndependentLayer, vals: Vec<(usize, [f32; 3], f32)>, dirty: &mut Vec<usize>) {
-    for (i, rgb, w) in vals {
-        layer.rgb[i] = rgb;
-        layer.weight[i] = w;
-        dirty.push(i);
+    if !vals.windows(2).all(|w| w[0].0 < w[1].0) {
+        for &(i, rgb, w) in &vals {
+            (layer.rgb[i], layer.weight[i]) = (rgb, w);
+        }
+    } else {
+        let n = vals.len();
+        split_sorted(&mut layer.rgb, n, |i| vals[i].0).into_par_iter().for_each(|(items, offset, part)| {
+            for i in items {
+                part[vals[i].0 - offset] = vals[i].1;
+            }
+        });
+        split_sorted(&mut layer.weight, n, |i| vals[i].0).into_par_iter().for_each(|(items, offset, part)| {
+            for i in items {
+                part[vals[i].0 - offset] = vals[i].2;
+            }
+        });
     }
+    dirty.extend(vals.iter().map(|v| v.0));
+}
+
+/// Cuts `data` into the pieces that equal shares of `n` items own, where item i updates
+/// `data[at(i)]` and `at` increases strictly: (items, offset of the piece in `data`, piece), for
+/// writing in parallel without overlap.
+fn split_sorted<T>(data: &mut [T], n: usize, at: impl Fn(usize) -> usize) -> Vec<(Range<usize>, usize, &mut [T])> {
+    let pieces = (4 * rayon::current_num_threads()).min(n).max(1);
+    let mut out = Vec::with_capacity(pieces);
+    let (mut rest, mut offset) = (data, 0usize);
+    for p in 0..pieces {
+        let (lo, hi) = (p * n / pieces, (p + 1) * n / pieces);
+        let end = if hi < n { at(hi) } else { offset + rest.len() };
+        let (head, tail) = std::mem::take(&mut rest).split_at_mut(end - offset);
+        out.push((lo..hi, offset, head));
+        (rest, offset) = (tail, end);
+    }
+    out
 }
 
 /// Per layer (below the top), each flood cell's index and the indices of its view neighbours
@@ -265,33 +307,55 @@ fn sorted_union(v: &[usize], ends: Vec<usize>) -> Vec<usize> {
     for end in ends {
         let run = &v[start..end];
         start = end;
+        if run.is_empty() {
+            continue;
+        }
         if out.is_empty() {
             out = run.to_vec();
             continue;
         }
         let mut merged = Vec::with_capacity(out.len() + run.len());
         let (mut a, mut b) = (0, 0);
-        while a < out.len() || b < run.len() {
-            let next = match (out.get(a), run.get(b)) {
-                (Some(&x), Some(&y)) if x <= y => {
-                    a += 1;
-                    b += usize::from(x == y);
-                    x
-                }
-                (_, Some(&y)) => {
-                    b += 1;
-                    y
-                }
-                (Some(&x), None) => {
-                    a += 1;
-                    x
-                }
-                (None, None) => break,
-            };
-            merged.push(next);
+        while a < out.len() && b < run.len() {
+            let (x, y) = (out[a], run[b]);
+            merged.push(x.min(y));
+            a += usize::from(x <= y);
+            b += usize::from(y <= x);
         }
+        merged.extend_from_slice(&out[a..]);
+        merged.extend_from_slice(&run[b..]);
         out = merged;
     }
     out.dedup();
     out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn sorted_union_merges_runs_without_duplicates() {
+        let v = [1, 4, 9, 2, 4, 10, 0, 9];
+        assert_eq!(sorted_union(&v, vec![3, 6, 8]), vec![0, 1, 2, 4, 9, 10]);
+        assert_eq!(sorted_union(&v[..3], vec![3, 3]), vec![1, 4, 9]);
+        assert!(sorted_union(&[], vec![0]).is_empty());
+    }
+
+    #[test]
+    fn split_sorted_gives_every_item_its_own_element() {
+        let at: Vec<usize> = (0..1000).map(|i| 3 * i + 1).collect();
+        let mut data = vec![0usize; 3001];
+        let pieces = split_sorted(&mut data, at.len(), |i| at[i]);
+        assert!(pieces.len() > 1);
+        pieces.into_par_iter().for_each(|(items, offset, part)| {
+            for i in items {
+                part[at[i] - offset] = i + 1;
+            }
+        });
+        for (i, &a) in at.iter().enumerate() {
+            assert_eq!(data[a], i + 1);
+        }
+        assert_eq!(data.iter().filter(|&&x| x != 0).count(), 1000);
+    }
 }
