@@ -20,14 +20,13 @@ const ELEMENT_SLACK: f32 = 0.02;
 /// Weighted elements of an n×n array on an 8×8 grid of super-elements (element a → a·8/n), one
 /// bit each at index A·8 + B: exact for n ≤ 8, conservative above.
 pub fn mask_of(arr: &[[f32; 4]], n: u32) -> u64 {
-    let mut m = 0u64;
-    for (i, e) in arr.iter().enumerate() {
-        if e[3] != 0.0 {
-            let (a, b) = (i as u32 / n, i as u32 % n);
-            m |= 1 << (super_element(a, n) * 8 + super_element(b, n));
-        }
-    }
-    m
+    arr.iter().enumerate().filter(|(_, e)| e[3] != 0.0).fold(0, |m, (i, _)| m | mask_bit(i as u32 / n, i as u32 % n, n))
+}
+
+/// The bit of element (a, b) of an n×n array in a [`mask_of`].
+#[inline]
+pub fn mask_bit(a: u32, b: u32, n: u32) -> u64 {
+    1 << (super_element(a, n) * 8 + super_element(b, n))
 }
 
 #[inline]

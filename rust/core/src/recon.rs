@@ -73,8 +73,9 @@ pub struct LayerValues {
     /// direction whose bilinear taps all fall outside sees the independent colour, and the array
     /// is not read at all (a view's extreme points usually leave most of the disk empty).
     extent: Vec<[u8; 4]>,
-    /// Per layer-0 cell c, its cells among `dep_cells` (a contiguous range: keys sort by c) and
-    /// their cull bound on the undeformed surface.
+    /// Per cell g of the group layer ([`group_layer`]), its descendants among `dep_cells` (a
+    /// contiguous range: keys sort by their ancestors) and their cull bound on the undeformed
+    /// surface.
     groups: Vec<(std::ops::Range<usize>, Option<Bound>)>,
     /// Per tile (layer-0 cell), the groups whose cells its texels tap (CSR: `tile_groups[
     /// tile_group_start[c]..tile_group_start[c + 1]]`): where none is reachable from a camera,
@@ -101,16 +102,19 @@ fn frame_and_centre(surface: &Surface, key: u64, k: u32) -> (Frame, Vec3) {
     (cell_frame(surface, key, k), surface.point(c, crate::pyramid::centre_uv(k, i, j)))
 }
 
-/// [a0, a1, b0, b1] of the elements with weight (element (a, b) at index a·n + b), or `None`.
-fn weighted_extent(arr: &[[f32; 4]], n: u32) -> Option<[u8; 4]> {
-    let mut x = [u8::MAX, 0, u8::MAX, 0];
+/// [a0, a1, b0, b1] of the elements with weight (element (a, b) at index a·n + b) and their
+/// [`cull::mask_of`], from one pass over the array; `None` when no element has weight.
+fn weighted_extent(arr: &[[f32; 4]], n: u32) -> Option<([u8; 4], u64)> {
+    let (mut x, mut mask) = ([u8::MAX, 0, u8::MAX, 0], 0u64);
     for (i, e) in arr.iter().enumerate() {
         if e[3] != 0.0 {
-            let (a, b) = ((i as u32 / n) as u8, (i as u32 % n) as u8);
+            let (a, b) = (i as u32 / n, i as u32 % n);
+            mask |= cull::mask_bit(a, b, n);
+            let (a, b) = (a as u8, b as u8);
             x = [x[0].min(a), x[1].max(a), x[2].min(b), x[3].max(b)];
         }
     }
-    (x[0] != u8::MAX).then_some(x)
+    (x[0] != u8::MAX).then_some((x, mask))
 }
 
 /// Tap-cell values of one pyramid for one atlas, resolved per layer on first use.
@@ -156,7 +160,7 @@ impl Resolved {
                     .map(|&key| {
                         let i = layer.find(key)?;
                         let arr = layer.array(i, (n * n) as usize);
-                        weighted_extent(arr, n).map(|x| (i, x, cull::mask_of(arr, n)))
+                        weighted_extent(arr, n).map(|(x, m)| (i, x, m))
                     })
                     .collect();
                 for (e, f) in found.into_iter().enumerate() {
@@ -336,7 +340,8 @@ struct Plan<'a> {
     texel_dep: &'a [u64],
     dep: &'a [u32],
     dep_col: Vec<[f32; 3]>,
-    /// Per tile: does it tap a group of cells the camera may see weight in?
+    /// Per tile: does it tap a cell whose array was looked up this frame? (Else its texels
+    /// take their camera-independent colours.)
     tile_live: Vec<bool>,
 }
 
