@@ -278,3 +278,14 @@ def test_repainting_an_independent_view_updates_incrementally(surface) -> None:
             views[i].image = images[i]
         m.build()
         assert_matches_a_fresh_build(m, surface, images, cams, step)
+    # A painting that masks part of the view out changes the cells it contributes to: found
+    # partway through the in-place update, which then gives way to a full build; painting with
+    # the same mask is incremental again; taking the mask away is another full build.
+    for step in ("masked", "masked again", "unmasked"):
+        rgba = np.concatenate([rng.random((120, 160, 3)), np.ones((120, 160, 1))], axis=2).astype(np.float32)
+        if step != "unmasked":
+            rgba[:, 90:, 3] = 0.0
+        images[1] = rgba
+        views[1].image = rgba
+        m.build()
+        assert_matches_a_fresh_build(m, surface, images, cams, step)

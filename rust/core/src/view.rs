@@ -221,33 +221,24 @@ impl View {
         Ok(self.cell_colors_at(&[k])?.remove(0))
     }
 
-    /// Cell colours at several layers from one pass over the cache, in parallel over chunks of
-    /// it cut at cell boundaries of the coarsest layer asked for: each chunk sums Σ α, Σ α·rgb and
-    /// the id-pixel count per cell of the finest layer and merges them into their ancestors as it
-    /// goes (exact, up to f64 rounding; the same for any thread count).
+    /// Cell colours at several layers from one pass over the cache, in parallel over its chunks
+    /// (see [`View::cell_chunks`]); the same for any thread count.
     pub fn cell_colors_at(&self, ks: &[u32]) -> Result<Vec<CellColors>> {
-        if let Some(&k) = ks.iter().find(|&&k| k > self.layers) {
-            return Err(Error::Value(format!("layer must be in 0..={}, got {k}", self.layers)));
-        }
-        if ks.is_empty() {
-            return Ok(Vec::new());
-        }
-        // Layers from finest to coarsest, and where each of `ks` lands among them.
-        let mut order: Vec<u32> = ks.to_vec();
-        order.sort_unstable_by(|a, b| b.cmp(a));
-        order.dedup();
-        let shifts: Vec<u32> = order.iter().map(|&k| 2 * (self.layers - k) + self.pixel_bits).collect();
-        let chunks = chunk_starts(&self.samples, shifts[shifts.len() - 1], 16 * rayon::current_num_threads());
-        let parts: Vec<Vec<CellColors>> = chunks
-            .par_windows(2)
-            .map(|w| match &self.image.pixels {
-                Pixels::U8(p) => sum_cells(&self.samples[w[0]..w[1]], self.pixel_bits, &shifts, |i| {
-                    p[i].map(|c| c as f32 * (1.0 / 255.0))
-                }),
-                Pixels::F32(p) => sum_cells(&self.samples[w[0]..w[1]], self.pixel_bits, &shifts, |i| p[i]),
+        let chunks = self.cell_chunks(ks)?;
+        let parts: Vec<Vec<CellColors>> = (0..chunks.len())
+            .into_par_iter()
+            .map(|c| {
+                let mut out = vec![CellColors::default(); chunks.layers().len()];
+                chunks.visit(c, |level, key, rgb, mask| {
+                    let o = &mut out[level];
+                    o.keys.push(key);
+                    o.rgb.push(rgb);
+                    o.mask.push(mask);
+                });
+                out
             })
             .collect();
-        let mut merged: Vec<CellColors> = vec![CellColors::default(); order.len()];
+        let mut merged: Vec<CellColors> = vec![CellColors::default(); chunks.layers().len()];
         for part in parts {
             for (m, p) in merged.iter_mut().zip(part) {
                 m.keys.extend(p.keys);
@@ -256,6 +247,7 @@ impl View {
             }
         }
         // Hand each layer's result out once; a layer asked for twice is cloned.
+        let order = chunks.layers();
         let mut slots: Vec<Option<CellColors>> = merged.into_iter().map(Some).collect();
         Ok(ks
             .iter()
@@ -265,6 +257,64 @@ impl View {
                 if again { slots[i].clone().unwrap_or_default() } else { slots[i].take().unwrap_or_default() }
             })
             .collect())
+    }
+
+    /// The cache cut into chunks at cell boundaries of the coarsest of layers `ks`, for passes
+    /// over the view's cells in parallel: each chunk holds whole cells of every layer asked for.
+    pub fn cell_chunks(&self, ks: &[u32]) -> Result<CellChunks<'_>> {
+        if let Some(&k) = ks.iter().find(|&&k| k > self.layers) {
+            return Err(Error::Value(format!("layer must be in 0..={}, got {k}", self.layers)));
+        }
+        // Layers from finest to coarsest.
+        let mut order: Vec<u32> = ks.to_vec();
+        order.sort_unstable_by(|a, b| b.cmp(a));
+        order.dedup();
+        let shifts: Vec<u32> = order.iter().map(|&k| 2 * (self.layers - k) + self.pixel_bits).collect();
+        let starts = match shifts.last() {
+            Some(&coarsest) => chunk_starts(&self.samples, coarsest, 16 * rayon::current_num_threads()),
+            None => vec![0],
+        };
+        Ok(CellChunks { view: self, order, shifts, starts })
+    }
+}
+
+/// A view's cache in chunks of whole cells (see [`View::cell_chunks`]).
+pub struct CellChunks<'a> {
+    view: &'a View,
+    /// The layers, finest first, and the shift from a sample to its cell key at each.
+    order: Vec<u32>,
+    shifts: Vec<u32>,
+    /// Sample index where each chunk starts, the sample count appended.
+    starts: Vec<usize>,
+}
+
+impl CellChunks<'_> {
+    /// Number of chunks.
+    pub fn len(&self) -> usize {
+        self.starts.len() - 1
+    }
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+    /// The layers, finest first: `visit` numbers them by position here ("level").
+    pub fn layers(&self) -> &[u32] {
+        &self.order
+    }
+    /// Key of chunk `c`'s first cell at `level`: the chunk holds the cells of that layer from it
+    /// up to the next chunk's first cell.
+    pub fn first_key(&self, c: usize, level: usize) -> u64 {
+        self.view.samples[self.starts[c]] >> self.shifts[level]
+    }
+    /// Calls `f(level, key, rgb, mask)` for each cell of chunk `c` at every level, in key order
+    /// within a level: rgb = Σ α·rgb / Σ α (0 where Σ α = 0), mask = Σ α / id pixels.
+    pub fn visit(&self, c: usize, f: impl FnMut(usize, u64, [f32; 3], f32)) {
+        let samples = &self.view.samples[self.starts[c]..self.starts[c + 1]];
+        match &self.view.image.pixels {
+            Pixels::U8(p) => {
+                sum_cells(samples, self.view.pixel_bits, &self.shifts, |i| p[i].map(|c| c as f32 * (1.0 / 255.0)), f)
+            }
+            Pixels::F32(p) => sum_cells(samples, self.view.pixel_bits, &self.shifts, |i| p[i], f),
+        }
     }
 }
 
@@ -291,17 +341,23 @@ fn chunk_starts(samples: &[u64], shift: u32, pieces: usize) -> Vec<usize> {
     starts
 }
 
-/// Per-cell sums of one chunk at the layers of `shifts` (finest first): keys, colour, mask.
-fn sum_cells(samples: &[u64], pixel_bits: u32, shifts: &[u32], px: impl Fn(usize) -> [f32; 4]) -> Vec<CellColors> {
+/// Per-cell sums of one chunk at the layers of `shifts` (finest first), handed to `emit(level,
+/// key, rgb, mask)`: the finest layer's from the samples, coarser ones merged from those as the
+/// chunk goes (exact up to f64 rounding).
+fn sum_cells(
+    samples: &[u64],
+    pixel_bits: u32,
+    shifts: &[u32],
+    px: impl Fn(usize) -> [f32; 4],
+    mut emit: impl FnMut(usize, u64, [f32; 3], f32),
+) {
     let mask = (1u64 << pixel_bits) - 1;
     let levels = shifts.len();
-    let mut out = vec![CellColors::default(); levels];
     // Running (key, Σ α, Σ α·rgb, id pixels) per level.
     let mut acc: Vec<(u64, f64, [f64; 3], usize)> = vec![(u64::MAX, 0.0, [0.0; 3], 0); levels];
-    let flush = |out: &mut CellColors, a: &(u64, f64, [f64; 3], usize)| {
-        out.keys.push(a.0);
-        out.rgb.push(if a.1 > 0.0 { a.2.map(|v| (v / a.1) as f32) } else { [0.0; 3] });
-        out.mask.push((a.1 / a.3 as f64) as f32);
+    let mut flush = |level: usize, a: &(u64, f64, [f64; 3], usize)| {
+        let rgb = if a.1 > 0.0 { a.2.map(|v| (v / a.1) as f32) } else { [0.0; 3] };
+        emit(level, a.0, rgb, (a.1 / a.3 as f64) as f32);
     };
     let mut i = 0;
     while i < samples.len() {
@@ -318,16 +374,13 @@ fn sum_cells(samples: &[u64], pixel_bits: u32, shifts: &[u32], px: impl Fn(usize
         }
         let run = (key, sa, rgb, i - start);
         // Into every level: finest directly, coarser ones through their running sums.
-        for l in 0..levels {
+        flush(0, &run);
+        for l in 1..levels {
             let k = samples[start] >> shifts[l];
-            if l == 0 {
-                flush(&mut out[0], &run);
-                continue;
-            }
             if acc[l].0 != k {
                 if acc[l].3 > 0 {
                     let a = acc[l];
-                    flush(&mut out[l], &a);
+                    flush(l, &a);
                 }
                 acc[l] = (k, 0.0, [0.0; 3], 0);
             }
@@ -341,10 +394,9 @@ fn sum_cells(samples: &[u64], pixel_bits: u32, shifts: &[u32], px: impl Fn(usize
     for l in 1..levels {
         if acc[l].3 > 0 {
             let a = acc[l];
-            flush(&mut out[l], &a);
+            flush(l, &a);
         }
     }
-    out
 }
 
 fn check_size(camera: &Camera, image: &Image) -> Result<()> {

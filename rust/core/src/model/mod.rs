@@ -8,7 +8,7 @@ use crate::error::{Error, Result};
 use crate::fade::FadeCurve;
 use crate::hemisphere::{self, Frame};
 use crate::pyramid::fill::{self, DependentPart, IndependentPart, Validity};
-use crate::pyramid::{DependentLayer, IndependentLayer, Pyramid, filter, flood, update};
+use crate::pyramid::{DependentLayer, IndependentLayer, Pyramid, filter, flood, repaint, update};
 use crate::surface::Surface;
 use crate::view::{View, ViewKind};
 use glam::{DVec3, Vec2};
@@ -93,11 +93,11 @@ pub struct Model {
     built_views: Vec<u64>,
     /// The dependent views of the last build.
     built_dependent: Vec<u64>,
-    /// Which view cells each flood cell averages, for incremental refills.
-    flood_sources: update::FloodSources,
+    /// What each flood and filtered cell is computed from, for incremental refills.
+    refill: update::Refill,
     /// Where re-imaged views' part entries sit in the sums and layers (found on a view's first
     /// re-image, dropped at every full build, which may change both key sets).
-    slots: HashMap<u64, update::Slots>,
+    slots: HashMap<u64, repaint::Slots>,
     /// Render-time state: atlas, resolved tap values, coverage pyramid, blend function.
     render: render::RenderState,
     /// Set for a model loaded from a `.vdt` file: render-only, no source views.
@@ -128,7 +128,7 @@ impl Model {
             sums: Vec::new(),
             built_views: Vec::new(),
             built_dependent: Vec::new(),
-            flood_sources: Default::default(),
+            refill: Default::default(),
             slots: HashMap::new(),
             loaded: None,
         })
@@ -231,6 +231,19 @@ impl Model {
             .collect()
     }
 
+    /// Indices of the views whose contributions must be (re)computed: new, re-imaged, or whose
+    /// extreme points moved.
+    fn stale(&self, extremes: &[Option<Vec<DVec3>>]) -> Result<Vec<usize>> {
+        let mut out = Vec::new();
+        for (i, (mv, ext)) in self.views.iter().zip(extremes).enumerate() {
+            let g = read(&mv.view)?.generation();
+            if !self.cache.get(&mv.id).is_some_and(|c| c.generation == g && &c.extreme == ext) {
+                out.push(i);
+            }
+        }
+        Ok(out)
+    }
+
     /// Builds (or updates) the pyramids.
     pub fn build(&mut self, progress: Progress<'_>) -> Result<Arc<Pyramid>> {
         if let Some(p) = self.loaded_pyramid() {
@@ -240,20 +253,26 @@ impl Model {
         let (n, layers) = (self.settings.hemisphere, surface.layers());
         let extremes = self.resolve_extremes()?;
         let total = self.views.len();
-        // Views whose contributions must be (re)computed: new, re-imaged, or extreme points moved.
-        let mut stale = Vec::new();
-        for (mv, ext) in self.views.iter().zip(&extremes) {
-            let g = read(&mv.view)?.generation();
-            if !self.cache.get(&mv.id).is_some_and(|c| c.generation == g && &c.extreme == ext) {
-                stale.push((mv, ext));
+        let ids: Vec<u64> = self.views.iter().map(|v| v.id).collect();
+        // The dependent pyramid depends on the dependent views alone (see fill::normalise).
+        let kept_dependent = self.pyramid.as_ref().map(|p| p.dependent.clone());
+        let stale = self.stale(&extremes)?;
+        progress("views", total - stale.len(), total);
+        if self.pyramid.is_some() && ids == self.built_views && !stale.is_empty() {
+            if let Some(p) = self.repaint(&stale, &extremes)? {
+                progress("views", total, total);
+                progress("done", 1, 1);
+                return Ok(p);
             }
         }
-        progress("views", total - stale.len(), total);
+        // A failed repaint leaves the views it could not finish stale.
+        let stale = self.stale(&extremes)?;
         // In parallel over views (each also parallel inside); the results do not depend on the
         // order they finish in.
         let fresh: Vec<(u64, Cached)> = stale
             .par_iter()
-            .map(|(mv, ext)| {
+            .map(|&i| {
+                let (mv, ext) = (&self.views[i], &extremes[i]);
                 let v = read(&mv.view)?;
                 let parts = match v.kind() {
                     ViewKind::Independent => Parts::Independent(fill::independent_parts(&v)?),
@@ -262,44 +281,11 @@ impl Model {
                         Parts::Dependent(fill::dependent_parts(&surface, &v, &validity, n)?)
                     }
                 };
-                Ok((mv.id, Cached { generation: v.generation(), extreme: (*ext).clone(), parts }))
+                Ok((mv.id, Cached { generation: v.generation(), extreme: ext.clone(), parts }))
             })
             .collect::<Result<_>>()?;
         progress("views", total, total);
-        let ids: Vec<u64> = self.views.iter().map(|v| v.id).collect();
-        let incremental = self.pyramid.is_some() && ids == self.built_views;
-        let mut changed: Option<Vec<Vec<(u32, u32)>>> = incremental.then(|| vec![Vec::new(); layers as usize + 1]);
-        for (id, cached) in &fresh {
-            let (Some(ch), Some(old), Some(prev)) = (changed.as_mut(), self.cache.get(id), self.pyramid.as_ref())
-            else {
-                changed = None;
-                break;
-            };
-            let swapped = match (&old.parts, &cached.parts) {
-                (Parts::Independent(o), Parts::Independent(n)) => {
-                    if !self.slots.contains_key(id)
-                        && let Some(s) = update::Slots::find(o, &self.sums, &prev.independent)
-                    {
-                        self.slots.insert(*id, s);
-                    }
-                    self.slots.get(id).and_then(|s| update::swap_parts(&mut self.sums, o, n, s))
-                }
-                _ => None,
-            };
-            match swapped {
-                Some(c) => {
-                    for (all, c) in ch.iter_mut().zip(c) {
-                        all.extend(c);
-                    }
-                }
-                None => {
-                    changed = None;
-                    break;
-                }
-            }
-        }
         let fresh_dependent = fresh.iter().any(|(_, c)| matches!(c.parts, Parts::Dependent(_)));
-        let fresh_views = fresh.len();
         self.cache.extend(fresh);
         let (mut ind_parts, mut dep_parts): (Vec<&[IndependentPart]>, Vec<&[DependentPart]>) = (Vec::new(), Vec::new());
         for mv in &self.views {
@@ -310,9 +296,7 @@ impl Model {
         }
         progress("independent", 0, 1);
         let unseen = self.settings.unseen_color;
-        let prev = self.pyramid.take();
-        // The dependent pyramid depends on the dependent views alone (see fill::normalise):
-        // keep it when none of them changed.
+        self.pyramid = None;
         let dep_ids: Vec<u64> = self
             .views
             .iter()
@@ -320,32 +304,12 @@ impl Model {
             .map(|mv| mv.id)
             .collect();
         let dep_fresh = fresh_dependent || dep_ids != self.built_dependent;
-        let kept_dependent = prev.as_ref().filter(|_| !dep_fresh).map(|p| p.dependent.clone());
-        let independent = match (changed, prev) {
-            (Some(mut ch), Some(prev)) => {
-                // Re-imaged independent views only: redo what depends on the cells they see.
-                if fresh_views > 1 {
-                    // Several views: one sorted list per layer (one view's is sorted already).
-                    for c in ch.iter_mut() {
-                        c.sort_unstable_by_key(|&(_, li)| li);
-                        c.dedup_by_key(|&mut (_, li)| li);
-                    }
-                }
-                let mut independent =
-                    Arc::try_unwrap(prev).map(|p| p.independent).unwrap_or_else(|p| p.independent.clone());
-                update::refill_independent(&surface, &mut independent, &self.sums, &ch, &mut self.flood_sources);
-                independent
-            }
-            _ => {
-                self.sums = fill::accumulate_independent(&ind_parts, layers);
-                self.slots.clear();
-                let independent = fill_gaps(&surface, self.sums.iter().map(fill::Sums::to_layer).collect());
-                self.flood_sources = update::FloodSources::prepare(&surface, &independent);
-                independent
-            }
-        };
+        self.sums = fill::accumulate_independent(&ind_parts, layers);
+        self.slots.clear();
+        let independent = fill_gaps(&surface, self.sums.iter().map(fill::Sums::to_layer).collect());
+        self.refill = update::Refill::prepare(&surface, &independent);
         progress("dependent", 0, 1);
-        let dependent = match kept_dependent {
+        let dependent = match kept_dependent.filter(|_| !dep_fresh) {
             Some(d) => d,
             None => Arc::new(build_dependent(&surface, &dep_parts, n)),
         };
@@ -355,6 +319,56 @@ impl Model {
         let pyr = Arc::new(Pyramid { hemisphere: n, unseen_color: unseen, independent, dependent });
         self.set_pyramid(Some(pyr.clone()));
         Ok(pyr)
+    }
+
+    /// Updates the built pyramid in place when only the images of independent views changed
+    /// (the views of the last build, `stale` among them): their cells' colours, then what
+    /// depends on those. `None` where that cannot be done; the caller then builds from scratch,
+    /// and a view this left half updated is still stale (its cache keeps the old generation).
+    fn repaint(&mut self, stale: &[usize], extremes: &[Option<Vec<DVec3>>]) -> Result<Option<Arc<Pyramid>>> {
+        for &i in stale {
+            let mv = &self.views[i];
+            let cached = self.cache.get(&mv.id);
+            if read(&mv.view)?.kind() != ViewKind::Independent
+                || !cached.is_some_and(|c| matches!(c.parts, Parts::Independent(_)) && c.extreme == extremes[i])
+            {
+                return Ok(None);
+            }
+        }
+        let Some(prev) = self.pyramid.take() else { return Ok(None) };
+        let (hemisphere, unseen_color, dependent) = (prev.hemisphere, prev.unseen_color, prev.dependent.clone());
+        let mut independent = Arc::try_unwrap(prev).map(|p| p.independent).unwrap_or_else(|p| p.independent.clone());
+        if !self.refill.fits(&independent) {
+            self.refill = update::Refill::prepare(&self.surface, &independent);
+        }
+        let mut changed = vec![0usize; independent.len()];
+        for &i in stale {
+            let mv = &self.views[i];
+            let v = read(&mv.view)?;
+            let Some(Cached { parts: Parts::Independent(part), generation, .. }) = self.cache.get_mut(&mv.id) else {
+                return Ok(None);
+            };
+            let slots = match self.slots.entry(mv.id) {
+                std::collections::hash_map::Entry::Occupied(e) => e.into_mut(),
+                std::collections::hash_map::Entry::Vacant(e) => {
+                    match repaint::Slots::find(part, &self.sums, &independent) {
+                        Some(s) => e.insert(s),
+                        None => return Ok(None),
+                    }
+                }
+            };
+            match repaint::repaint(&v, part, slots, &mut self.sums, &mut independent, &mut self.refill.marks)? {
+                Some(c) => {
+                    changed.iter_mut().zip(c).for_each(|(a, b)| *a += b);
+                    *generation = v.generation();
+                }
+                None => return Ok(None),
+            }
+        }
+        update::refill_independent(&self.surface, &mut independent, &changed, &mut self.refill);
+        let pyr = Arc::new(Pyramid { hemisphere, unseen_color, independent, dependent });
+        self.set_pyramid(Some(pyr.clone()));
+        Ok(Some(pyr))
     }
 }
 

@@ -34,14 +34,19 @@ pub fn independent_parts(view: &View) -> Result<Vec<IndependentPart>> {
             .zip(&c.rgb)
             .zip(&c.mask)
             .filter(|(_, m)| **m > 0.0)
-            .map(|((&key, rgb), &m)| {
-                let wm = w * m;
-                (key, [wm * rgb[0], wm * rgb[1], wm * rgb[2], wm])
-            })
+            .map(|((&key, &rgb), &m)| (key, entry(w, rgb, m)))
             .collect();
         out.push((k, entries));
     }
     Ok(out)
+}
+
+/// A view cell's contribution at a layer where the view's depth share is `w`: its colour and
+/// mask `m` weighted by w·m.
+#[inline]
+pub fn entry(w: f32, rgb: [f32; 3], m: f32) -> [f32; 4] {
+    let wm = w * m;
+    [wm * rgb[0], wm * rgb[1], wm * rgb[2], wm]
 }
 
 /// The views' summed contributions at one layer: per key (ascending) [Σ w·m·r, Σ w·m·g, Σ w·m·b,

@@ -20,12 +20,23 @@ fn missing_parents(fine_keys: &[u64], has: impl Fn(u64) -> bool) -> Vec<u64> {
 /// The filtered value of cell `p` of layer k: the area-weighted mean colour of its children in
 /// `fine` that have data, and their weight averaged over all four children's area.
 pub fn filtered(surface: &Surface, fine: &IndependentLayer, p: u64, k: u32) -> ([f32; 3], f32) {
+    filtered_at(surface, fine, p, k, [0, 1, 2, 3].map(|q| fine.find((p << 2) | q)))
+}
+
+/// [`filtered`] with the children's indices in `fine` known (`None` for a child without data).
+pub fn filtered_at(
+    surface: &Surface,
+    fine: &IndependentLayer,
+    p: u64,
+    k: u32,
+    children: [Option<usize>; 4],
+) -> ([f32; 3], f32) {
     let (mut rgb, mut w, mut area_data, mut area_all) = ([0.0f32; 3], 0.0f32, 0.0f32, 0.0f32);
-    for q in 0..4 {
-        let child = (p << 2) | q;
+    for (q, at) in children.into_iter().enumerate() {
+        let child = (p << 2) | q as u64;
         let a = cell_area(surface, child, k + 1);
         area_all += a;
-        if let Some(i) = fine.find(child) {
+        if let Some(i) = at {
             for c in 0..3 {
                 rgb[c] += a * fine.rgb[i][c];
             }

@@ -11,6 +11,7 @@
 pub mod fill;
 pub mod filter;
 pub mod flood;
+pub mod repaint;
 pub mod update;
 pub mod upsample;
 
