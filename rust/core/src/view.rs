@@ -225,10 +225,19 @@ impl View {
     /// (see [`View::cell_chunks`]); the same for any thread count.
     pub fn cell_colors_at(&self, ks: &[u32]) -> Result<Vec<CellColors>> {
         let chunks = self.cell_chunks(ks)?;
+        let levels = chunks.layers().len();
         let parts: Vec<Vec<CellColors>> = (0..chunks.len())
             .into_par_iter()
             .map(|c| {
-                let mut out = vec![CellColors::default(); chunks.layers().len()];
+                // At most one cell per sample: reserved, so the lists never grow by copying.
+                let n = chunks.samples_in(c);
+                let mut out: Vec<CellColors> = (0..levels)
+                    .map(|_| CellColors {
+                        keys: Vec::with_capacity(n),
+                        rgb: Vec::with_capacity(n),
+                        mask: Vec::with_capacity(n),
+                    })
+                    .collect();
                 chunks.visit(c, |level, key, rgb, mask| {
                     let o = &mut out[level];
                     o.keys.push(key);
@@ -238,14 +247,19 @@ impl View {
                 out
             })
             .collect();
-        let mut merged: Vec<CellColors> = vec![CellColors::default(); chunks.layers().len()];
-        for part in parts {
-            for (m, p) in merged.iter_mut().zip(part) {
-                m.keys.extend(p.keys);
-                m.rgb.extend(p.rgb);
-                m.mask.extend(p.mask);
-            }
-        }
+        let merged: Vec<CellColors> = (0..levels)
+            .map(|l| {
+                let n: usize = parts.iter().map(|p| p[l].keys.len()).sum();
+                let mut m =
+                    CellColors { keys: Vec::with_capacity(n), rgb: Vec::with_capacity(n), mask: Vec::with_capacity(n) };
+                for p in &parts {
+                    m.keys.extend_from_slice(&p[l].keys);
+                    m.rgb.extend_from_slice(&p[l].rgb);
+                    m.mask.extend_from_slice(&p[l].mask);
+                }
+                m
+            })
+            .collect();
         // Hand each layer's result out once; a layer asked for twice is cloned.
         let order = chunks.layers();
         let mut slots: Vec<Option<CellColors>> = merged.into_iter().map(Some).collect();
@@ -295,6 +309,11 @@ impl CellChunks<'_> {
     }
     pub fn is_empty(&self) -> bool {
         self.len() == 0
+    }
+    /// Number of cached samples (id pixels) in chunk `c`: at least as many as its cells at any
+    /// layer.
+    pub fn samples_in(&self, c: usize) -> usize {
+        self.starts[c + 1] - self.starts[c]
     }
     /// The layers, finest first: `visit` numbers them by position here ("level").
     pub fn layers(&self) -> &[u32] {

@@ -11,8 +11,11 @@ use crate::view::View;
 use glam::{DVec3, Vec2, Vec3};
 use rayon::prelude::*;
 
-/// One view's weighted colours at one layer: (key, [w·m·r, w·m·g, w·m·b, w·m]).
-pub type IndependentPart = (u32, Vec<(u64, [f32; 4])>);
+/// One view's weighted colours at one layer: (key, [w·m·r, w·m·g, w·m·b, w·m]) in key order.
+pub type Entries = Vec<(u64, [f32; 4])>;
+
+/// A view's entries at one layer: (layer, entries).
+pub type IndependentPart = (u32, Entries);
 
 /// One view's hemisphere contributions at one layer: keys and n² elements per key
 /// ([w·m·f·r, w·m·f·g, w·m·f·b, w·m·f]).
@@ -22,23 +25,49 @@ pub struct DependentPart {
     pub data: Vec<[f32; 4]>,
 }
 
-/// Independent contributions of a view at its bracketing layers (depth share 1 − f and f).
+/// Independent contributions of a view at its bracketing layers (depth share 1 − f and f), from
+/// one pass over its cache in parallel chunks.
 pub fn independent_parts(view: &View) -> Result<Vec<IndependentPart>> {
-    let mut out = Vec::new();
     let shares: Vec<(u32, f32)> = view.depth_weights().into_iter().filter(|s| s.1 > 0.0).collect();
-    let colours = view.cell_colors_at(&shares.iter().map(|s| s.0).collect::<Vec<_>>())?;
-    for (&(k, w), c) in shares.iter().zip(colours) {
-        let entries = c
-            .keys
-            .par_iter()
-            .zip(&c.rgb)
-            .zip(&c.mask)
-            .filter(|(_, m)| **m > 0.0)
-            .map(|((&key, &rgb), &m)| (key, entry(w, rgb, m)))
-            .collect();
-        out.push((k, entries));
+    let chunks = view.cell_chunks(&shares.iter().map(|s| s.0).collect::<Vec<_>>())?;
+    let share_of: Vec<f32> =
+        chunks.layers().iter().map(|k| shares.iter().find(|s| s.0 == *k).map_or(0.0, |s| s.1)).collect();
+    let per_chunk: Vec<Vec<Entries>> = (0..chunks.len())
+        .into_par_iter()
+        .map(|c| {
+            // At most one cell per sample at any layer: reserved (untouched pages cost nothing),
+            // so the lists never grow by copying.
+            let mut out: Vec<Entries> = share_of.iter().map(|_| Vec::with_capacity(chunks.samples_in(c))).collect();
+            chunks.visit(c, |level, key, rgb, m| {
+                if m > 0.0 {
+                    out[level].push((key, entry(share_of[level], rgb, m)));
+                }
+            });
+            out
+        })
+        .collect();
+    let mut by_level: Vec<Vec<Entries>> = share_of.iter().map(|_| Vec::new()).collect();
+    for lists in per_chunk {
+        for (all, l) in by_level.iter_mut().zip(lists) {
+            all.push(l);
+        }
     }
-    Ok(out)
+    Ok(shares
+        .iter()
+        .map(|&(k, _)| {
+            let level = chunks.layers().iter().position(|&x| x == k).expect("a layer asked for");
+            (k, concat(&by_level[level]))
+        })
+        .collect())
+}
+
+/// The lists one after another, in one allocation of the exact size.
+pub fn concat<T: Copy>(lists: &[Vec<T>]) -> Vec<T> {
+    let mut out = Vec::with_capacity(lists.iter().map(Vec::len).sum());
+    for l in lists {
+        out.extend_from_slice(l);
+    }
+    out
 }
 
 /// A view cell's contribution at a layer where the view's depth share is `w`: its colour and
@@ -97,36 +126,46 @@ fn accumulate_layer(lists: &[&[(u64, [f32; 4])]]) -> Sums {
     let lo = lists.iter().filter_map(|l| l.first().map(|e| e.0)).min().unwrap_or(0);
     let chunks: Vec<Sums> = (lo / CHUNK..=hi / CHUNK)
         .into_par_iter()
-        .map(|c| {
-            let (a, b) = (c * CHUNK, (c + 1) * CHUNK);
-            let slices: Vec<&[(u64, [f32; 4])]> = lists
-                .iter()
-                .map(|l| &l[l.partition_point(|e| e.0 < a)..l.partition_point(|e| e.0 < b)])
-                .filter(|s| !s.is_empty())
-                .collect();
-            let mut out = Sums::default();
-            if slices.is_empty() {
-                return out;
-            }
-            let mut sums = vec![[0.0f64; 4]; CHUNK as usize];
-            for s in &slices {
-                for (key, v) in s.iter() {
-                    let d = &mut sums[(key - a) as usize];
-                    for i in 0..4 {
-                        d[i] += v[i] as f64;
+        // One dense buffer per worker, cleared as it is read out: fresh zeroed pages for every
+        // chunk would cost more than the sums.
+        .map_init(
+            || vec![[0.0f64; 4]; CHUNK as usize],
+            |sums, c| {
+                let (a, b) = (c * CHUNK, (c + 1) * CHUNK);
+                let slices: Vec<&[(u64, [f32; 4])]> = lists
+                    .iter()
+                    .map(|l| &l[l.partition_point(|e| e.0 < a)..l.partition_point(|e| e.0 < b)])
+                    .filter(|s| !s.is_empty())
+                    .collect();
+                let cap = slices.iter().map(|s| s.len()).sum::<usize>().min(CHUNK as usize);
+                let mut out = Sums { keys: Vec::with_capacity(cap), sums: Vec::with_capacity(cap) };
+                if slices.is_empty() {
+                    return out;
+                }
+                let (mut first, mut last) = (CHUNK as usize, 0);
+                for s in &slices {
+                    first = first.min((s[0].0 - a) as usize);
+                    last = last.max((s[s.len() - 1].0 - a) as usize);
+                    for (key, v) in s.iter() {
+                        let d = &mut sums[(key - a) as usize];
+                        for i in 0..4 {
+                            d[i] += v[i] as f64;
+                        }
                     }
                 }
-            }
-            for (i, s) in sums.iter().enumerate() {
-                if s[3] > 0.0 {
-                    out.keys.push(a + i as u64);
-                    out.sums.push(*s);
+                for (i, s) in sums[first..=last].iter_mut().enumerate() {
+                    if s[3] > 0.0 {
+                        out.keys.push(a + (first + i) as u64);
+                        out.sums.push(*s);
+                    }
+                    *s = [0.0; 4];
                 }
-            }
-            out
-        })
+                out
+            },
+        )
         .collect();
-    let mut all = Sums::default();
+    let n = chunks.iter().map(|c| c.keys.len()).sum();
+    let mut all = Sums { keys: Vec::with_capacity(n), sums: Vec::with_capacity(n) };
     for c in chunks {
         all.keys.extend(c.keys);
         all.sums.extend(c.sums);
