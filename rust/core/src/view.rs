@@ -229,13 +229,15 @@ impl View {
         let parts: Vec<Vec<CellColors>> = (0..chunks.len())
             .into_par_iter()
             .map(|c| {
-                // At most one cell per sample: reserved, so the lists never grow by copying.
-                let n = chunks.samples_in(c);
+                // Sized for the most cells the chunk can hold, so the lists never grow by copying.
                 let mut out: Vec<CellColors> = (0..levels)
-                    .map(|_| CellColors {
-                        keys: Vec::with_capacity(n),
-                        rgb: Vec::with_capacity(n),
-                        mask: Vec::with_capacity(n),
+                    .map(|l| {
+                        let n = chunks.max_cells(c, l);
+                        CellColors {
+                            keys: Vec::with_capacity(n),
+                            rgb: Vec::with_capacity(n),
+                            mask: Vec::with_capacity(n),
+                        }
                     })
                     .collect();
                 chunks.visit(c, |level, key, rgb, mask| {
@@ -310,10 +312,12 @@ impl CellChunks<'_> {
     pub fn is_empty(&self) -> bool {
         self.len() == 0
     }
-    /// Number of cached samples (id pixels) in chunk `c`: at least as many as its cells at any
-    /// layer.
-    pub fn samples_in(&self, c: usize) -> usize {
-        self.starts[c + 1] - self.starts[c]
+    /// An upper bound on the cells of chunk `c` at `level`: one per sample, and no more than the
+    /// keys between its first and last cell there. For sizing lists without growing them.
+    pub fn max_cells(&self, c: usize, level: usize) -> usize {
+        let (a, b) = (self.starts[c], self.starts[c + 1]);
+        let span = (self.view.samples[b - 1] >> self.shifts[level]) - (self.view.samples[a] >> self.shifts[level]);
+        (b - a).min(span as usize + 1)
     }
     /// The layers, finest first: `visit` numbers them by position here ("level").
     pub fn layers(&self) -> &[u32] {

@@ -35,9 +35,9 @@ pub fn independent_parts(view: &View) -> Result<Vec<IndependentPart>> {
     let per_chunk: Vec<Vec<Entries>> = (0..chunks.len())
         .into_par_iter()
         .map(|c| {
-            // At most one cell per sample at any layer: reserved (untouched pages cost nothing),
-            // so the lists never grow by copying.
-            let mut out: Vec<Entries> = share_of.iter().map(|_| Vec::with_capacity(chunks.samples_in(c))).collect();
+            // Sized for the most cells the chunk can hold, so the lists never grow by copying.
+            let mut out: Vec<Entries> =
+                (0..share_of.len()).map(|l| Vec::with_capacity(chunks.max_cells(c, l))).collect();
             chunks.visit(c, |level, key, rgb, m| {
                 if m > 0.0 {
                     out[level].push((key, entry(share_of[level], rgb, m)));
