@@ -165,6 +165,9 @@ def test_repainting_a_view_equals_building_from_scratch(surface) -> None:
     m.add_view(flat(GREEN), cam(3.2, -20), kind="dependent", extreme_points="auto")
     m.build()
     assert m.is_built
+    first = m.layer(2).independent
+    m.build()  # nothing changed: the same pyramid
+    assert m.is_built and np.array_equal(m.layer(2).independent, first)
     dep.image = paint
     assert not m.is_built
     with pytest.raises(ValueError, match=r"call model.build\(\)"):

@@ -2,7 +2,8 @@
 //!
 //! Views are rasterised once, when added. `build` recomputes the contributions only of views that
 //! are new, whose image changed (painting) or whose extreme points moved, then re-accumulates
-//! the pyramids and fills their gaps.
+//! the pyramids and fills their gaps — except when only independent views were re-imaged: then
+//! the built pyramid is updated in place ([`crate::pyramid::repaint`], [`update`]).
 
 use crate::error::{Error, Result};
 use crate::fade::FadeCurve;
@@ -258,7 +259,11 @@ impl Model {
         let kept_dependent = self.pyramid.as_ref().map(|p| p.dependent.clone());
         let stale = self.stale(&extremes)?;
         progress("views", total - stale.len(), total);
-        if self.pyramid.is_some() && ids == self.built_views && !stale.is_empty() {
+        if let Some(p) = self.pyramid.as_ref().filter(|_| ids == self.built_views && stale.is_empty()) {
+            progress("done", 1, 1);
+            return Ok(p.clone()); // nothing changed since the last build
+        }
+        if self.pyramid.is_some() && ids == self.built_views {
             if let Some(p) = self.repaint(&stale, &extremes)? {
                 progress("views", total, total);
                 progress("done", 1, 1);
