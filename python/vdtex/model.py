@@ -258,6 +258,12 @@ class Model:
     def build(self, progress: ProgressCallback | bool | None = None) -> Model:
         """Build or update the pyramids (only views that changed are redone).
 
+        Re-imaging independent views (the same cameras and masks, new colours) updates the built
+        pyramids in place: tens of milliseconds for a megapixel view. Adding or removing a view,
+        re-imaging a dependent one, or a painting whose alpha goes to or from zero somewhere
+        rebuilds from the views' kept contributions (no view is rasterised again). With nothing
+        changed it returns at once.
+
         Parameters
         ----------
         progress : callable(stage, done, total), True for a bar on stderr, or None
