@@ -12,33 +12,70 @@ use rustc_hash::FxHashMap as HashMap;
 /// `key`: its parent 9/16, the two parents' neighbours towards the child 3/16 each, the diagonal
 /// 1/16 (shared between the two candidates at irregular corners, dropped where it coincides with
 /// a side neighbour, as at valence-3 corners).
-pub fn hat_parents(surface: &Surface, key: u64, k: u32) -> Vec<(u64, f32)> {
+pub fn hat_parents(surface: &Surface, key: u64, k: u32) -> HatParents {
     let (_, i, j) = crate::cells::unkey(key, k);
     let parent = key >> 2;
     let du = if i % 2 == 0 { 2u8 } else { 0 };
     let dv = if j % 2 == 0 { 3u8 } else { 1 };
-    let mut out = vec![(parent, 9.0 / 16.0)];
-    let a = surface.step(parent, k - 1, du);
-    let b = surface.step(parent, k - 1, dv);
-    let mut diag = Vec::new();
-    if let Some((ak, am)) = a {
-        out.push((ak, 3.0 / 16.0));
+    let mut out = HatParents { cells: [(0, 0.0); 5], len: 0 };
+    out.push(parent, 9.0 / 16.0);
+    let (mut diag, mut nd) = ([0u64; 2], 0);
+    if let Some((ak, am)) = surface.step(parent, k - 1, du) {
+        out.push(ak, 3.0 / 16.0);
         if let Some((dk, _)) = surface.step(ak, k - 1, am.apply(dv)) {
-            diag.push(dk);
+            (diag[nd], nd) = (dk, nd + 1);
         }
     }
-    if let Some((bk, bm)) = b {
-        out.push((bk, 3.0 / 16.0));
+    if let Some((bk, bm)) = surface.step(parent, k - 1, dv) {
+        out.push(bk, 3.0 / 16.0);
         if let Some((dk, _)) = surface.step(bk, k - 1, bm.apply(du)) {
-            diag.push(dk);
+            (diag[nd], nd) = (dk, nd + 1);
         }
     }
+    let diag = &mut diag[..nd];
     diag.sort_unstable();
-    diag.dedup();
-    diag.retain(|d| !out.iter().any(|(o, _)| o == d));
-    let share = 1.0 / 16.0 / diag.len().max(1) as f32;
-    out.extend(diag.into_iter().map(|d| (d, share)));
+    let mut kept = [0u64; 2];
+    let mut nk = 0;
+    for (x, &d) in diag.iter().enumerate() {
+        if (x == 0 || diag[x - 1] != d) && !out.iter().any(|(o, _)| *o == d) {
+            (kept[nk], nk) = (d, nk + 1);
+        }
+    }
+    let share = 1.0 / 16.0 / nk.max(1) as f32;
+    for &d in &kept[..nk] {
+        out.push(d, share);
+    }
     out
+}
+
+/// Up to five (key, weight) cells of [`hat_parents`], without a heap allocation (it runs for
+/// every upsampled cell an atlas taps).
+#[derive(Clone, Copy, Debug)]
+pub struct HatParents {
+    cells: [(u64, f32); 5],
+    len: usize,
+}
+
+impl HatParents {
+    fn push(&mut self, key: u64, w: f32) {
+        self.cells[self.len] = (key, w);
+        self.len += 1;
+    }
+}
+
+impl std::ops::Deref for HatParents {
+    type Target = [(u64, f32)];
+    fn deref(&self) -> &[(u64, f32)] {
+        &self.cells[..self.len]
+    }
+}
+
+impl IntoIterator for HatParents {
+    type Item = (u64, f32);
+    type IntoIter = std::iter::Take<std::array::IntoIter<(u64, f32), 5>>;
+    fn into_iter(self) -> Self::IntoIter {
+        self.cells.into_iter().take(self.len)
+    }
 }
 
 /// A dense layer: colour, weight and provenance of every cell, by key.
@@ -160,32 +197,40 @@ pub fn independent_at_sorted(
     keys: &[u64],
     unseen: [f32; 3],
 ) -> Vec<[f32; 3]> {
-    let seen = |key: u64, j: u32| layers[0].find(key >> (2 * j)).is_some();
     let mut needed: Vec<Vec<u64>> = vec![Vec::new(); k as usize + 1];
+    let mut class: Vec<Vec<u32>> = vec![Vec::new(); k as usize + 1];
     needed[k as usize] = keys.to_vec();
-    for j in (1..=k).rev() {
-        let stored = &layers[j as usize];
-        let mut parents: Vec<u64> = needed[j as usize]
+    for j in (0..=k).rev() {
+        class[j as usize] = classify(&needed[j as usize], &layers[j as usize].keys, &layers[0].keys, j);
+        if j == 0 {
+            break;
+        }
+        let (need, cls) = (&needed[j as usize], &class[j as usize]);
+        let mut parents: Vec<u64> = need
             .par_iter()
-            .filter(|&&key| stored.find(key).is_none() && seen(key, j))
-            .flat_map_iter(|&key| hat_parents(surface, key, j).into_iter().map(|p| p.0))
+            .zip(cls)
+            .filter(|(_, c)| **c == UPSAMPLE)
+            .flat_map_iter(|(&key, _)| hat_parents(surface, key, j).into_iter().map(|p| p.0))
             .collect();
         parents.par_sort_unstable();
         parents.dedup();
         needed[j as usize - 1] = parents;
     }
-    let stored_at = |j: u32, key: u64| layers[j as usize].find(key).map(|i| layers[j as usize].rgb[i]);
-    let mut below: Vec<Option<[f32; 3]>> = needed[0].par_iter().map(|&key| stored_at(0, key)).collect();
+    let stored_at = |j: u32, c: u32| match c {
+        UNSEEN => None,
+        UPSAMPLE => unreachable!("resolved below"),
+        i => Some(layers[j as usize].rgb[i as usize]),
+    };
+    let mut below: Vec<Option<[f32; 3]>> =
+        class[0].par_iter().map(|&c| if c == UPSAMPLE { None } else { stored_at(0, c) }).collect();
     for j in 1..=k {
         let prev = &needed[j as usize - 1];
         let values: Vec<Option<[f32; 3]>> = needed[j as usize]
             .par_iter()
-            .map(|&key| {
-                if let Some(v) = stored_at(j, key) {
-                    return Some(v);
-                }
-                if !seen(key, j) {
-                    return None;
+            .zip(&class[j as usize])
+            .map(|(&key, &c)| {
+                if c != UPSAMPLE {
+                    return stored_at(j, c);
                 }
                 let (rgb, _) = hat(&hat_parents(surface, key, j), |p| {
                     prev.binary_search(&p).ok().and_then(|i| below[i]).map(|c| (c, 0.0))
@@ -196,6 +241,54 @@ pub fn independent_at_sorted(
         below = values;
     }
     below.into_iter().map(|v| v.unwrap_or(unseen)).collect()
+}
+
+/// [`classify`]: a cell's value is upsampled from the layer below, or it is unseen (no data at
+/// its layer-0 ancestor); otherwise the class is its index among the layer's stored cells.
+const UPSAMPLE: u32 = u32::MAX - 1;
+const UNSEEN: u32 = u32::MAX;
+
+/// The class of each of the sorted layer-j `keys`: merge walks over the sorted `stored` keys and
+/// the layer-0 keys `seen` (no binary search per cell), in parallel chunks.
+fn classify(keys: &[u64], stored: &[u64], seen: &[u64], j: u32) -> Vec<u32> {
+    let chunk = keys.len().div_ceil(4 * rayon::current_num_threads()).max(4096);
+    keys.par_chunks(chunk)
+        .flat_map_iter(|ks| {
+            let (mut s, mut z) = (Cursor::new(stored), Cursor::new(seen));
+            ks.iter().map(move |&key| match s.find(key) {
+                Some(i) => i as u32,
+                None if j > 0 && z.find(key >> (2 * j)).is_some() => UPSAMPLE,
+                None => UNSEEN,
+            })
+        })
+        .collect()
+}
+
+/// A forward search in sorted keys for non-decreasing queries: gallops from the last match.
+struct Cursor<'a> {
+    keys: &'a [u64],
+    at: usize,
+}
+
+impl<'a> Cursor<'a> {
+    fn new(keys: &'a [u64]) -> Cursor<'a> {
+        Cursor { keys, at: usize::MAX }
+    }
+    fn find(&mut self, q: u64) -> Option<usize> {
+        let keys = self.keys;
+        if self.at == usize::MAX {
+            self.at = keys.partition_point(|&k| k < q);
+        }
+        let mut step = 1;
+        while self.at + step < keys.len() && keys[self.at + step] < q {
+            self.at += step;
+            step *= 2;
+        }
+        while self.at < keys.len() && keys[self.at] < q {
+            self.at += 1;
+        }
+        (self.at < keys.len() && keys[self.at] == q).then_some(self.at)
+    }
 }
 
 #[cfg(test)]
