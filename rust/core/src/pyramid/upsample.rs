@@ -206,12 +206,26 @@ pub fn independent_at_sorted(
             break;
         }
         let (need, cls) = (&needed[j as usize], &class[j as usize]);
-        let mut parents: Vec<u64> = need
-            .par_iter()
-            .zip(cls)
-            .filter(|(_, c)| **c == UPSAMPLE)
-            .flat_map_iter(|(&key, _)| hat_parents(surface, key, j).into_iter().map(|p| p.0))
+        // Neighbouring cells share most hat parents: each chunk's are deduplicated before the
+        // global sort, which then sees about a quarter of them.
+        let chunk = need.len().div_ceil(16 * rayon::current_num_threads()).max(4096);
+        let local: Vec<Vec<u64>> = need
+            .par_chunks(chunk)
+            .zip(cls.par_chunks(chunk))
+            .map(|(ks, cs)| {
+                let mut p: Vec<u64> = ks
+                    .iter()
+                    .zip(cs)
+                    .filter(|(_, c)| **c == UPSAMPLE)
+                    .flat_map(|(&key, _)| hat_parents(surface, key, j).into_iter().map(|p| p.0))
+                    .collect();
+                p.sort_unstable();
+                p.dedup();
+                p
+            })
             .collect();
+        let mut parents = super::fill::concat(&local);
+        drop(local);
         parents.par_sort_unstable();
         parents.dedup();
         needed[j as usize - 1] = parents;
@@ -225,17 +239,36 @@ pub fn independent_at_sorted(
         class[0].par_iter().map(|&c| if c == UPSAMPLE { None } else { stored_at(0, c) }).collect();
     for j in 1..=k {
         let prev = &needed[j as usize - 1];
+        let per_base = crate::cells::cells_per_base(j - 1);
+        let chunk = needed[j as usize].len().div_ceil(16 * rayon::current_num_threads()).max(4096);
         let values: Vec<Option<[f32; 3]>> = needed[j as usize]
-            .par_iter()
-            .zip(&class[j as usize])
-            .map(|(&key, &c)| {
-                if c != UPSAMPLE {
-                    return stored_at(j, c);
-                }
-                let (rgb, _) = hat(&hat_parents(surface, key, j), |p| {
-                    prev.binary_search(&p).ok().and_then(|i| below[i]).map(|c| (c, 0.0))
-                });
-                Some(rgb)
+            .par_chunks(chunk)
+            .zip(class[j as usize].par_chunks(chunk))
+            .flat_map_iter(|(ks, cs)| {
+                // Most hat parents lie in the cell's own base cell: searched among that base
+                // cell's few entries of `prev` (found once per base cell), the rest in all of it.
+                let mut base = (u64::MAX, 0..0);
+                let below = &below;
+                ks.iter().zip(cs).map(move |(&key, &c)| {
+                    if c != UPSAMPLE {
+                        return stored_at(j, c);
+                    }
+                    let b = (key >> 2) / per_base;
+                    if b != base.0 {
+                        let lo = prev.partition_point(|&p| p < b * per_base);
+                        let hi = lo + prev[lo..].partition_point(|&p| p < (b + 1) * per_base);
+                        base = (b, lo..hi);
+                    }
+                    let (rgb, _) = hat(&hat_parents(surface, key, j), |p| {
+                        let i = if p / per_base == b {
+                            prev[base.1.clone()].binary_search(&p).ok().map(|i| i + base.1.start)
+                        } else {
+                            prev.binary_search(&p).ok()
+                        };
+                        i.and_then(|i| below[i]).map(|c| (c, 0.0))
+                    });
+                    Some(rgb)
+                })
             })
             .collect();
         below = values;
@@ -315,6 +348,26 @@ mod tests {
         let keys: Vec<u64> = (0..s.num_cells(3)).collect();
         let memo = independent_at(&layers, &s, 3, &keys, [0.5; 3]);
         let sorted = independent_at_sorted(&layers, &s, 3, &keys, [0.5; 3]);
+        for (i, key) in keys.iter().enumerate() {
+            assert_eq!(memo[key], sorted[i], "key {key}");
+        }
+        // Deeper, so the sorted resolution works in several chunks and most hat parents are
+        // found within their base cell: every other layer-5 cell, stored cells at layers 2 and 4.
+        let (m, r) = crate::Mesh::from_obj(std::path::Path::new(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../../../shared/data/spot/spot_control_mesh.obj"
+        )))
+        .expect("spot control mesh");
+        let s = Surface::new(&m, r, 5).expect("surface");
+        let mut layers = vec![layer((0..s.num_cells(0)).filter(|k| k % 5 != 0).collect()), layer(Vec::new())];
+        layers.push(layer((0..s.num_cells(2)).step_by(3).collect()));
+        layers.push(layer(Vec::new()));
+        layers.push(layer((0..s.num_cells(4)).step_by(11).collect()));
+        layers.push(layer(Vec::new()));
+        let keys: Vec<u64> = (0..s.num_cells(5)).step_by(2).collect();
+        assert!(keys.len() > 2 * 4096 * 16);
+        let memo = independent_at(&layers, &s, 5, &keys, [0.5; 3]);
+        let sorted = independent_at_sorted(&layers, &s, 5, &keys, [0.5; 3]);
         for (i, key) in keys.iter().enumerate() {
             assert_eq!(memo[key], sorted[i], "key {key}");
         }
