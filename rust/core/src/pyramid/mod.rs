@@ -108,6 +108,34 @@ impl CellSet {
     }
 }
 
+/// A forward search in sorted keys for non-decreasing queries: gallops from the last match, so a
+/// pass over sorted queries costs about one merge walk, not a binary search per query.
+pub(crate) struct Cursor<'a> {
+    keys: &'a [u64],
+    at: usize,
+}
+
+impl<'a> Cursor<'a> {
+    pub(crate) fn new(keys: &'a [u64]) -> Cursor<'a> {
+        Cursor { keys, at: usize::MAX }
+    }
+    pub(crate) fn find(&mut self, q: u64) -> Option<usize> {
+        let keys = self.keys;
+        if self.at == usize::MAX {
+            self.at = keys.partition_point(|&k| k < q);
+        }
+        let mut step = 1;
+        while self.at + step < keys.len() && keys[self.at + step] < q {
+            self.at += step;
+            step *= 2;
+        }
+        while self.at < keys.len() && keys[self.at] < q {
+            self.at += 1;
+        }
+        (self.at < keys.len() && keys[self.at] == q).then_some(self.at)
+    }
+}
+
 /// Bytes one stored dependent cell takes: n² elements of 4 f32, its key and provenance.
 pub fn dependent_bytes_per_cell(n: u32) -> usize {
     (n * n) as usize * 16 + 8 + 1

@@ -6,9 +6,9 @@
 //! What depends on those cells (flood and filtered cells) is redone by
 //! [`super::update::refill_independent`] from the marks left here.
 
-use super::IndependentLayer;
-use super::fill::{IndependentPart, Sums, colour, entry};
-use super::update::{positions, split_at_cuts};
+use super::fill::{IndependentPart, Sums, colour, concat, entry};
+use super::update::split_at_cuts;
+use super::{Cursor, IndependentLayer};
 use crate::error::Result;
 use crate::view::View;
 use rayon::prelude::*;
@@ -26,14 +26,27 @@ impl Slots {
     pub fn find(part: &[IndependentPart], sums: &[Sums], layers: &[IndependentLayer]) -> Option<Slots> {
         let mut out = Vec::with_capacity(part.len());
         for (k, entries) in part {
-            let keys: Vec<u64> = entries.iter().map(|e| e.0).collect();
-            let at = |within: &[u64]| -> Option<Vec<u32>> {
-                positions(&keys, within).into_iter().map(|i| i.map(|i| i as u32)).collect()
-            };
-            out.push((at(&sums.get(*k as usize)?.keys)?, at(&layers.get(*k as usize)?.keys)?));
+            out.push((
+                slots_in(entries, &sums.get(*k as usize)?.keys)?,
+                slots_in(entries, &layers.get(*k as usize)?.keys)?,
+            ));
         }
         Some(Slots { layers: out })
     }
+}
+
+/// Where each of the (sorted) entries' keys sits in the sorted `keys`: merge walks in parallel
+/// chunks; `None` if one is missing.
+fn slots_in(entries: &[(u64, [f32; 4])], keys: &[u64]) -> Option<Vec<u32>> {
+    let chunk = entries.len().div_ceil(4 * rayon::current_num_threads()).max(1024);
+    let parts: Vec<Option<Vec<u32>>> = entries
+        .par_chunks(chunk)
+        .map(|es| {
+            let mut at = Cursor::new(keys);
+            es.iter().map(|e| at.find(e.0).map(|i| i as u32)).collect()
+        })
+        .collect();
+    Some(concat(&parts.into_iter().collect::<Option<Vec<_>>>()?))
 }
 
 /// One chunk's share of one layer: the part's entries whose cells lie in the chunk, their slots,

@@ -5,7 +5,7 @@
 //! next to them and the filtered cells above them, through lists of each one's sources found
 //! once after a full build.
 
-use super::{IndependentLayer, provenance};
+use super::{Cursor, IndependentLayer, provenance};
 use crate::surface::Surface;
 use rayon::prelude::*;
 use std::ops::Range;
@@ -133,20 +133,8 @@ pub(super) fn positions(queries: &[u64], keys: &[u64]) -> Vec<Option<usize>> {
     queries
         .par_chunks(chunk)
         .flat_map_iter(|qs| {
-            let mut out = Vec::with_capacity(qs.len());
-            let mut j = qs.first().map_or(0, |&q| keys.partition_point(|&k| k < q));
-            for &q in qs {
-                let mut step = 1;
-                while j + step < keys.len() && keys[j + step] < q {
-                    j += step;
-                    step *= 2;
-                }
-                while j < keys.len() && keys[j] < q {
-                    j += 1;
-                }
-                out.push((j < keys.len() && keys[j] == q).then_some(j));
-            }
-            out
+            let mut at = Cursor::new(keys);
+            qs.iter().map(move |&q| at.find(q))
         })
         .collect()
 }

@@ -3,7 +3,7 @@
 //! across chart edges, with weights normalised over the cells that have data. Only cells whose
 //! layer-0 ancestor has no data at all are unseen.
 
-use super::{IndependentLayer, provenance};
+use super::{Cursor, IndependentLayer, provenance};
 use crate::surface::Surface;
 use rayon::prelude::*;
 use rustc_hash::FxHashMap as HashMap;
@@ -295,33 +295,6 @@ fn classify(keys: &[u64], stored: &[u64], seen: &[u64], j: u32) -> Vec<u32> {
             })
         })
         .collect()
-}
-
-/// A forward search in sorted keys for non-decreasing queries: gallops from the last match.
-struct Cursor<'a> {
-    keys: &'a [u64],
-    at: usize,
-}
-
-impl<'a> Cursor<'a> {
-    fn new(keys: &'a [u64]) -> Cursor<'a> {
-        Cursor { keys, at: usize::MAX }
-    }
-    fn find(&mut self, q: u64) -> Option<usize> {
-        let keys = self.keys;
-        if self.at == usize::MAX {
-            self.at = keys.partition_point(|&k| k < q);
-        }
-        let mut step = 1;
-        while self.at + step < keys.len() && keys[self.at + step] < q {
-            self.at += step;
-            step *= 2;
-        }
-        while self.at < keys.len() && keys[self.at] < q {
-            self.at += 1;
-        }
-        (self.at < keys.len() && keys[self.at] == q).then_some(self.at)
-    }
 }
 
 #[cfg(test)]
