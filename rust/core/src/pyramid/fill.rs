@@ -2,7 +2,7 @@
 //! bracketing layers with its depth shares — to the independent pyramid, or, through its fade,
 //! to every element of the cell's hemisphere array.
 
-use super::{DependentLayer, IndependentLayer, cell_frame, provenance};
+use super::{DependentLayer, IndependentLayer, cell_frame, concat, provenance};
 use crate::error::Result;
 use crate::fade::{FadeCurve, fade};
 use crate::hemisphere::{self, Frame};
@@ -56,18 +56,9 @@ pub fn independent_parts(view: &View) -> Result<Vec<IndependentPart>> {
         .iter()
         .map(|&(k, _)| {
             let level = chunks.layers().iter().position(|&x| x == k).expect("a layer asked for");
-            (k, concat(&by_level[level]))
+            (k, concat(by_level[level].iter().map(Vec::as_slice)))
         })
         .collect())
-}
-
-/// The lists one after another, in one allocation of the exact size.
-pub fn concat<T: Copy>(lists: &[Vec<T>]) -> Vec<T> {
-    let mut out = Vec::with_capacity(lists.iter().map(Vec::len).sum());
-    for l in lists {
-        out.extend_from_slice(l);
-    }
-    out
 }
 
 /// A view cell's contribution at a layer where the view's depth share is `w`: its colour and
@@ -164,13 +155,10 @@ fn accumulate_layer(lists: &[&[(u64, [f32; 4])]]) -> Sums {
             },
         )
         .collect();
-    let n = chunks.iter().map(|c| c.keys.len()).sum();
-    let mut all = Sums { keys: Vec::with_capacity(n), sums: Vec::with_capacity(n) };
-    for c in chunks {
-        all.keys.extend(c.keys);
-        all.sums.extend(c.sums);
+    Sums {
+        keys: concat(chunks.iter().map(|c| c.keys.as_slice())),
+        sums: concat(chunks.iter().map(|c| c.sums.as_slice())),
     }
-    all
 }
 
 /// Where a dependent view is valid: its extreme points (camera positions) and fade curve.

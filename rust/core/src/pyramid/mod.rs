@@ -136,6 +136,21 @@ impl<'a> Cursor<'a> {
     }
 }
 
+/// The lists one after another, in one allocation of the exact size (lists built in parallel
+/// pieces are joined without growing by copying).
+pub fn concat<'a, T: Copy + 'a, I>(lists: I) -> Vec<T>
+where
+    I: IntoIterator<Item = &'a [T]>,
+    I::IntoIter: Clone,
+{
+    let lists = lists.into_iter();
+    let mut out = Vec::with_capacity(lists.clone().map(<[T]>::len).sum());
+    for l in lists {
+        out.extend_from_slice(l);
+    }
+    out
+}
+
 /// Bytes one stored dependent cell takes: n² elements of 4 f32, its key and provenance.
 pub fn dependent_bytes_per_cell(n: u32) -> usize {
     (n * n) as usize * 16 + 8 + 1

@@ -6,9 +6,9 @@
 //! What depends on those cells (flood and filtered cells) is redone by
 //! [`super::update::refill_independent`] from the marks left here.
 
-use super::fill::{IndependentPart, Sums, colour, concat, entry};
+use super::fill::{IndependentPart, Sums, colour, entry};
 use super::update::split_at_cuts;
-use super::{Cursor, IndependentLayer};
+use super::{Cursor, IndependentLayer, concat};
 use crate::error::Result;
 use crate::view::View;
 use rayon::prelude::*;
@@ -46,7 +46,8 @@ fn slots_in(entries: &[(u64, [f32; 4])], keys: &[u64]) -> Option<Vec<u32>> {
             es.iter().map(|e| at.find(e.0).map(|i| i as u32)).collect()
         })
         .collect();
-    Some(concat(&parts.into_iter().collect::<Option<Vec<_>>>()?))
+    let parts: Vec<Vec<u32>> = parts.into_iter().collect::<Option<_>>()?;
+    Some(concat(parts.iter().map(Vec::as_slice)))
 }
 
 /// One chunk's share of one layer: the part's entries whose cells lie in the chunk, their slots,

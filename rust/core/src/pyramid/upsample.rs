@@ -224,7 +224,7 @@ pub fn independent_at_sorted(
                 p
             })
             .collect();
-        let mut parents = super::fill::concat(&local);
+        let mut parents = super::concat(local.iter().map(Vec::as_slice));
         drop(local);
         parents.par_sort_unstable();
         parents.dedup();
@@ -235,8 +235,8 @@ pub fn independent_at_sorted(
         UPSAMPLE => unreachable!("resolved below"),
         i => Some(layers[j as usize].rgb[i as usize]),
     };
-    let mut below: Vec<Option<[f32; 3]>> =
-        class[0].par_iter().map(|&c| if c == UPSAMPLE { None } else { stored_at(0, c) }).collect();
+    // Layer 0 has no layer below: its classes are stored or unseen.
+    let mut below: Vec<Option<[f32; 3]>> = class[0].par_iter().map(|&c| stored_at(0, c)).collect();
     for j in 1..=k {
         let prev = &needed[j as usize - 1];
         let per_base = crate::cells::cells_per_base(j - 1);
