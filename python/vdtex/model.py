@@ -118,6 +118,11 @@ class Model:
         supersample: int = 2,
         unseen_color: tuple[float, float, float] = (0.5, 0.5, 0.5),
         texels_per_cell: int | None = None,
+        lod_bias: float | None = None,
+        dependent_strength: Literal["normalised", "report"] = "normalised",
+        weighting: Literal["footprint", "uniform"] = "footprint",
+        dependent_layers: int | None = None,
+        memory_limit: int | None = None,
     ) -> None:
         c = tuple(float(x) for x in unseen_color)
         if len(c) != 3:
@@ -131,6 +136,11 @@ class Model:
             int(supersample),
             c,
             None if texels_per_cell is None else int(texels_per_cell),
+            None if lod_bias is None else float(lod_bias),
+            dependent_strength,
+            weighting,
+            None if dependent_layers is None else int(dependent_layers),
+            None if memory_limit is None else int(memory_limit),
         )
         self._blend_points: list[BlendPoint] = []
         self._blend_falloff: tuple[float | None, float | None] = (None, None)

@@ -20,7 +20,7 @@ from .gpu import ensure_runtime_dir
 from .image import to_view_rgba
 from .surface import Surface
 
-Kind = Literal["independent", "dependent"]
+Kind = Literal["independent", "dependent", "both"]
 
 
 class View:
@@ -52,8 +52,8 @@ class View:
         mask: npt.ArrayLike | None = None,
         supersample: int = 2,
     ) -> None:
-        if kind not in ("independent", "dependent"):
-            raise ValueError(f'kind must be "independent" or "dependent", got {kind!r}')
+        if kind not in ("independent", "dependent", "both"):
+            raise ValueError(f'kind must be "independent", "dependent" or "both", got {kind!r}')
         rgba = self._checked(image, mask, camera)
         if not 1 <= supersample <= 4:
             raise ValueError(f"supersample must be in 1..4, got {supersample}")

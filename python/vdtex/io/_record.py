@@ -35,8 +35,8 @@ class ViewRecord:
         The lens distortion removed on decoding, None for a pinhole photo (also when every
         coefficient of the model is zero).
     image_alpha : bool
-        Whether the photo's own alpha channel is its mask when there is no mask file (the
-        transforms.json reader sets it; COLMAP photos' alpha channels are dropped).
+        Whether the photo's own alpha channel is its mask when there is no mask file (both
+        readers set it when they are given no masks folder).
     """
 
     name: str

@@ -72,6 +72,7 @@ def read_colmap(
     masks_dir : str or pathlib.Path, optional
         Folder of grayscale masks (0 = background). For image NAME the mask is the first of
         ``stem(NAME).png``, ``NAME.png`` (COLMAP's convention) and ``NAME`` that exists.
+        Without it, a photo's own alpha channel (an RGBA PNG) is its mask.
     model_format : {"auto", "text", "binary"}, default "auto"
         Which files to read. ``"auto"`` takes the binary pair when both ``.bin`` files
         exist (COLMAP's own rule), else the text pair.
@@ -124,7 +125,9 @@ def read_colmap(
         if not image_path.is_file():
             raise FileNotFoundError(f"{where}: image {entry.name!r} not found: {image_path}")
         mask_path = None if masks is None else _find_mask(masks, entry.name, where)
-        records.append(ViewRecord(entry.name, camera, image_path, mask_path, intr.distortion))
+        records.append(
+            ViewRecord(entry.name, camera, image_path, mask_path, intr.distortion, image_alpha=masks is None)
+        )
     return records
 
 

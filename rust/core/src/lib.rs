@@ -18,6 +18,7 @@ pub mod hemisphere;
 pub mod image;
 pub mod mesh;
 pub mod model;
+pub mod partition;
 pub mod persist;
 pub mod pyramid;
 pub mod recon;

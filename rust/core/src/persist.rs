@@ -28,7 +28,7 @@ use std::path::Path;
 
 pub const MAGIC: [u8; 8] = *b"VDTEXMDL";
 /// The format version this vdtex writes and reads.
-pub const VERSION: u32 = 1;
+pub const VERSION: u32 = 2;
 pub const HEADER_LEN: u64 = 24;
 pub const TRAILER_LEN: u64 = 4;
 const BUFFER: usize = 1 << 20;
@@ -42,7 +42,7 @@ pub trait Scalar: bytemuck::Pod {
 macro_rules! scalar_int {
     ($($t:ty),*) => {$(impl Scalar for $t { fn to_le(self) -> Self { <$t>::to_le(self) } })*};
 }
-scalar_int!(u8, u32, u64);
+scalar_int!(u8, u16, u32, u64);
 impl Scalar for f32 {
     fn to_le(self) -> Self {
         f32::from_bits(self.to_bits().to_le())
@@ -59,6 +59,14 @@ where
 {
     fn to_le(self) -> Self {
         self.map(Scalar::to_le)
+    }
+}
+impl<const N: usize> Scalar for [u16; N]
+where
+    [u16; N]: bytemuck::Pod,
+{
+    fn to_le(self) -> Self {
+        self.map(u16::to_le)
     }
 }
 
@@ -571,10 +579,11 @@ mod tests {
         std::fs::write(&p, b"\x89PNG\r\n\x1a\n0000000000000000000000").unwrap();
         let m = format_error(read_file(&p, read_sample));
         assert!(m.contains("not a vdtex model file") && m.contains("PNG"), "{m}");
-        let mut h = header(2, 0).to_vec();
+        let mut h = header(VERSION + 1, 0).to_vec();
         h.extend_from_slice(&crc32fast::hash(&[]).to_le_bytes());
         std::fs::write(&p, &h).unwrap();
-        assert!(format_error(read_file(&p, read_sample)).contains("format version 2, this vdtex reads 1"));
+        let want = format!("format version {}, this vdtex reads {VERSION}", VERSION + 1);
+        assert!(format_error(read_file(&p, read_sample)).contains(&want));
         let missing = read_file(&dir.join("missing.vdt"), read_sample).unwrap_err();
         assert!(matches!(&missing, Error::Io { source, .. } if source.kind() == io::ErrorKind::NotFound));
         assert!(format_error(read_file(&dir, read_sample)).contains("folder"));

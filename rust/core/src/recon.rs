@@ -16,7 +16,7 @@ use crate::camera::Camera;
 use crate::cull::{self, Bound};
 use crate::error::{Error, Result};
 use crate::hemisphere::{self, Frame};
-use crate::pyramid::{Pyramid, cell_frame, upsample::independent_at_sorted};
+use crate::pyramid::{DependentLayer, Pyramid, cell_frame, upsample::independent_at_sorted};
 use crate::surface::Surface;
 use glam::Vec3;
 use rayon::prelude::*;
@@ -102,13 +102,16 @@ fn frame_and_centre(surface: &Surface, key: u64, k: u32) -> (Frame, Vec3) {
     (cell_frame(surface, key, k), surface.point(c, crate::pyramid::centre_uv(k, i, j)))
 }
 
-/// [a0, a1, b0, b1] of the elements with weight (element (a, b) at index a·n + b) and their
-/// [`cull::mask_of`], from one pass over the array; `None` when no element has weight.
-fn weighted_extent(arr: &[[f32; 4]], n: u32) -> Option<([u8; 4], u64)> {
+/// [a0, a1, b0, b1] of the elements with weight (element (a, b) at index a·n + b: the stored
+/// ones) and their [`cull::mask_of`], from the cell's element mask; `None` when none has weight.
+fn weighted_extent(stored: &[u64], n: u32) -> Option<([u8; 4], u64)> {
     let (mut x, mut mask) = ([u8::MAX, 0, u8::MAX, 0], 0u64);
-    for (i, e) in arr.iter().enumerate() {
-        if e[3] != 0.0 {
-            let (a, b) = (i as u32 / n, i as u32 % n);
+    for (w, &word) in stored.iter().enumerate() {
+        let mut bits = word;
+        while bits != 0 {
+            let i = (w * 64) as u32 + bits.trailing_zeros();
+            bits &= bits - 1;
+            let (a, b) = (i / n, i % n);
             mask |= cull::mask_bit(a, b, n);
             let (a, b) = (a as u8, b as u8);
             x = [x[0].min(a), x[1].max(a), x[2].min(b), x[3].max(b)];
@@ -159,8 +162,7 @@ impl Resolved {
                     .par_iter()
                     .map(|&key| {
                         let i = layer.find(key)?;
-                        let arr = layer.array(i, (n * n) as usize);
-                        weighted_extent(arr, n).map(|(x, m)| (i, x, m))
+                        weighted_extent(layer.cell_mask(i), n).map(|(x, m)| (i, x, m))
                     })
                     .collect();
                 for (e, f) in found.into_iter().enumerate() {
@@ -330,16 +332,18 @@ pub fn camera_depth(
     Some(d.clamp(0.0, layers as f64))
 }
 
-/// One layer's part of a frame: its share, taps, and per tap cell the colour to show — the
-/// independent colour, or for cells with a hemisphere array `dep_col[dep[e]]`.
+/// One layer's part of a frame: its share, its texels' independent colours, and what the
+/// dependent data adds to them — per tap cell of the dependent layer (the layer itself, or the
+/// pyramid's highest dependent layer below it) the offset its array gives for this camera.
 struct Plan<'a> {
     share: f32,
-    taps: &'a crate::atlas::Taps,
-    indep: &'a [[f32; 3]],
     texel_indep: &'a [[f32; 3]],
+    /// The dependent layer's taps, per-texel bits (does it tap a cell with an array?) and per
+    /// tap cell the index into `dep_off`.
+    taps: &'a crate::atlas::Taps,
     texel_dep: &'a [u64],
     dep: &'a [u32],
-    dep_col: Vec<[f32; 3]>,
+    dep_off: Vec<[f32; 3]>,
     /// Per tile: does it tap a cell whose array was looked up this frame? (Else its texels
     /// take their camera-independent colours.)
     tile_live: Vec<bool>,
@@ -367,17 +371,20 @@ fn lookup(n: u32, extent: [u8; 4], frame: &Frame, centre: Vec3, cam: Vec3) -> Op
     (!outside).then_some(taps)
 }
 
-/// The colour an array shows at `taps`: (P, a) interpolate linearly, and so does the colour
-/// they show, P + (1 − a)·independent.
+/// What a cell's array adds to its independent colour at `taps`: (P, a) interpolate linearly,
+/// and so does the colour they show, P + (1 − a)·independent, so the offset from the independent
+/// colour is P − a·independent.
 #[inline]
-fn shown_at(arr: &[[f32; 4]], taps: &[(usize, f32); 4], indep: [f32; 3]) -> Vec3 {
+fn offset_at(layer: &DependentLayer, cell: usize, taps: &[(usize, f32); 4], indep: [f32; 3]) -> Vec3 {
     let mut e = [0.0f32; 4];
     for &(ix, w) in taps {
-        for (x, v) in e.iter_mut().zip(arr[ix]) {
-            *x += w * v;
+        if w > 0.0 {
+            for (x, v) in e.iter_mut().zip(layer.element(cell, ix)) {
+                *x += w * v;
+            }
         }
     }
-    Vec3::from(crate::pyramid::fill::shown(e, indep))
+    Vec3::new(e[0], e[1], e[2]) - e[3] * Vec3::from(indep)
 }
 
 /// One texture update: the camera and what to show, on which surface.
@@ -391,6 +398,8 @@ pub struct Request<'a> {
     pub deformed: bool,
     /// The views' id-buffer supersampling, whose depth estimate the camera depth mirrors.
     pub supersample: u32,
+    /// Layers added to the camera depth (the model's level-of-detail bias).
+    pub lod_bias: f32,
 }
 
 /// Refills the atlas for a camera into `out` (size² RGBA, row-major): alpha 1 on every tile
@@ -416,15 +425,16 @@ pub fn texture(
     let geometry = atlas.geometry(surface, req.deformed);
     let depth = camera_depth(atlas, surface, &geometry, req.camera, req.supersample).unwrap_or(0.0);
     let layers = rest.layers();
-    let i = (depth.floor() as u32).min(layers);
-    let f = (depth - i as f64) as f32;
+    let d = (depth + req.lod_bias as f64).clamp(0.0, layers as f64);
+    let i = (d.floor() as u32).min(layers);
+    let f = (d - i as f64) as f32;
     let mut shares = vec![(i, 1.0 - f)];
     if f > 0.0 && i < layers {
         shares.push((i + 1, f));
     }
     let cam = req.camera.position().as_vec3();
-    // What a cell with dependent data shows: the dependent colour, or its mix with the
-    // independent one; independent modes never look at the arrays.
+    // How much of the dependent colour a cell with an array shows (the rest independent);
+    // independent modes never look at the arrays.
     let mix = match req.mode {
         Mode::Dependent => Some(0.0),
         Mode::Full if req.blend < 1.0 => Some(req.blend),
@@ -434,22 +444,23 @@ pub fn texture(
         .iter()
         .map(|&(k, share)| {
             let values = resolved.layer(atlas, rest, pyramid, k);
-            let (dep_col, tile_live) = match mix {
+            let kd = k.min(pyramid.dependent_top);
+            let dvalues = resolved.layer(atlas, rest, pyramid, kd);
+            let (dep_off, tile_live) = match mix {
                 None => (Vec::new(), Vec::new()),
                 Some(b) => {
-                    let mut dep_col = resolved.take_scratch(values.dep_cells.len());
-                    let live = dependent_colours(values, pyramid, k, surface, req.deformed, cam, b, &mut dep_col);
-                    (dep_col, live)
+                    let mut dep_off = resolved.take_scratch(dvalues.dep_cells.len());
+                    let live = dependent_offsets(dvalues, pyramid, kd, surface, req.deformed, cam, b, &mut dep_off);
+                    (dep_off, live)
                 }
             };
             Plan {
                 share,
-                taps: atlas.taps(rest, k),
-                indep: &values.indep,
                 texel_indep: &values.texel_indep,
-                texel_dep: &values.texel_dep,
-                dep: &values.dep,
-                dep_col,
+                taps: atlas.taps(rest, kd),
+                texel_dep: &dvalues.texel_dep,
+                dep: &dvalues.dep,
+                dep_off,
                 tile_live,
             }
         })
@@ -457,17 +468,17 @@ pub fn texture(
     let texel = |c: usize, t: usize| -> [f32; 4] {
         let mut col = Vec3::ZERO;
         for plan in &plans {
-            if plan.dep_col.is_empty() || !plan.tile_live[c] || plan.texel_dep[t / 64] & (1 << (t % 64)) == 0 {
-                col += plan.share * Vec3::from(plan.texel_indep[t]);
-            } else {
+            let mut v = Vec3::from(plan.texel_indep[t]);
+            if !plan.dep_off.is_empty() && plan.tile_live[c] && plan.texel_dep[t / 64] & (1 << (t % 64)) != 0 {
                 let (idx, w) = (plan.taps.idx[t], plan.taps.w[t]);
                 for q in 0..4 {
-                    let e = idx[q] as usize;
-                    let d = plan.dep[e];
-                    let v = if d == NO_DEPENDENT { plan.indep[e] } else { plan.dep_col[d as usize] };
-                    col += (w[q] * plan.share) * Vec3::from(v);
+                    let d = plan.dep[idx[q] as usize];
+                    if d != NO_DEPENDENT {
+                        v += w[q] * Vec3::from(plan.dep_off[d as usize]);
+                    }
                 }
             }
+            col += plan.share * v;
         }
         [col.x, col.y, col.z, 1.0]
     };
@@ -493,19 +504,19 @@ pub fn texture(
         }
     });
     for plan in plans {
-        resolved.give_scratch(plan.dep_col);
+        resolved.give_scratch(plan.dep_off);
     }
     Ok(depth)
 }
 
-/// Per frame, for one layer: the colour each cell with a hemisphere array shows (its array
-/// looked up, see [`lookup`]) mixed with its independent colour by `b`, into `dep_col`; and per
-/// tile whether any cell it taps shows something else than its independent colour. Only groups
-/// the cull bound cannot rule out are looked up; the others show their independent colour, and
-/// are filled only where a live tile reads them. On a deformed surface the bounds (made at
-/// rest) do not hold, and every group is looked up.
+/// Per frame, for one layer: what each cell with a hemisphere array adds to its independent
+/// colour, (1 − b)·(shown − independent) with its array looked up (see [`lookup`]), into
+/// `dep_off`; and per tile whether any cell it taps adds anything. Only groups the cull bound
+/// cannot rule out are looked up; the others add nothing, and are zeroed only where a live tile
+/// reads them. On a deformed surface the bounds (made at rest) do not hold, and every group is
+/// looked up.
 #[allow(clippy::too_many_arguments)]
-fn dependent_colours(
+fn dependent_offsets(
     values: &LayerValues,
     pyramid: &Pyramid,
     k: u32,
@@ -513,19 +524,19 @@ fn dependent_colours(
     deformed: bool,
     cam: Vec3,
     b: f32,
-    dep_col: &mut Vec<[f32; 3]>,
+    dep_off: &mut Vec<[f32; 3]>,
 ) -> Vec<bool> {
     let n = pyramid.hemisphere;
-    let n2 = (n * n) as usize;
-    let data = pyramid.dependent.get(k as usize).map_or(&[][..], |l| l.data.as_slice());
+    let empty = DependentLayer::new(n);
+    let layer = pyramid.dependent.get(k as usize).unwrap_or(&empty);
     let groups = values.groups.len();
     let tiles = values.tile_group_start.len() - 1;
     let reach: Vec<bool> =
         values.groups.par_iter().map(|(_, bound)| bound.is_some_and(|g| deformed || g.reachable_from(cam))).collect();
     // Stale values from an earlier frame are never read: every cell a live tile reads is written.
-    dep_col.resize(values.dep_cells.len(), [0.0; 3]);
+    dep_off.resize(values.dep_cells.len(), [0.0; 3]);
     let mut slices = Vec::with_capacity(groups);
-    let mut rest = dep_col.as_mut_slice();
+    let mut rest = dep_off.as_mut_slice();
     for (range, _) in &values.groups {
         let (head, tail) = rest.split_at_mut(range.len());
         slices.push(Some(head));
@@ -546,31 +557,31 @@ fn dependent_colours(
                 } else {
                     (values.rest_frames[d], values.rest_centres[d])
                 };
-                slice[j] = values.indep[values.dep_cells_tap[d]];
+                slice[j] = [0.0; 3];
                 if let Some(taps) = lookup(n, values.extent[d], &frame, centre, cam) {
-                    looked.push((j, values.dep_cells[d].0, taps));
+                    looked.push((j, d, taps));
                 }
             }
-            for (j, cell, taps) in looked.iter() {
-                let ind = Vec3::from(slice[*j]);
-                let dc = shown_at(&data[cell * n2..(cell + 1) * n2], taps, slice[*j]);
-                slice[*j] = (b * ind + (1.0 - b) * dc).to_array();
+            for (j, d, taps) in looked.iter() {
+                let indep = values.indep[values.dep_cells_tap[*d]];
+                let off = offset_at(layer, values.dep_cells[*d].0, taps, indep);
+                slice[*j] = ((1.0 - b) * off).to_array();
             }
             !looked.is_empty()
         })
         .collect();
     let tile_live: Vec<bool> =
         (0..tiles).map(|c| values.groups_of_tile(c).iter().any(|&g| changed[g as usize])).collect();
-    // Groups that were not looked up but that a live tile reads show their independent colour.
+    // Groups that were not looked up but that a live tile reads add nothing.
     let mut fill = vec![false; groups];
     for c in (0..tiles).filter(|&c| tile_live[c]) {
         for &g in values.groups_of_tile(c) {
             fill[g as usize] = !reach[g as usize];
         }
     }
-    slices.into_par_iter().enumerate().filter(|(g, _)| fill[*g]).for_each(|(g, slice)| {
-        for (d, o) in values.groups[g].0.clone().zip(slice.into_iter().flatten()) {
-            *o = values.indep[values.dep_cells_tap[d]];
+    slices.into_par_iter().enumerate().filter(|(g, _)| fill[*g]).for_each(|(_, slice)| {
+        for o in slice.into_iter().flatten() {
+            *o = [0.0; 3];
         }
     });
     tile_live

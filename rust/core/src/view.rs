@@ -18,6 +18,20 @@ pub enum ViewKind {
     Independent,
     /// Contributes to the view-dependent hemisphere pyramid.
     Dependent,
+    /// Both: a photo of a capture is a dependent view that also feeds the view-independent base
+    /// coat (DESIGN.md §4, "Captures").
+    Both,
+}
+
+impl ViewKind {
+    /// Whether the view feeds the independent pyramid.
+    pub fn independent(self) -> bool {
+        matches!(self, ViewKind::Independent | ViewKind::Both)
+    }
+    /// Whether the view feeds the dependent pyramid.
+    pub fn dependent(self) -> bool {
+        matches!(self, ViewKind::Dependent | ViewKind::Both)
+    }
 }
 
 /// An RGBA image, row-major, top row first; alpha is the mask. 8-bit images stay 8-bit (a
@@ -185,10 +199,17 @@ impl View {
     /// The two layers the view contributes to, (i, i + 1) with i = ⌊d⌋, kept within 0..=L:
     /// a view at d = L gives (L − 1, L) with all its weight on L.
     pub fn bracketing_layers(&self) -> (u32, u32) {
+        self.bracketing_layers_at(0.0)
+    }
+
+    /// [`View::bracketing_layers`] for the depth shifted by `bias` layers (the model's level-of-
+    /// detail bias: views fill layers finer than their depth), clamped to [0, L].
+    pub fn bracketing_layers_at(&self, bias: f64) -> (u32, u32) {
         if self.layers == 0 {
             return (0, 0);
         }
-        let i = (self.depth.floor() as u32).min(self.layers - 1);
+        let d = (self.depth + bias).clamp(0.0, self.layers as f64);
+        let i = (d.floor() as u32).min(self.layers - 1);
         (i, i + 1)
     }
 
@@ -196,8 +217,14 @@ impl View {
     /// i + 1, where (i, i + 1) are the bracketing layers and f = d − i. An integer depth gives
     /// all its weight to one layer.
     pub fn depth_weights(&self) -> [(u32, f32); 2] {
-        let (i, j) = self.bracketing_layers();
-        let f = (self.depth - i as f64).clamp(0.0, 1.0) as f32;
+        self.depth_weights_at(0.0)
+    }
+
+    /// [`View::depth_weights`] for the depth shifted by `bias` layers (clamped to [0, L]).
+    pub fn depth_weights_at(&self, bias: f64) -> [(u32, f32); 2] {
+        let (i, j) = self.bracketing_layers_at(bias);
+        let d = (self.depth + bias).clamp(0.0, self.layers as f64);
+        let f = (d - i as f64).clamp(0.0, 1.0) as f32;
         if i == j { [(i, 1.0), (j, 0.0)] } else { [(i, 1.0 - f), (j, f)] }
     }
 
@@ -214,6 +241,13 @@ impl View {
         self.image = image;
         self.generation += 1;
         Ok(())
+    }
+
+    /// The layer-0 cells the view sees (at least one id pixel), ascending.
+    pub fn base_cells(&self) -> Vec<u32> {
+        let shift = self.pixel_bits + 2 * self.layers;
+        let r = runs(&self.samples, shift);
+        r[..r.len() - 1].iter().map(|&i| (self.samples[i] >> shift) as u32).collect()
     }
 
     /// Colour and mask of every cell the view sees at layer `k`.

@@ -52,8 +52,9 @@ fn extreme_of(e: &Bound<'_, PyAny>) -> PyResult<Extreme> {
     if let Ok(s) = e.extract::<String>() {
         return match s.as_str() {
             "auto" => Ok(Extreme::Auto),
+            "nearest" => Ok(Extreme::Nearest),
             other => Err(PyValueError::new_err(format!(
-                "extreme_points must be None, \"auto\" or (k, 3) positions, got {other:?}"
+                "extreme_points must be None, \"auto\", \"nearest\" or (k, 3) positions, got {other:?}"
             ))),
         };
     }
@@ -87,19 +88,33 @@ impl PyModel {
 #[pymethods]
 impl PyModel {
     #[new]
-    #[pyo3(signature = (surface, hemisphere, supersample, unseen_color, texels_per_cell=None))]
+    #[pyo3(signature = (
+        surface, hemisphere, supersample, unseen_color, texels_per_cell=None, lod_bias=None,
+        dependent_strength="normalised", weighting="footprint", dependent_layers=None, memory_limit=None
+    ))]
+    #[allow(clippy::too_many_arguments)]
     fn new(
         surface: &PySurface,
         hemisphere: u32,
         supersample: u32,
         unseen_color: (f32, f32, f32),
         texels_per_cell: Option<u32>,
+        lod_bias: Option<f32>,
+        dependent_strength: &str,
+        weighting: &str,
+        dependent_layers: Option<u32>,
+        memory_limit: Option<u64>,
     ) -> PyResult<Self> {
         let settings = Settings {
             hemisphere,
             supersample,
             unseen_color: [unseen_color.0, unseen_color.1, unseen_color.2],
             texels_per_cell,
+            lod_bias: lod_bias.unwrap_or(vdtex_core::model::DEFAULT_LOD_BIAS),
+            strength: dependent_strength.parse().py_err()?,
+            weighting: weighting.parse().py_err()?,
+            dependent_layers,
+            memory_limit,
         };
         Ok(PyModel { inner: Mutex::new(Model::new(surface.inner.clone(), settings).py_err()?) })
     }
@@ -168,16 +183,16 @@ impl PyModel {
         // The colours the elements show (the α rule applied against the independent colour).
         let shown: Vec<f32> = py.detach(|| {
             let indep = upsample::independent_at_sorted(&p.independent, &s, k, &l.keys, p.unseen_color);
-            l.data
-                .chunks(n * n)
-                .zip(&indep)
-                .flat_map(|(arr, &ic)| {
-                    arr.iter().flat_map(move |&e| {
-                        let c = vdtex_core::pyramid::fill::shown(e, ic);
-                        [c[0], c[1], c[2], e[3]]
-                    })
-                })
-                .collect()
+            let mut out = Vec::with_capacity(l.len() * n * n * 4);
+            let mut arr = vec![[0.0f32; 4]; n * n];
+            for (i, &ic) in indep.iter().enumerate() {
+                l.array_into(i, &mut arr);
+                for &e in &arr {
+                    let c = vdtex_core::pyramid::splat::shown(e, ic);
+                    out.extend([c[0], c[1], c[2], e[3]]);
+                }
+            }
+            out
         });
         let data = Array4::from_shape_vec((l.keys.len(), n, n, 4), shown).expect("m×n×n×4");
         Ok((keys.into_pyarray(py), data.into_pyarray(py), l.provenance.clone().into_pyarray(py)))

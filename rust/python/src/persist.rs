@@ -60,6 +60,7 @@ pub fn saved_info<'py>(py: Python<'py>, model: &PyModel) -> PyResult<Bound<'py, 
             match v.kind {
                 ViewKind::Independent => "independent",
                 ViewKind::Dependent => "dependent",
+                ViewKind::Both => "both",
             },
         )?;
         e.set_item("camera", PyCamera { inner: v.camera })?;

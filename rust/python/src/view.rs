@@ -48,7 +48,10 @@ fn kind_of(kind: &str) -> PyResult<ViewKind> {
     match kind {
         "independent" => Ok(ViewKind::Independent),
         "dependent" => Ok(ViewKind::Dependent),
-        other => Err(PyValueError::new_err(format!("kind must be \"independent\" or \"dependent\", got {other:?}"))),
+        "both" => Ok(ViewKind::Both),
+        other => Err(PyValueError::new_err(format!(
+            "kind must be \"independent\", \"dependent\" or \"both\", got {other:?}"
+        ))),
     }
 }
 
@@ -96,6 +99,7 @@ impl PyView {
         Ok(match self.read()?.kind() {
             ViewKind::Independent => "independent",
             ViewKind::Dependent => "dependent",
+            ViewKind::Both => "both",
         })
     }
     /// The point the view looks at (its optical axis at the mean depth it sees), (3,) float64.

@@ -8,7 +8,8 @@
 use crate::error::{Error, Result};
 use crate::fade::FadeCurve;
 use crate::hemisphere::{self, Frame};
-use crate::pyramid::fill::{self, DependentPart, IndependentPart, Validity};
+use crate::pyramid::fill::{self, BaseWeights, DependentPart, IndependentPart, Weighting};
+use crate::pyramid::splat::{self, SplatView, Strength, Validity};
 use crate::pyramid::{DependentLayer, IndependentLayer, Pyramid, filter, flood, repaint, update};
 use crate::surface::Surface;
 use crate::view::{View, ViewKind};
@@ -27,10 +28,22 @@ pub use saved::{Loaded, SavedView};
 pub enum Extreme {
     /// The whole visible hemisphere, fade 1.
     None,
-    /// Around the view direction at the angle of the nearest other dependent view.
+    /// The captured directions: per cell, the fades of all `Auto` views that see it are the
+    /// partition of unity of their Delaunay triangulation ([`crate::partition`]).
     Auto,
+    /// Eight camera positions around the view direction at the angle of the nearest other
+    /// dependent view, with the view's fade curve (the rule before `Auto` became a partition).
+    Nearest,
     /// Camera positions (≥ 3) around the view's own, in order.
     Points(Vec<DVec3>),
+}
+
+/// How a dependent view's extreme points resolve for a build.
+#[derive(Clone, Debug, PartialEq)]
+enum Resolved {
+    Whole,
+    Partition,
+    Polygon(Vec<DVec3>),
 }
 
 /// Extreme points placed by `Auto`.
@@ -43,10 +56,57 @@ pub struct Settings {
     pub unseen_color: [f32; 3],
     /// Atlas tile size T (texels per layer-0 cell side); `None` = [`crate::atlas::default_texels_per_cell`].
     pub texels_per_cell: Option<u32>,
+    /// Level-of-detail bias: views fill, and cameras read, the layers bracketing their depth plus
+    /// this many (cells finer than a pixel keep the photos' detail through the resampling); 0 is
+    /// the report's rule.
+    pub lod_bias: f32,
+    /// How strongly dependent views show (α of §6.1).
+    pub strength: Strength,
+    /// How views' cells count against each other's.
+    pub weighting: Weighting,
+    /// The highest layer that holds hemisphere arrays (`None`: L). Views at finer layers put
+    /// their dependent colours there; cameras at finer layers show the independent colour of
+    /// their layer plus the dependent offset of this one.
+    pub dependent_layers: Option<u32>,
+    /// Largest peak memory (bytes) a build may take; `None`: the memory available.
+    pub memory_limit: Option<u64>,
 }
 
+impl Default for Settings {
+    /// The library's defaults: n = 8, supersample 2, mid-grey unseen cells, the default atlas,
+    /// [`DEFAULT_LOD_BIAS`], normalised strength, footprint weighting.
+    fn default() -> Settings {
+        Settings {
+            hemisphere: hemisphere::DEFAULT_SIZE,
+            supersample: 2,
+            unseen_color: [0.5; 3],
+            texels_per_cell: None,
+            lod_bias: DEFAULT_LOD_BIAS,
+            strength: Strength::Normalised,
+            weighting: Weighting::Footprint,
+            dependent_layers: None,
+            memory_limit: None,
+        }
+    }
+}
+
+/// The default level-of-detail bias (see `benches/README.md`, "Held-out scores").
+pub const DEFAULT_LOD_BIAS: f32 = 1.5;
+
 impl Settings {
+    /// The report's rules throughout: no level-of-detail bias, α = Σ depth share × mask × fade,
+    /// every view weighted alike.
+    pub fn report() -> Settings {
+        Settings { lod_bias: 0.0, strength: Strength::Report, weighting: Weighting::Uniform, ..Settings::default() }
+    }
+
     pub fn check(&self) -> Result<()> {
+        if !self.lod_bias.is_finite() || !(-4.0..=4.0).contains(&self.lod_bias) {
+            return Err(Error::Value(format!("lod_bias must be in -4..=4 layers, got {}", self.lod_bias)));
+        }
+        if self.memory_limit == Some(0) {
+            return Err(Error::Value("memory_limit must be positive (bytes), or None for the memory available".into()));
+        }
         if !hemisphere::SIZE_RANGE.contains(&self.hemisphere) {
             return Err(Error::Value(format!("hemisphere must be in 2..=32, got {}", self.hemisphere)));
         }
@@ -73,11 +133,33 @@ pub struct ModelView {
 enum Parts {
     Independent(Vec<IndependentPart>),
     Dependent(Vec<DependentPart>),
+    /// A capture photo: its independent parts (at its bracketing layers) and its dependent ones
+    /// (the same, moved down to the highest dependent layer where they lie above it).
+    Both(Vec<IndependentPart>, Vec<DependentPart>),
+}
+
+impl Parts {
+    fn independent(&self) -> Option<&[IndependentPart]> {
+        match self {
+            Parts::Independent(p) | Parts::Both(p, _) => Some(p),
+            Parts::Dependent(_) => None,
+        }
+    }
+    fn dependent(&self) -> Option<&[DependentPart]> {
+        match self {
+            Parts::Dependent(p) | Parts::Both(_, p) => Some(p),
+            Parts::Independent(_) => None,
+        }
+    }
+    fn bytes(&self) -> usize {
+        let i: usize = self.independent().map_or(0, |p| p.iter().map(|(_, e)| e.len() * 24).sum());
+        let d: usize = self.dependent().map_or(0, |p| p.iter().map(DependentPart::bytes).sum());
+        i + d
+    }
 }
 
 struct Cached {
     generation: u64,
-    extreme: Option<Vec<DVec3>>,
     parts: Parts,
 }
 
@@ -92,8 +174,8 @@ pub struct Model {
     /// incremental rebuilds after re-imaging.
     sums: Vec<fill::Sums>,
     built_views: Vec<u64>,
-    /// The dependent views of the last build.
-    built_dependent: Vec<u64>,
+    /// The dependent views of the last build, with their generations and validity.
+    built_dependent: Vec<(u64, u64, Resolved, FadeCurve)>,
     /// What each flood and filtered cell is computed from, for incremental refills.
     refill: update::Refill,
     /// Where re-imaged views' part entries sit in the sums and layers (found on a view's first
@@ -167,7 +249,7 @@ impl Model {
                     self.settings.supersample
                 )));
             }
-            if v.kind() == ViewKind::Independent && extreme != Extreme::None {
+            if !v.kind().dependent() && extreme != Extreme::None {
                 return Err(Error::Value("extreme points apply to dependent views only".into()));
             }
             if let Extreme::Points(p) = &extreme {
@@ -208,41 +290,69 @@ impl Model {
         Ok(true)
     }
 
-    /// Extreme points each dependent view uses (Auto resolved against the other dependent views).
-    fn resolve_extremes(&self) -> Result<Vec<Option<Vec<DVec3>>>> {
+    /// Where each view is valid for a build (`Nearest` resolved against the other dependent
+    /// views); `None` for views that are not dependent.
+    fn resolve_extremes(&self) -> Result<Vec<Option<Resolved>>> {
         let mut dep: Vec<(DVec3, DVec3)> = Vec::new(); // (camera, at) of dependent views
         for mv in &self.views {
             let v = read(&mv.view)?;
-            if v.kind() == ViewKind::Dependent {
+            if v.kind().dependent() {
                 dep.push((v.camera().position(), v.at_point()));
             }
         }
         self.views
             .iter()
             .map(|mv| {
-                Ok(match &mv.extreme {
-                    Extreme::None => None,
-                    Extreme::Points(p) => Some(p.clone()),
-                    Extreme::Auto => {
-                        let v = read(&mv.view)?;
-                        auto_extreme_points(v.camera().position(), v.at_point(), &dep)
-                    }
-                })
+                let v = read(&mv.view)?;
+                if !v.kind().dependent() {
+                    return Ok(None);
+                }
+                Ok(Some(match &mv.extreme {
+                    Extreme::None => Resolved::Whole,
+                    Extreme::Auto => Resolved::Partition,
+                    Extreme::Points(p) => Resolved::Polygon(p.clone()),
+                    Extreme::Nearest => match auto_extreme_points(v.camera().position(), v.at_point(), &dep) {
+                        Some(p) => Resolved::Polygon(p),
+                        None => Resolved::Whole,
+                    },
+                }))
             })
             .collect()
     }
 
-    /// Indices of the views whose contributions must be (re)computed: new, re-imaged, or whose
-    /// extreme points moved.
-    fn stale(&self, extremes: &[Option<Vec<DVec3>>]) -> Result<Vec<usize>> {
+    /// Indices of the views whose contributions must be (re)computed: new or re-imaged.
+    fn stale(&self) -> Result<Vec<usize>> {
         let mut out = Vec::new();
-        for (i, (mv, ext)) in self.views.iter().zip(extremes).enumerate() {
+        for (i, mv) in self.views.iter().enumerate() {
             let g = read(&mv.view)?.generation();
-            if !self.cache.get(&mv.id).is_some_and(|c| c.generation == g && &c.extreme == ext) {
+            if !self.cache.get(&mv.id).is_some_and(|c| c.generation == g) {
                 out.push(i);
             }
         }
         Ok(out)
+    }
+
+    /// The highest layer with hemisphere arrays.
+    pub fn dependent_top(&self) -> u32 {
+        let l = self.surface.layers();
+        self.settings.dependent_layers.map_or(l, |d| d.min(l))
+    }
+
+    /// One view's contributions with this model's settings.
+    fn parts_of(&self, v: &View) -> Result<Parts> {
+        let bias = self.settings.lod_bias as f64;
+        let base = BaseWeights::new(&self.surface, v, self.settings.weighting);
+        let dependent = |v: &View| fill::parts(v, &fill::shares(v, bias, self.dependent_top()), &base, true);
+        Ok(match v.kind() {
+            ViewKind::Independent => Parts::Independent(fill::independent_parts(v, bias, &base)?),
+            ViewKind::Dependent => Parts::Dependent(dependent(v)?),
+            ViewKind::Both => Parts::Both(fill::independent_parts(v, bias, &base)?, dependent(v)?),
+        })
+    }
+
+    /// Bytes of the views' cached contributions.
+    pub fn cache_bytes(&self) -> usize {
+        self.cache.values().map(|c| c.parts.bytes()).sum()
     }
 
     /// Builds (or updates) the pyramids.
@@ -255,93 +365,103 @@ impl Model {
         let extremes = self.resolve_extremes()?;
         let total = self.views.len();
         let ids: Vec<u64> = self.views.iter().map(|v| v.id).collect();
-        // The dependent pyramid depends on the dependent views alone (see fill::normalise).
+        // The dependent pyramid depends on the dependent views alone (see splat).
         let kept_dependent = self.pyramid.as_ref().map(|p| p.dependent.clone());
-        let stale = self.stale(&extremes)?;
+        let stale = self.stale()?;
+        let signature = self.dependent_signature(&extremes)?;
         progress("views", total - stale.len(), total);
-        if let Some(p) = self.pyramid.as_ref().filter(|_| ids == self.built_views && stale.is_empty()) {
+        if let Some(p) =
+            self.pyramid.as_ref().filter(|_| ids == self.built_views && stale.is_empty() && signature == self.built_dependent)
+        {
             progress("done", 1, 1);
             return Ok(p.clone()); // nothing changed since the last build
         }
-        if self.pyramid.is_some() && ids == self.built_views {
-            if let Some(p) = self.repaint(&stale, &extremes)? {
+        if self.pyramid.is_some() && ids == self.built_views && signature_kept(&self.built_dependent, &signature) {
+            if let Some(p) = self.repaint(&stale)? {
                 progress("views", total, total);
                 progress("done", 1, 1);
                 return Ok(p);
             }
         }
         // A failed repaint leaves the views it could not finish stale.
-        let stale = self.stale(&extremes)?;
+        let stale = self.stale()?;
         // In parallel over views (each also parallel inside); the results do not depend on the
         // order they finish in.
         let fresh: Vec<(u64, Cached)> = stale
             .par_iter()
             .map(|&i| {
-                let (mv, ext) = (&self.views[i], &extremes[i]);
+                let mv = &self.views[i];
                 let v = read(&mv.view)?;
-                let parts = match v.kind() {
-                    ViewKind::Independent => Parts::Independent(fill::independent_parts(&v)?),
-                    ViewKind::Dependent => {
-                        let validity = Validity { extreme_points: ext.as_deref(), curve: &mv.fade };
-                        Parts::Dependent(fill::dependent_parts(&surface, &v, &validity, n)?)
-                    }
-                };
-                Ok((mv.id, Cached { generation: v.generation(), extreme: ext.clone(), parts }))
+                Ok((mv.id, Cached { generation: v.generation(), parts: self.parts_of(&v)? }))
             })
             .collect::<Result<_>>()?;
         progress("views", total, total);
-        let fresh_dependent = fresh.iter().any(|(_, c)| matches!(c.parts, Parts::Dependent(_)));
         self.cache.extend(fresh);
-        let (mut ind_parts, mut dep_parts): (Vec<&[IndependentPart]>, Vec<&[DependentPart]>) = (Vec::new(), Vec::new());
-        for mv in &self.views {
-            match &self.cache[&mv.id].parts {
-                Parts::Independent(p) => ind_parts.push(p),
-                Parts::Dependent(p) => dep_parts.push(p),
-            }
-        }
+        let ind_parts: Vec<&[IndependentPart]> =
+            self.views.iter().filter_map(|mv| self.cache[&mv.id].parts.independent()).collect();
         progress("independent", 0, 1);
         let unseen = self.settings.unseen_color;
         self.pyramid = None;
-        let dep_ids: Vec<u64> = self
-            .views
-            .iter()
-            .filter(|mv| matches!(self.cache[&mv.id].parts, Parts::Dependent(_)))
-            .map(|mv| mv.id)
-            .collect();
-        let dep_fresh = fresh_dependent || dep_ids != self.built_dependent;
         self.sums = fill::accumulate_independent(&ind_parts, layers);
         self.slots.clear();
         let independent = fill_gaps(&surface, self.sums.iter().map(fill::Sums::to_layer).collect());
         self.refill = update::Refill::prepare(&surface, &independent);
         progress("dependent", 0, 1);
-        let dependent = match kept_dependent.filter(|_| !dep_fresh) {
+        let dependent = match kept_dependent.filter(|_| signature == self.built_dependent) {
             Some(d) => d,
-            None => Arc::new(build_dependent(&surface, &dep_parts, n)),
+            None => {
+                let mut views = Vec::new();
+                for (mv, ext) in self.views.iter().zip(&extremes) {
+                    let (Some(ext), Some(parts)) = (ext, self.cache[&mv.id].parts.dependent()) else { continue };
+                    let validity = match ext {
+                        Resolved::Whole => Validity::Whole,
+                        Resolved::Partition => Validity::Partition,
+                        Resolved::Polygon(p) => Validity::Polygon(p, &mv.fade),
+                    };
+                    views.push(SplatView { eye: read(&mv.view)?.camera().position(), validity, parts });
+                }
+                let reach = spacing(&views, self.render.centre().as_dvec3());
+                Arc::new(build_dependent(&surface, &views, n, self.dependent_top(), self.settings.strength, reach))
+            }
         };
         progress("done", 1, 1);
         self.built_views = ids;
-        self.built_dependent = dep_ids;
-        let pyr = Arc::new(Pyramid { hemisphere: n, unseen_color: unseen, independent, dependent });
+        self.built_dependent = signature;
+        let dependent_top = self.dependent_top();
+        let pyr = Arc::new(Pyramid { hemisphere: n, unseen_color: unseen, independent, dependent, dependent_top });
         self.set_pyramid(Some(pyr.clone()));
         Ok(pyr)
+    }
+
+    /// What the dependent pyramid is made of: each dependent view's id, generation, validity
+    /// and fade curve.
+    fn dependent_signature(&self, extremes: &[Option<Resolved>]) -> Result<Vec<(u64, u64, Resolved, FadeCurve)>> {
+        let mut out = Vec::new();
+        for (mv, ext) in self.views.iter().zip(extremes) {
+            if let Some(ext) = ext {
+                out.push((mv.id, read(&mv.view)?.generation(), ext.clone(), mv.fade.clone()));
+            }
+        }
+        Ok(out)
     }
 
     /// Updates the built pyramid in place when only the images of independent views changed
     /// (the views of the last build, `stale` among them): their cells' colours, then what
     /// depends on those. `None` where that cannot be done; the caller then builds from scratch,
     /// and a view this left half updated is still stale (its cache keeps the old generation).
-    fn repaint(&mut self, stale: &[usize], extremes: &[Option<Vec<DVec3>>]) -> Result<Option<Arc<Pyramid>>> {
+    fn repaint(&mut self, stale: &[usize]) -> Result<Option<Arc<Pyramid>>> {
         for &i in stale {
             let mv = &self.views[i];
             let cached = self.cache.get(&mv.id);
             if read(&mv.view)?.kind() != ViewKind::Independent
-                || !cached.is_some_and(|c| matches!(c.parts, Parts::Independent(_)) && c.extreme == extremes[i])
+                || !cached.is_some_and(|c| matches!(c.parts, Parts::Independent(_)))
             {
                 return Ok(None);
             }
         }
         let Some(prev) = self.pyramid.take() else { return Ok(None) };
-        let (hemisphere, unseen_color, dependent) = (prev.hemisphere, prev.unseen_color, prev.dependent.clone());
+        let (hemisphere, unseen_color, dependent, dependent_top) =
+            (prev.hemisphere, prev.unseen_color, prev.dependent.clone(), prev.dependent_top);
         let mut independent = Arc::try_unwrap(prev).map(|p| p.independent).unwrap_or_else(|p| p.independent.clone());
         if !self.refill.fits(&independent) {
             self.refill = update::Refill::prepare(&self.surface, &independent);
@@ -350,6 +470,7 @@ impl Model {
         for &i in stale {
             let mv = &self.views[i];
             let v = read(&mv.view)?;
+            let base = BaseWeights::new(&self.surface, &v, self.settings.weighting);
             let Some(Cached { parts: Parts::Independent(part), generation, .. }) = self.cache.get_mut(&mv.id) else {
                 return Ok(None);
             };
@@ -362,7 +483,8 @@ impl Model {
                     }
                 }
             };
-            match repaint::repaint(&v, part, slots, &mut self.sums, &mut independent, &mut self.refill.marks)? {
+            let bias = self.settings.lod_bias as f64;
+            match repaint::repaint(&v, bias, &base, part, slots, &mut self.sums, &mut independent, &mut self.refill.marks)? {
                 Some(c) => {
                     changed.iter_mut().zip(c).for_each(|(a, b)| *a += b);
                     *generation = v.generation();
@@ -371,10 +493,47 @@ impl Model {
             }
         }
         update::refill_independent(&self.surface, &mut independent, &changed, &mut self.refill);
-        let pyr = Arc::new(Pyramid { hemisphere, unseen_color, independent, dependent });
+        let pyr = Arc::new(Pyramid { hemisphere, unseen_color, independent, dependent, dependent_top });
         self.set_pyramid(Some(pyr.clone()));
         Ok(Some(pyr))
     }
+}
+
+/// Whether the dependent views of `now` are those of `built` with the same validity (the
+/// in-place repaint of independent views leaves the dependent pyramid as it is).
+fn signature_kept(built: &[(u64, u64, Resolved, FadeCurve)], now: &[(u64, u64, Resolved, FadeCurve)]) -> bool {
+    built == now
+}
+
+/// The typical angle between neighbouring dependent views that share the partition of unity:
+/// the median, over those views, of the angle to the nearest other one, seen from `centre`
+/// (the middle of the surface). 0.5 rad when there are fewer than two.
+fn spacing(views: &[SplatView<'_>], centre: DVec3) -> f32 {
+    let dirs: Vec<DVec3> = views
+        .iter()
+        .filter(|v| matches!(v.validity, Validity::Partition))
+        .map(|v| (v.eye - centre).normalize_or_zero())
+        .collect();
+    if dirs.len() < 2 {
+        return 0.5;
+    }
+    let mut nn: Vec<f64> = dirs
+        .par_iter()
+        .enumerate()
+        .map(|(i, d)| {
+            dirs.iter()
+                .enumerate()
+                .filter(|(j, e)| *j != i && e.distance_squared(*d) > 1e-18)
+                .map(|(_, e)| d.angle_between(*e))
+                .fold(f64::INFINITY, f64::min)
+        })
+        .filter(|a| a.is_finite())
+        .collect();
+    if nn.is_empty() {
+        return 0.5;
+    }
+    nn.sort_by(f64::total_cmp);
+    nn[nn.len() / 2].max(1e-3) as f32
 }
 
 /// Top-down gap filling of the independent pyramid: per layer, flood fill, then filtering of what
@@ -394,17 +553,24 @@ pub(crate) fn fill_gaps(surface: &Surface, mut independent: Vec<IndependentLayer
     independent
 }
 
-/// The dependent pyramid from the views' parts: summed, turned into (P, a) elements by the α rule
-/// (fill::normalise), then flooded and filtered top-down. It needs no independent colour.
-fn build_dependent(surface: &Surface, parts: &[&[DependentPart]], n: u32) -> Vec<DependentLayer> {
+/// The dependent pyramid from the dependent views' parts: their cells splatted into hemisphere
+/// arrays at every layer up to `top` ([`splat`]), then flooded and filtered top-down. It needs
+/// no independent colour. Layers above `top` stay empty.
+fn build_dependent(
+    surface: &Surface,
+    views: &[SplatView<'_>],
+    n: u32,
+    top: u32,
+    strength: Strength,
+    reach: f32,
+) -> Vec<DependentLayer> {
     let layers = surface.layers();
-    let mut dependent = fill::accumulate_dependent(parts, layers, n);
-    for layer in dependent.iter_mut() {
-        fill::normalise(layer);
-    }
-    for k in (0..=layers).rev() {
+    let mut dependent: Vec<DependentLayer> = (0..=layers)
+        .map(|k| if k <= top { splat::splat_layer(surface, views, k, n, strength, reach) } else { DependentLayer::new(n) })
+        .collect();
+    for k in (0..=top).rev() {
         flood::flood_dependent(surface, &mut dependent[k as usize], k, flood::flood_rings(k, layers), n);
-        if k < layers {
+        if k < top {
             let (lo, hi) = dependent.split_at_mut(k as usize + 1);
             filter::filter_dependent(surface, &hi[0], &mut lo[k as usize], k, n);
         }
@@ -426,7 +592,7 @@ fn check_extreme_points(view: &View, points: &[DVec3]) -> Result<()> {
     let (eye, at) = (view.camera().position(), view.at_point());
     let d = (eye - at).normalize_or_zero();
     let frame = Frame { normal: d.as_vec3(), tangent: d.any_orthonormal_vector().as_vec3() };
-    let poly: Vec<Vec2> = points.iter().map(|&p| fill::disk_towards(&frame, at.as_vec3(), p)).collect();
+    let poly: Vec<Vec2> = points.iter().map(|&p| splat::disk_towards(&frame, at.as_vec3(), p)).collect();
     if !crate::fade::inside(&poly, Vec2::ZERO) {
         return Err(Error::Value(
             "extreme_points do not surround the view's own camera position (seen from the point it looks at); \
@@ -437,7 +603,7 @@ fn check_extreme_points(view: &View, points: &[DVec3]) -> Result<()> {
     Ok(())
 }
 
-/// `Auto` extreme points: 8 positions on the sphere about `at` through `eye`, at the angle of the
+/// `Nearest` extreme points: 8 positions on the sphere about `at` through `eye`, at the angle of the
 /// nearest other dependent view, so neighbouring views' fades overlap. None when there is no
 /// other dependent view (the whole hemisphere).
 fn auto_extreme_points(eye: DVec3, at: DVec3, dependent: &[(DVec3, DVec3)]) -> Option<Vec<DVec3>> {

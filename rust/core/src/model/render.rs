@@ -2,7 +2,7 @@
 //! taps, the coverage pyramid (Fig. 6), the blend function — and the per-camera texture update
 //! and textured render built on them. All of it is rebuilt lazily after each `build`.
 
-use super::{Model, Parts, read};
+use super::{Model, read};
 use crate::atlas::Atlas;
 use crate::blend::{BlendFunction, BlendPoint};
 use crate::camera::Camera;
@@ -12,7 +12,6 @@ use crate::pyramid::Pyramid;
 use crate::pyramid::fill::{self, IndependentPart};
 use crate::recon::{self, Mode, Request, Resolved};
 use crate::surface::{CORNER_UV, Surface};
-use crate::view::ViewKind;
 use glam::Vec3;
 use std::path::{Path, PathBuf};
 use std::sync::{Arc, Mutex, OnceLock};
@@ -50,6 +49,10 @@ impl RenderState {
     /// Installs a coverage pyramid made elsewhere (a loaded model has no views to make it from).
     pub(super) fn preset_coverage(&mut self, coverage: Arc<Pyramid>, layers: u32) {
         *self.coverage.get_mut().unwrap_or_else(|e| e.into_inner()) = Some((coverage, Arc::new(Resolved::new(layers))));
+    }
+    /// The centre of the surface's bounding box.
+    pub(super) fn centre(&self) -> Vec3 {
+        self.centre
     }
     pub(super) fn invalidate(&mut self) {
         *self.resolved.get_mut().unwrap_or_else(|e| e.into_inner()) = None;
@@ -116,7 +119,7 @@ impl Model {
     pub fn coverage_colors(&self) -> Result<Vec<(u64, [f32; 3])>> {
         let mut out = Vec::new();
         for mv in &self.views {
-            if read(&mv.view)?.kind() == ViewKind::Independent {
+            if read(&mv.view)?.kind().independent() {
                 out.push((mv.id, coverage_color(out.len())));
             }
         }
@@ -148,8 +151,8 @@ impl Model {
         let colors = self.coverage_colors()?;
         let recoloured: Vec<Vec<IndependentPart>> = colors
             .iter()
-            .filter_map(|(id, rgb)| match &self.cache.get(id)?.parts {
-                Parts::Independent(parts) => Some(
+            .filter_map(|(id, rgb)| match self.cache.get(id)?.parts.independent() {
+                Some(parts) => Some(
                     parts
                         .iter()
                         .map(|(k, entries)| {
@@ -163,7 +166,7 @@ impl Model {
                         })
                         .collect(),
                 ),
-                Parts::Dependent(_) => None,
+                None => None,
             })
             .collect();
         let refs: Vec<&[IndependentPart]> = recoloured.iter().map(|p| p.as_slice()).collect();
@@ -174,6 +177,7 @@ impl Model {
             unseen_color: pyramid.unseen_color,
             independent,
             dependent: Default::default(),
+            dependent_top: self.surface.layers(),
         });
         let out = (p, Arc::new(Resolved::new(self.surface.layers())));
         *c = Some(out.clone());
@@ -223,6 +227,7 @@ impl Model {
             surface,
             deformed: deformed.is_some(),
             supersample: self.settings.supersample,
+            lod_bias: self.settings.lod_bias,
         };
         let depth = crate::threads::install(threads, || {
             recon::texture(&atlas, &self.surface, &pyramid, &resolved, &req, out)

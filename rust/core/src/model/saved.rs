@@ -3,24 +3,30 @@
 //! sections, in this order:
 //!
 //! * `SETT` settings: hemisphere n (u32), supersample (u32), unseen colour (3 f32), texels per
-//!   cell (u32, 0 = the default).
+//!   cell (u32, 0 = the default), level-of-detail bias (f32), dependent strength (u8: 0
+//!   normalised, 1 report), weighting (u8: 0 uniform, 1 footprint), highest dependent layer (u32,
+//!   u32::MAX = L).
 //! * `MESH` the cleaned input mesh and layers: layers (u32), the cleaning report (zero-area faces,
 //!   non-manifold edges: u64 each), positions (count, 3 f32 each), CSR face offsets and indices
 //!   (count, u32 each). `Surface::new` of it rebuilds the same cells, so keys stay valid.
 //! * `PYRM` the pyramid: n (u32), unseen colour (3 f32); the independent layers (u32 count; per
 //!   layer the cell count m, then m keys u64, m RGB 3 f32, m weights f32, m provenance u8); the
-//!   dependent layers (u32 count; per layer m, m keys u64, m·n² RGBA 4 f32, m provenance u8).
+//!   highest dependent layer (u32); the dependent layers (u32 count; per layer m, m keys u64, m
+//!   provenance u8, m·⌈n²/64⌉ element-mask words u64, m + 1 element offsets u64, then the stored
+//!   elements: count, (P, a) 4 f16 each — see [`crate::pyramid::dependent`]).
 //! * `COVR` the coverage pyramid (`mode="coverage"`), encoded like `PYRM` with no dependent layers.
 //! * `BLND` the blend points and the c_v / c_p overrides (u8 flag + f32 each; points: count, then
 //!   position 3 f32, unit direction 3 f32, value f32).
 //! * `VIEW` a summary of each source view, for `vdtex info`: kind (u8: 0 independent, 1
-//!   dependent), K and R (9 f64 each, row-major), t (3 f64), size (2 u32), depth (f64), name (u8
+//!   dependent, 2 both), K and R (9 f64 each, row-major), t (3 f64), size (2 u32), depth (f64), name (u8
 //!   flag, then count + UTF-8 bytes).
 //!
 //! A loaded model is render-only: it has no views, `build` does nothing, adding or removing
 //! views is an error.
 
 use super::{Model, Settings, read};
+use crate::pyramid::fill::Weighting;
+use crate::pyramid::splat::Strength;
 use crate::blend::BlendPoint;
 use crate::camera::Camera;
 use crate::error::{Error, Result};
@@ -147,7 +153,7 @@ impl Model {
             .iter()
             .map(|mv| {
                 let v = read(&mv.view)?;
-                let coverage_color = (v.kind() == ViewKind::Independent).then(|| {
+                let coverage_color = v.kind().independent().then(|| {
                     independent += 1;
                     super::render::coverage_color(independent - 1)
                 });
@@ -181,7 +187,17 @@ fn write_settings(e: &mut Encoder<'_>, s: &Settings) -> io::Result<()> {
     e.u32(s.hemisphere)?;
     e.u32(s.supersample)?;
     e.slice(&s.unseen_color)?;
-    e.u32(s.texels_per_cell.unwrap_or(0))
+    e.u32(s.texels_per_cell.unwrap_or(0))?;
+    e.f32(s.lod_bias)?;
+    e.u8(match s.strength {
+        Strength::Normalised => 0,
+        Strength::Report => 1,
+    })?;
+    e.u8(match s.weighting {
+        Weighting::Uniform => 0,
+        Weighting::Footprint => 1,
+    })?;
+    e.u32(s.dependent_layers.unwrap_or(u32::MAX))
 }
 
 fn read_settings(d: &mut Decoder<'_>) -> Result<Settings> {
@@ -189,11 +205,28 @@ fn read_settings(d: &mut Decoder<'_>) -> Result<Settings> {
     let supersample = d.u32("supersample")?;
     let unseen = d.slice::<f32>(3, "unseen colour")?;
     let t = d.u32("texels per cell")?;
+    let lod_bias = d.f32("level-of-detail bias")?;
+    let strength = match d.u8("dependent strength")? {
+        0 => Strength::Normalised,
+        1 => Strength::Report,
+        x => return Err(d.corrupt(format!("settings: dependent strength {x}, expected 0 or 1"))),
+    };
+    let weighting = match d.u8("weighting")? {
+        0 => Weighting::Uniform,
+        1 => Weighting::Footprint,
+        x => return Err(d.corrupt(format!("settings: weighting {x}, expected 0 or 1"))),
+    };
+    let top = d.u32("highest dependent layer")?;
     let s = Settings {
         hemisphere,
         supersample,
         unseen_color: [unseen[0], unseen[1], unseen[2]],
         texels_per_cell: (t != 0).then_some(t),
+        lod_bias,
+        strength,
+        weighting,
+        dependent_layers: (top != u32::MAX).then_some(top),
+        memory_limit: None,
     };
     s.check().map_err(|e| d.corrupt(format!("settings: {e}")))?;
     Ok(s)
@@ -240,16 +273,17 @@ fn write_pyramid(e: &mut Encoder<'_>, p: &Pyramid) -> io::Result<()> {
         e.slice(&l.weight)?;
         e.slice(&l.provenance)?;
     }
+    e.u32(p.dependent_top)?;
     e.u32(p.dependent.len() as u32)?;
-    let n2 = (p.hemisphere * p.hemisphere) as usize;
     for l in p.dependent.iter() {
-        let m = l.keys.len();
-        if l.data.len() != m * n2 || l.provenance.len() != m {
+        if l.n != p.hemisphere || l.inconsistency().is_some() {
             return Err(inconsistent("dependent layer"));
         }
         e.vec(&l.keys)?;
-        e.slice(&l.data)?;
         e.slice(&l.provenance)?;
+        e.slice(&l.mask)?;
+        e.slice(&l.start)?;
+        e.vec(&l.elements)?;
     }
     Ok(())
 }
@@ -301,26 +335,37 @@ fn read_pyramid(d: &mut Decoder<'_>, surface: &Surface, n: u32, what: &str) -> R
             return Err(d.corrupt(format!("{what} independent layer {k}: a cell outside the stored layer-0 cells")));
         }
     }
+    let dependent_top = d.u32(what)?;
+    if dependent_top > layers {
+        return Err(d.corrupt(format!("{what}: highest dependent layer {dependent_top}, the surface has {layers}")));
+    }
     let count = d.u32(what)?;
     if count != 0 && count != layers + 1 {
         return Err(d.corrupt(format!("{what}: {count} dependent layers, the surface has {}", layers + 1)));
     }
-    let n2 = (n * n) as usize;
+    let words = crate::pyramid::dependent::words(n);
     let mut dependent = Vec::with_capacity(count as usize);
     for k in 0..count {
         let w = format!("{what} dependent layer {k}");
-        let m = d.len(&w, 8 + 16 * n2 as u64 + 1)?;
+        let m = d.len(&w, 8 + 1 + 8 * words as u64 + 8)?;
         let keys: Vec<u64> = d.slice(m, &w)?;
-        let data: Vec<[f32; 4]> = d.slice(m * n2, &w)?;
         let provenance: Vec<u8> = d.slice(m, &w)?;
+        let mask: Vec<u64> = d.slice(m * words, &w)?;
+        let start: Vec<u64> = d.slice(m + 1, &w)?;
+        let elements: Vec<[u16; 4]> = d.vec(&w)?;
         check_cells(d, &w, &keys, &provenance, surface.num_cells(k))?;
-        dependent.push(DependentLayer { keys, data, provenance });
+        let layer = DependentLayer { keys, provenance, mask, start, elements, n };
+        if let Some(e) = layer.inconsistency() {
+            return Err(d.corrupt(format!("{w}: {e}")));
+        }
+        dependent.push(layer);
     }
     Ok(Pyramid {
         hemisphere,
         unseen_color: [unseen[0], unseen[1], unseen[2]],
         independent,
         dependent: dependent.into(),
+        dependent_top,
     })
 }
 
@@ -348,6 +393,7 @@ fn write_views(e: &mut Encoder<'_>, views: &[SavedView]) -> io::Result<()> {
         e.u8(match v.kind {
             ViewKind::Independent => 0,
             ViewKind::Dependent => 1,
+            ViewKind::Both => 2,
         })?;
         e.slice(v.camera.k().as_flattened())?;
         e.slice(v.camera.r().as_flattened())?;
@@ -372,7 +418,8 @@ fn read_views(d: &mut Decoder<'_>) -> Result<Vec<SavedView>> {
         let kind = match d.u8(&w)? {
             0 => ViewKind::Independent,
             1 => ViewKind::Dependent,
-            x => return Err(d.corrupt(format!("{w}: kind {x}, expected 0 or 1"))),
+            2 => ViewKind::Both,
+            x => return Err(d.corrupt(format!("{w}: kind {x}, expected 0, 1 or 2"))),
         };
         let mat = |d: &mut Decoder<'_>| -> Result<[[f64; 3]; 3]> {
             let a = d.slice::<f64>(9, &w)?;
@@ -388,7 +435,7 @@ fn read_views(d: &mut Decoder<'_>) -> Result<Vec<SavedView>> {
             1 => Some(d.str(&w)?),
             x => return Err(d.corrupt(format!("{w}: name flag {x}, expected 0 or 1"))),
         };
-        let coverage_color = (kind == ViewKind::Independent).then(|| {
+        let coverage_color = kind.independent().then(|| {
             independent += 1;
             super::render::coverage_color(independent - 1)
         });
@@ -407,8 +454,14 @@ mod tests {
         let dir = std::env::temp_dir().join(format!("vdtex-saved-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
         let path = dir.join("m.vdt");
-        let settings =
-            Settings { hemisphere: 4, supersample: 2, unseen_color: [0.2, 0.3, 0.4], texels_per_cell: Some(4) };
+        let settings = Settings {
+            hemisphere: 4,
+            unseen_color: [0.2, 0.3, 0.4],
+            texels_per_cell: Some(4),
+            lod_bias: 0.5,
+            dependent_layers: Some(2),
+            ..Settings::default()
+        };
         let mut m = Model::new(Arc::new(crate::surface::tests::cube()), settings).unwrap();
         assert!(matches!(m.save(&path), Err(Error::Value(e)) if e.contains("call model.build()")));
         m.build(&mut |_, _, _| {}).unwrap();

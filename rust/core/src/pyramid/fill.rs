@@ -1,14 +1,13 @@
 //! Views fill the cells they see (§6.1): each view adds its masked cell colours at its two
-//! bracketing layers with its depth shares — to the independent pyramid, or, through its fade,
-//! to every element of the cell's hemisphere array.
+//! bracketing layers with its depth shares — to the independent pyramid, or, through its fades,
+//! to the hemisphere arrays of the dependent one ([`super::splat`]). Beyond the report, a view's
+//! cells can also be weighted by how well it sees them ([`Weighting::Footprint`]).
 
-use super::{DependentLayer, IndependentLayer, cell_frame, concat, provenance};
+use super::{Cursor, IndependentLayer, concat, provenance};
 use crate::error::Result;
-use crate::fade::{FadeCurve, fade};
-use crate::hemisphere::{self, Frame};
 use crate::surface::Surface;
 use crate::view::View;
-use glam::{DVec3, Vec2, Vec3};
+use glam::Vec2;
 use rayon::prelude::*;
 
 /// One view's weighted colours at one layer: (key, [w·m·r, w·m·g, w·m·b, w·m]) in key order.
@@ -17,52 +16,167 @@ pub type Entries = Vec<(u64, [f32; 4])>;
 /// A view's entries at one layer: (layer, entries).
 pub type IndependentPart = (u32, Entries);
 
-/// One view's hemisphere contributions at one layer: keys and n² elements per key
-/// ([w·m·f·r, w·m·f·g, w·m·f·b, w·m·f]).
+/// One dependent view's contribution at one layer: its entries (as an independent view's) and
+/// each cell's mask, which the strength α of [`super::splat`] is made of.
+#[derive(Clone, Debug, Default, PartialEq)]
 pub struct DependentPart {
     pub layer: u32,
-    pub keys: Vec<u64>,
-    pub data: Vec<[f32; 4]>,
+    /// The view's depth share at this layer.
+    pub share: f32,
+    pub entries: Entries,
+    pub mask: Vec<f32>,
 }
 
-/// Independent contributions of a view at its bracketing layers (depth share 1 − f and f), from
-/// one pass over its cache in parallel chunks.
-pub fn independent_parts(view: &View) -> Result<Vec<IndependentPart>> {
-    let shares: Vec<(u32, f32)> = view.depth_weights().into_iter().filter(|s| s.1 > 0.0).collect();
+impl DependentPart {
+    pub fn bytes(&self) -> usize {
+        self.entries.len() * 24 + self.mask.len() * 4
+    }
+}
+
+/// How a view's cells count against other views' (DESIGN.md §4, "Captures").
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Weighting {
+    /// Every view alike: depth share × mask (the report).
+    Uniform,
+    /// Also by the view's pixels per unit of surface at the cell, cos θ · r / z³ · fx·fy
+    /// (foreshortening and distance, as ULR and mvs-texturing weigh views): a sharper view of a
+    /// cell counts more than a grazing or distant one.
+    Footprint,
+}
+
+impl std::str::FromStr for Weighting {
+    type Err = crate::error::Error;
+    fn from_str(s: &str) -> Result<Weighting> {
+        match s {
+            "uniform" => Ok(Weighting::Uniform),
+            "footprint" => Ok(Weighting::Footprint),
+            _ => Err(crate::error::Error::Value(format!("weighting must be \"uniform\" or \"footprint\", got {s:?}"))),
+        }
+    }
+}
+
+/// Per layer-0 cell a view sees, the weight of its pixels there (1 for uniform weighting): the
+/// footprint at the cell's centre, shared by all its descendants (the angle and distance change
+/// little within a layer-0 cell, and a per-cell estimate at fine layers would be noisy).
+pub struct BaseWeights {
+    cells: Vec<u64>,
+    weight: Vec<f32>,
+}
+
+impl BaseWeights {
+    pub fn new(surface: &Surface, view: &View, weighting: Weighting) -> BaseWeights {
+        let cells: Vec<u64> = view.base_cells().into_iter().map(u64::from).collect();
+        let cam = view.camera();
+        let eye = cam.position();
+        let ffxy = cam.fx() * cam.fy();
+        let weight = match weighting {
+            Weighting::Uniform => vec![1.0; cells.len()],
+            Weighting::Footprint => cells
+                .par_iter()
+                .map(|&c| {
+                    let p = surface.point(c as u32, Vec2::splat(0.5)).as_dvec3();
+                    let (normal, _) = surface.frame(c as u32, Vec2::splat(0.5));
+                    let to_cam = eye - p;
+                    let r = to_cam.length().max(1e-12);
+                    // Cells the view sees with the smooth normal turned away still count a little.
+                    let cos = (normal.as_dvec3().dot(to_cam) / r).max(0.05);
+                    let z = cam.to_camera(p).z.max(1e-9 * r);
+                    (cos * r / (z * z * z) * ffxy) as f32
+                })
+                .collect(),
+        };
+        BaseWeights { cells, weight }
+    }
+
+    /// A cursor for looking up the weights of ascending cells of one layer.
+    pub fn lookup(&self, k: u32) -> BaseLookup<'_> {
+        BaseLookup { base: self, cursor: Cursor::new(&self.cells), shift: 2 * k }
+    }
+}
+
+pub struct BaseLookup<'a> {
+    base: &'a BaseWeights,
+    cursor: Cursor<'a>,
+    shift: u32,
+}
+
+impl BaseLookup<'_> {
+    /// The weight of layer-k cell `key` (ascending between calls).
+    #[inline]
+    pub fn weight(&mut self, key: u64) -> f32 {
+        self.cursor.find(key >> self.shift).map_or(1.0, |i| self.base.weight[i])
+    }
+}
+
+/// The view's layers and depth shares with the level-of-detail `bias`, layers above `cap`
+/// moved down to it (their shares added), zero shares dropped; ascending.
+pub fn shares(view: &View, bias: f64, cap: u32) -> Vec<(u32, f32)> {
+    let mut out: Vec<(u32, f32)> = Vec::with_capacity(2);
+    for (k, w) in view.depth_weights_at(bias) {
+        if w <= 0.0 {
+            continue;
+        }
+        let k = k.min(cap);
+        match out.iter_mut().find(|s| s.0 == k) {
+            Some(s) => s.1 += w,
+            None => out.push((k, w)),
+        }
+    }
+    out
+}
+
+/// A view's contributions at `shares` (layer, depth share): per layer its entries and, with
+/// `masks`, each cell's mask — from one pass over its cache in parallel chunks.
+pub fn parts(view: &View, shares: &[(u32, f32)], base: &BaseWeights, masks: bool) -> Result<Vec<DependentPart>> {
     let chunks = view.cell_chunks(&shares.iter().map(|s| s.0).collect::<Vec<_>>())?;
-    let share_of: Vec<f32> =
-        chunks.layers().iter().map(|k| shares.iter().find(|s| s.0 == *k).map_or(0.0, |s| s.1)).collect();
-    let per_chunk: Vec<Vec<Entries>> = (0..chunks.len())
+    let levels = chunks.layers().to_vec();
+    let share_of: Vec<f32> = levels.iter().map(|k| shares.iter().find(|s| s.0 == *k).map_or(0.0, |s| s.1)).collect();
+    let per_chunk: Vec<Vec<(Entries, Vec<f32>)>> = (0..chunks.len())
         .into_par_iter()
         .map(|c| {
             // Sized for the most cells the chunk can hold, so the lists never grow by copying.
-            let mut out: Vec<Entries> =
-                (0..share_of.len()).map(|l| Vec::with_capacity(chunks.max_cells(c, l))).collect();
+            let mut out: Vec<(Entries, Vec<f32>)> = (0..levels.len())
+                .map(|l| {
+                    let n = chunks.max_cells(c, l);
+                    (Vec::with_capacity(n), if masks { Vec::with_capacity(n) } else { Vec::new() })
+                })
+                .collect();
+            let mut looks: Vec<BaseLookup<'_>> = levels.iter().map(|&k| base.lookup(k)).collect();
             chunks.visit(c, |level, key, rgb, m| {
                 if m > 0.0 {
-                    out[level].push((key, entry(share_of[level], rgb, m)));
+                    let w = share_of[level] * looks[level].weight(key);
+                    out[level].0.push((key, entry(w, rgb, m)));
+                    if masks {
+                        out[level].1.push(m);
+                    }
                 }
             });
             out
         })
         .collect();
-    let mut by_level: Vec<Vec<Entries>> = share_of.iter().map(|_| Vec::new()).collect();
-    for lists in per_chunk {
-        for (all, l) in by_level.iter_mut().zip(lists) {
-            all.push(l);
-        }
-    }
     Ok(shares
         .iter()
-        .map(|&(k, _)| {
-            let level = chunks.layers().iter().position(|&x| x == k).expect("a layer asked for");
-            (k, concat(by_level[level].iter().map(Vec::as_slice)))
+        .map(|&(k, share)| {
+            let level = levels.iter().position(|&x| x == k).expect("a layer asked for");
+            DependentPart {
+                layer: k,
+                share,
+                entries: concat(per_chunk.iter().map(|p| p[level].0.as_slice())),
+                mask: concat(per_chunk.iter().map(|p| p[level].1.as_slice())),
+            }
         })
         .collect())
 }
 
-/// A view cell's contribution at a layer where the view's depth share is `w`: its colour and
-/// mask `m` weighted by w·m.
+/// Independent contributions of a view at its bracketing layers (with the level-of-detail
+/// `bias`; depth share 1 − f and f).
+pub fn independent_parts(view: &View, bias: f64, base: &BaseWeights) -> Result<Vec<IndependentPart>> {
+    let s = shares(view, bias, u32::MAX);
+    Ok(parts(view, &s, base, false)?.into_iter().map(|p| (p.layer, p.entries)).collect())
+}
+
+/// A view cell's contribution at a layer where the view's weight is `w` (depth share × base
+/// weight): its colour and mask `m` weighted by w·m.
 #[inline]
 pub fn entry(w: f32, rgb: [f32; 3], m: f32) -> [f32; 4] {
     let wm = w * m;
@@ -161,134 +275,6 @@ fn accumulate_layer(lists: &[&[(u64, [f32; 4])]]) -> Sums {
     }
 }
 
-/// Where a dependent view is valid: its extreme points (camera positions) and fade curve.
-/// `None` means the whole visible hemisphere with fade 1.
-pub struct Validity<'a> {
-    pub extreme_points: Option<&'a [DVec3]>,
-    pub curve: &'a FadeCurve,
-}
-
-/// Disk position of the direction from `p` towards `target`, in `frame`.
-#[inline]
-pub fn disk_towards(frame: &Frame, p: Vec3, target: DVec3) -> Vec2 {
-    let d = (target - p.as_dvec3()).normalize_or_zero().as_vec3();
-    hemisphere::to_disk(frame.to_local(d))
-}
-
-/// Hemisphere contributions of a dependent view at its bracketing layers.
-pub fn dependent_parts(surface: &Surface, view: &View, validity: &Validity<'_>, n: u32) -> Result<Vec<DependentPart>> {
-    let n2 = (n * n) as usize;
-    let eye = view.camera().position();
-    let centres: Vec<Vec2> = (0..n)
-        .flat_map(|a| (0..n).map(move |b| hemisphere::clamp_to_disk(hemisphere::element_centre(n, a, b))))
-        .collect();
-    let mut out = Vec::new();
-    let shares: Vec<(u32, f32)> = view.depth_weights().into_iter().filter(|s| s.1 > 0.0).collect();
-    let colours = view.cell_colors_at(&shares.iter().map(|s| s.0).collect::<Vec<_>>())?;
-    for (&(k, w), c) in shares.iter().zip(colours) {
-        let cells: Vec<(u64, Vec<[f32; 4]>)> = (0..c.keys.len())
-            .into_par_iter()
-            .filter(|&i| c.mask[i] > 0.0)
-            .filter_map(|i| {
-                let key = c.keys[i];
-                let (cell, ci, cj) = crate::cells::unkey(key, k);
-                let p = surface.point(cell, super::centre_uv(k, ci, cj));
-                let frame = cell_frame(surface, key, k);
-                let q0 = disk_towards(&frame, p, eye);
-                let poly: Option<Vec<Vec2>> =
-                    validity.extreme_points.map(|e| e.iter().map(|&x| disk_towards(&frame, p, x)).collect());
-                let wm = w * c.mask[i];
-                let rgb = c.rgb[i];
-                let mut any = false;
-                let arr: Vec<[f32; 4]> = centres
-                    .iter()
-                    .map(|&e| {
-                        let f = match &poly {
-                            Some(poly) => fade(poly, q0, e, validity.curve),
-                            None => 1.0,
-                        };
-                        let a = wm * f;
-                        any |= a > 0.0;
-                        [a * rgb[0], a * rgb[1], a * rgb[2], a]
-                    })
-                    .collect();
-                any.then_some((key, arr))
-            })
-            .collect();
-        let mut part = DependentPart {
-            layer: k,
-            keys: Vec::with_capacity(cells.len()),
-            data: Vec::with_capacity(cells.len() * n2),
-        };
-        for (key, arr) in cells {
-            part.keys.push(key);
-            part.data.extend(arr);
-        }
-        out.push(part);
-    }
-    Ok(out)
-}
-
-/// Sums dependent parts per layer (view order kept). Values are still sums: [`normalise`] turns
-/// them into colours once the independent pyramid is complete.
-pub fn accumulate_dependent(parts: &[&[DependentPart]], layers: u32, n: u32) -> Vec<DependentLayer> {
-    let n2 = (n * n) as usize;
-    (0..=layers)
-        .into_par_iter()
-        .map(|k| {
-            // (key, view, index in that view's part), sorted by key then view.
-            let mut refs: Vec<(u64, usize, usize, usize)> = Vec::new();
-            for (v, vp) in parts.iter().enumerate() {
-                for (pi, p) in vp.iter().enumerate().filter(|(_, p)| p.layer == k) {
-                    refs.extend(p.keys.iter().enumerate().map(|(i, &key)| (key, v, pi, i)));
-                }
-            }
-            refs.sort_unstable();
-            let mut layer = DependentLayer::default();
-            let mut i = 0;
-            while i < refs.len() {
-                let key = refs[i].0;
-                let mut acc = vec![[0.0f32; 4]; n2];
-                while i < refs.len() && refs[i].0 == key {
-                    let (_, v, pi, idx) = refs[i];
-                    let src = &parts[v][pi].data[idx * n2..(idx + 1) * n2];
-                    for (a, s) in acc.iter_mut().zip(src) {
-                        for c in 0..4 {
-                            a[c] += s[c];
-                        }
-                    }
-                    i += 1;
-                }
-                layer.keys.push(key);
-                layer.data.extend(acc);
-                layer.provenance.push(provenance::VIEW);
-            }
-            layer
-        })
-        .collect()
-}
-
-/// The α rule of §6.1, stored so that it needs no independent colour: each element becomes
-/// (P, a) with a = min(α, 1) and P = the dependent colour × a — where α ≥ 1 the normalised colour
-/// (a = 1), where α < 1 the weighted sum itself. The colour shown is P + (1 − a)·independent
-/// ([`shown`]), exactly the report's rule, and (P, a) average linearly under flood fill and
-/// filtering, so the dependent pyramid never depends on the independent one.
-pub fn normalise(layer: &mut DependentLayer) {
-    layer.data.par_iter_mut().for_each(|e| {
-        let alpha = e[3];
-        if alpha >= 1.0 {
-            *e = [e[0] / alpha, e[1] / alpha, e[2] / alpha, 1.0];
-        }
-    });
-}
-
-/// The colour a stored element (P, a) shows over the cell's independent colour.
-#[inline]
-pub fn shown(e: [f32; 4], indep: [f32; 3]) -> [f32; 3] {
-    let rest = 1.0 - e[3];
-    [e[0] + rest * indep[0], e[1] + rest * indep[1], e[2] + rest * indep[2]]
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -305,24 +291,5 @@ mod tests {
         assert!((l3.rgb[0][0] - 0.3 / 1.2).abs() < 1e-6 && (l3.rgb[0][1] - 0.9 / 1.2).abs() < 1e-6);
         assert!((l3.weight[0] - 1.2).abs() < 1e-6);
         assert!(layers[0].keys.is_empty() && layers[1].keys.is_empty());
-    }
-
-    #[test]
-    fn alpha_below_one_blends_in_the_rest_of_the_independent_colour() {
-        // Two cells with 1×1 arrays: α = 0.4 and α = 3.
-        let mut l = DependentLayer {
-            keys: vec![3, 4],
-            data: vec![[0.2, 0.0, 0.0, 0.4], [1.5, 0.0, 3.0, 3.0]],
-            provenance: vec![1, 1],
-        };
-        normalise(&mut l);
-        let indep = [0.0, 1.0, 0.5];
-        // α = 0.4 with colour (0.5, 0, 0): 0.4·(0.5, 0, 0) + 0.6·(0, 1, 0.5).
-        let e = shown(l.data[0], indep);
-        assert!((e[0] - 0.2).abs() < 1e-6 && (e[1] - 0.6).abs() < 1e-6 && (e[2] - 0.3).abs() < 1e-6);
-        assert_eq!(l.data[0][3], 0.4);
-        // α ≥ 1: normalised, the independent colour plays no part.
-        assert_eq!(l.data[1], [0.5, 0.0, 1.0, 1.0]);
-        assert_eq!(shown(l.data[1], indep), [0.5, 0.0, 1.0]);
     }
 }

@@ -73,6 +73,7 @@ pub fn filter_dependent(surface: &Surface, fine: &DependentLayer, coarse: &mut D
             let to = cell_frame(surface, p, k);
             let mut num = vec![[0.0f32; 4]; n2]; // Σ area·P, Σ area·a
             let mut tmp = vec![[0.0f32; 4]; n2];
+            let mut src = vec![[0.0f32; 4]; n2];
             let mut area_all = 0.0f32;
             for q in 0..4 {
                 let child = (p << 2) | q;
@@ -80,7 +81,8 @@ pub fn filter_dependent(surface: &Surface, fine: &DependentLayer, coarse: &mut D
                 area_all += a;
                 if let Some(i) = fine.find(child) {
                     // (P, a) is premultiplied already: weightless elements add nothing.
-                    resample(fine.array(i, n2), &cell_frame(surface, child, k + 1), &to, n, &mut tmp);
+                    fine.array_into(i, &mut src);
+                    resample(&src, &cell_frame(surface, child, k + 1), &to, n, &mut tmp);
                     for (s, t) in num.iter_mut().zip(&tmp) {
                         for c in 0..4 {
                             s[c] += a * t[c];
@@ -96,11 +98,9 @@ pub fn filter_dependent(surface: &Surface, fine: &DependentLayer, coarse: &mut D
         .collect();
     let start = coarse.keys.len();
     for (p, arr) in parents.into_iter().zip(arrays) {
-        coarse.keys.push(p);
-        coarse.data.extend(arr);
-        coarse.provenance.push(provenance::FILTERED);
+        coarse.push(p, &arr, provenance::FILTERED);
     }
-    sort_dependent(coarse, n2, &[0, start]);
+    sort_dependent(coarse, &[0, start]);
 }
 
 #[cfg(test)]
@@ -154,19 +154,21 @@ mod tests {
         // The child has weight only in element 0.
         let mut arr = vec![[0.0f32; 4]; 4];
         arr[0] = [1.0, 0.0, 0.0, 1.0];
-        let fine = DependentLayer { keys: vec![child], data: arr, provenance: vec![provenance::VIEW] };
-        let mut coarse = DependentLayer::default();
+        let mut fine = DependentLayer::new(n);
+        fine.push(child, &arr, provenance::VIEW);
+        let mut coarse = DependentLayer::new(n);
         filter_dependent(&s, &fine, &mut coarse, 1, n);
         assert_eq!(coarse.keys, vec![child >> 2]);
-        let has = coarse.data.iter().filter(|e| e[3] > 0.0).count();
+        let data = coarse.array(0);
+        let has = data.iter().filter(|e| e[3] > 0.0).count();
         assert!(has >= 1);
         let blue = [0.0, 0.0, 1.0];
-        for e in &coarse.data {
-            let shown = crate::pyramid::fill::shown(*e, blue);
+        for e in &data {
+            let shown = crate::pyramid::splat::shown(*e, blue);
             if e[3] > 0.0 {
                 // Red premultiplied by the weight that came down, the rest independent blue.
-                assert!((e[0] - e[3]).abs() < 1e-5 && e[2].abs() < 1e-5);
-                assert!(e[3] <= 0.25 + 1e-5); // one child of four by area, cube cells equal
+                assert!((e[0] - e[3]).abs() < 1e-3 && e[2].abs() < 1e-5);
+                assert!(e[3] <= 0.25 + 1e-3); // one child of four by area, cube cells equal
                 assert!((shown[0] - e[3]).abs() < 1e-5 && (shown[2] - (1.0 - e[3])).abs() < 1e-5);
             } else {
                 assert_eq!(*e, [0.0; 4]);

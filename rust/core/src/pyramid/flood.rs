@@ -110,9 +110,11 @@ pub fn flood_dependent(surface: &Surface, layer: &mut DependentLayer, k: u32, ri
                 let to = cell_frame(surface, *key, k);
                 let mut acc = vec![[0.0f32; 4]; n2];
                 let mut tmp = vec![[0.0f32; 4]; n2];
+                let mut src = vec![[0.0f32; 4]; n2];
                 for &i in nb {
                     let from = cell_frame(surface, layer.keys[i], k);
-                    resample(layer.array(i, n2), &from, &to, n, &mut tmp);
+                    layer.array_into(i, &mut src);
+                    resample(&src, &from, &to, n, &mut tmp);
                     for (a, t) in acc.iter_mut().zip(&tmp) {
                         for c in 0..4 {
                             a[c] += t[c] / nb.len() as f32;
@@ -125,15 +127,13 @@ pub fn flood_dependent(surface: &Surface, layer: &mut DependentLayer, k: u32, ri
         let start = layer.keys.len();
         let mut keys = Vec::with_capacity(next.len());
         for ((key, _), arr) in next.into_iter().zip(arrays) {
-            layer.keys.push(key);
-            layer.data.extend(arr);
-            layer.provenance.push(provenance::FLOOD);
+            layer.push(key, &arr, provenance::FLOOD);
             keys.push(key);
         }
         filled.add_ring(keys, start);
     }
     let starts: Vec<usize> = filled.rings.iter().map(|r| r.1).collect();
-    sort_dependent(layer, n2, &starts);
+    sort_dependent(layer, &starts);
 }
 
 /// The order that merges consecutive sorted runs of `keys` (starting at `starts`) into one
@@ -172,14 +172,12 @@ pub(super) fn sort_independent(layer: &mut IndependentLayer, starts: &[usize]) {
     layer.provenance = order.iter().map(|&i| layer.provenance[i]).collect();
 }
 
-pub(super) fn sort_dependent(layer: &mut DependentLayer, n2: usize, starts: &[usize]) {
+pub(super) fn sort_dependent(layer: &mut DependentLayer, starts: &[usize]) {
     if starts.len() <= 1 {
         return;
     }
     let order = merged_order(&layer.keys, starts);
-    layer.keys = order.iter().map(|&i| layer.keys[i]).collect();
-    layer.provenance = order.iter().map(|&i| layer.provenance[i]).collect();
-    layer.data = order.iter().flat_map(|&i| layer.data[i * n2..(i + 1) * n2].iter().copied()).collect();
+    *layer = layer.permuted(&order);
 }
 #[cfg(test)]
 mod tests {
@@ -245,13 +243,12 @@ mod tests {
         let n = 4;
         let seed = crate::cells::key(0, 0, 0, 1);
         // A constant array stays constant whatever the frames.
-        let mut layer = DependentLayer {
-            keys: vec![seed],
-            data: vec![[0.3, 0.6, 0.9, 1.0]; 16],
-            provenance: vec![provenance::VIEW],
-        };
+        let mut layer = DependentLayer::new(n);
+        layer.push(seed, &[[0.3, 0.6, 0.9, 1.0]; 16], provenance::VIEW);
         flood_dependent(&s, &mut layer, 1, 1, n);
         assert_eq!(layer.keys.len(), 5);
-        assert!(layer.data.iter().all(|e| (e[0] - 0.3).abs() < 1e-5 && (e[3] - 1.0).abs() < 1e-5));
+        for i in 0..layer.len() {
+            assert!(layer.array(i).iter().all(|e| (e[0] - 0.3).abs() < 1e-3 && (e[3] - 1.0).abs() < 1e-3));
+        }
     }
 }

@@ -8,10 +8,12 @@
 //! still-missing cells ([`filter`]); then bottom-up, cells still missing take the upsampled value
 //! ([`upsample`]). Every cell records its [`provenance`].
 
+pub mod dependent;
 pub mod fill;
 pub mod filter;
 pub mod flood;
 pub mod repaint;
+pub mod splat;
 pub mod update;
 pub mod upsample;
 
@@ -57,23 +59,7 @@ impl IndependentLayer {
     }
 }
 
-/// One layer of hemisphere arrays, sparse: cell `i` holds `data[i·n²..(i+1)·n²]`, each element
-/// RGB + weight (α), element (a, b) at index a·n + b (see [`crate::hemisphere`]).
-#[derive(Clone, Debug, Default, PartialEq)]
-pub struct DependentLayer {
-    pub keys: Vec<u64>,
-    pub data: Vec<[f32; 4]>,
-    pub provenance: Vec<u8>,
-}
-
-impl DependentLayer {
-    pub fn find(&self, key: u64) -> Option<usize> {
-        self.keys.binary_search(&key).ok()
-    }
-    pub fn array(&self, i: usize, n2: usize) -> &[[f32; 4]] {
-        &self.data[i * n2..(i + 1) * n2]
-    }
-}
+pub use dependent::DependentLayer;
 
 /// A set of cell keys of one layer: a bitmap where the layer is small enough (2^31 cells, a
 /// 256 MiB bitmap at most, allocated lazily by the OS), a hash set beyond.
@@ -151,9 +137,10 @@ where
     out
 }
 
-/// Bytes one stored dependent cell takes: n² elements of 4 f32, its key and provenance.
+/// Bytes one stored dependent cell takes besides its stored elements (8 bytes each, four f16):
+/// its key, provenance, element offset and n² mask bits.
 pub fn dependent_bytes_per_cell(n: u32) -> usize {
-    (n * n) as usize * 16 + 8 + 1
+    8 + 1 + 8 + 8 * dependent::words(n)
 }
 
 /// The built intermediate data.
@@ -164,6 +151,9 @@ pub struct Pyramid {
     pub independent: Vec<IndependentLayer>,
     /// Shared between builds that changed independent views only.
     pub dependent: std::sync::Arc<Vec<DependentLayer>>,
+    /// The highest layer that holds hemisphere arrays: finer layers show their independent
+    /// colour plus this layer's dependent offset (see [`crate::recon`]).
+    pub dependent_top: u32,
 }
 
 /// Centre (u, v) of a layer-k cell (i, j).
@@ -209,7 +199,7 @@ impl Pyramid {
     /// Bytes held by the stored data.
     pub fn bytes(&self) -> usize {
         let i: usize = self.independent.iter().map(|l| l.len() * (8 + 12 + 4 + 1)).sum();
-        let d: usize = self.dependent.iter().map(|l| l.keys.len() * 9 + l.data.len() * 16).sum();
+        let d: usize = self.dependent.iter().map(DependentLayer::bytes).sum();
         i + d
     }
 }

@@ -6,7 +6,7 @@
 //! What depends on those cells (flood and filtered cells) is redone by
 //! [`super::update::refill_independent`] from the marks left here.
 
-use super::fill::{IndependentPart, Sums, colour, entry};
+use super::fill::{BaseLookup, BaseWeights, IndependentPart, Sums, colour, entry};
 use super::update::split_at_cuts;
 use super::{Cursor, IndependentLayer, concat};
 use crate::error::Result;
@@ -54,6 +54,7 @@ fn slots_in(entries: &[(u64, [f32; 4])], keys: &[u64]) -> Option<Vec<u32>> {
 /// and the pieces of the sums and of the layer those slots fall in (each at its offset).
 struct Piece<'a> {
     share: f32,
+    base: BaseLookup<'a>,
     entries: &'a mut [(u64, [f32; 4])],
     in_sums: &'a [u32],
     in_layer: &'a [u32],
@@ -80,7 +81,7 @@ impl Piece<'_> {
             return;
         }
         self.next += 1;
-        let new = entry(self.share, rgb, mask);
+        let new = entry(self.share * self.base.weight(key), rgb, mask);
         let old = &mut self.entries[i].1;
         if *old == new {
             return;
@@ -101,20 +102,24 @@ impl Piece<'_> {
 }
 
 /// Re-images `view` (the same camera and geometry, a new image) in `part`, its cached
-/// contributions, whose entries sit at `slots`: updates `sums`, the view cells' colours and
+/// contributions (made with level-of-detail `bias` and base weights `base`), whose entries sit
+/// at `slots`: updates `sums`, the view cells' colours and
 /// weights in `layers`, and marks those cells in `marks` (one byte per cell of each layer).
 /// Returns the number of changed cells per layer, or `None` if the view's cells or masks differ
 /// from `part` (the image's alpha went to or from zero somewhere): then `part`, `sums`,
 /// `layers` and `marks` are partly updated and the caller must build from scratch.
+#[allow(clippy::too_many_arguments)]
 pub fn repaint(
     view: &View,
+    bias: f64,
+    base: &BaseWeights,
     part: &mut [IndependentPart],
     slots: &Slots,
     sums: &mut [Sums],
     layers: &mut [IndependentLayer],
     marks: &mut [Vec<u8>],
 ) -> Result<Option<Vec<usize>>> {
-    let shares: Vec<(u32, f32)> = view.depth_weights().into_iter().filter(|s| s.1 > 0.0).collect();
+    let shares = super::fill::shares(view, bias, u32::MAX);
     let ks: Vec<u32> = shares.iter().map(|s| s.0).collect();
     let in_range = |k: u32| (k as usize) < sums.len().min(layers.len()).min(marks.len());
     if part.len() != ks.len() || slots.layers.len() != ks.len() || part.iter().zip(&ks).any(|(p, &k)| p.0 != k) {
@@ -164,6 +169,7 @@ pub fn repaint(
         for (c, ((((entries, sums), rgb), weight), marks)) in pieces.enumerate() {
             per_chunk[c].push(Piece {
                 share: shares[pi].1,
+                base: base.lookup(k),
                 entries,
                 in_sums: &in_sums[cuts[c]..cuts[c + 1]],
                 in_layer: &in_layer[cuts[c]..cuts[c + 1]],

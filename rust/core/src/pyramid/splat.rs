@@ -1,0 +1,307 @@
+//! The view cells of the dependent pyramid (§6.1; DESIGN.md §4): every dependent view's cell
+//! colours spread over each cell's n×n hemisphere array through its fade, one layer at a time.
+//!
+//! A view's cached contribution is its per-cell colour and mask lists ([`DependentPart`]),
+//! whatever n is; the arrays exist only here, for the cells of one chunk of keys at a time, and
+//! leave it compacted ([`DependentLayer`]). Per element, with f the view's fade there:
+//!
+//! * colour = Σ f·w·m·c / Σ f·w·m (w: depth share × base weight, m: mask);
+//! * α = Σ f·m ([`Strength::Normalised`]: a view shows at full strength from its own camera at
+//!   any depth, its depth shares only weigh it against other views) or Σ f·share·m
+//!   ([`Strength::Report`], the report's rule: a view between two layers shows at part strength
+//!   on each);
+//! * stored as (P, a) = (min(α, 1)·colour, min(α, 1)): shown as P + (1 − a)·independent
+//!   ([`shown`]), exactly the report's "α ≥ 1 normalise, else add (1 − α) × the independent
+//!   colour", and (P, a) average linearly under flood fill and filtering, so the dependent
+//!   pyramid never depends on the independent one.
+
+use super::dependent::DependentLayer;
+use super::fill::DependentPart;
+use super::{cell_frame, centre_uv, provenance};
+use crate::fade::{FadeCurve, fade};
+use crate::hemisphere::{self, Frame};
+use crate::partition::{GHOST, Partition};
+use crate::surface::Surface;
+use glam::{DVec3, Vec2, Vec3};
+use rayon::prelude::*;
+
+/// How strongly dependent views show (DESIGN.md §4, "Captures").
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Strength {
+    /// α from masks and fades: the depth shares are normalised across the two bracketing layers.
+    Normalised,
+    /// α = Σ depth share × mask × fade, as the report has it.
+    Report,
+}
+
+impl std::str::FromStr for Strength {
+    type Err = crate::error::Error;
+    fn from_str(s: &str) -> crate::error::Result<Strength> {
+        match s {
+            "normalised" | "normalized" => Ok(Strength::Normalised),
+            "report" => Ok(Strength::Report),
+            _ => Err(crate::error::Error::Value(format!(
+                "dependent_strength must be \"normalised\" or \"report\", got {s:?}"
+            ))),
+        }
+    }
+}
+
+/// Where a dependent view is valid.
+#[derive(Clone, Copy, Debug)]
+pub enum Validity<'a> {
+    /// The whole visible hemisphere, fade 1.
+    Whole,
+    /// Extreme points (camera positions, in order) and a fade curve (§5, Fig. 2).
+    Polygon(&'a [DVec3], &'a FadeCurve),
+    /// One of the views whose fades are the partition of unity of [`crate::partition`].
+    Partition,
+}
+
+/// One dependent view as the splat needs it.
+pub struct SplatView<'a> {
+    pub eye: DVec3,
+    pub validity: Validity<'a>,
+    pub parts: &'a [DependentPart],
+}
+
+/// The colour a stored element (P, a) shows over the cell's independent colour.
+#[inline]
+pub fn shown(e: [f32; 4], indep: [f32; 3]) -> [f32; 3] {
+    let rest = 1.0 - e[3];
+    [e[0] + rest * indep[0], e[1] + rest * indep[1], e[2] + rest * indep[2]]
+}
+
+/// The stored element for sums over the views: colour C (Σ f·w·m·c), colour weight W (Σ f·w·m)
+/// and strength A (Σ f·m or Σ f·share·m).
+#[inline]
+pub fn element(c: [f32; 3], w: f32, a: f32) -> [f32; 4] {
+    if w <= 0.0 || a <= 0.0 {
+        return [0.0; 4];
+    }
+    let a = a.min(1.0);
+    let s = a / w;
+    [c[0] * s, c[1] * s, c[2] * s, a]
+}
+
+/// Disk position of the direction from `p` towards `target`, in `frame`.
+#[inline]
+pub fn disk_towards(frame: &Frame, p: Vec3, target: DVec3) -> Vec2 {
+    let d = (target - p.as_dvec3()).normalize_or_zero().as_vec3();
+    hemisphere::to_disk(frame.to_local(d))
+}
+
+/// Largest key range splatted by one task (cells of one chunk are handled together).
+const CHUNK: u64 = 1 << 12;
+
+/// The view cells of dependent layer k from the views' parts there. `reach` is the angle (in
+/// radians) the partition's ghosts keep outside the views' directions (about the views'
+/// spacing). Deterministic: each cell's views are summed in view order.
+pub fn splat_layer(
+    surface: &Surface,
+    views: &[SplatView<'_>],
+    k: u32,
+    n: u32,
+    strength: Strength,
+    reach: f32,
+) -> DependentLayer {
+    // Per view, its part at this layer.
+    let lists: Vec<Option<&DependentPart>> =
+        views.iter().map(|v| v.parts.iter().find(|p| p.layer == k && !p.entries.is_empty())).collect();
+    let Some(hi) = lists.iter().flatten().filter_map(|p| p.entries.last().map(|e| e.0)).max() else {
+        return DependentLayer::new(n);
+    };
+    let lo = lists.iter().flatten().filter_map(|p| p.entries.first().map(|e| e.0)).min().unwrap_or(0);
+    let centres: Vec<Vec2> = (0..n)
+        .flat_map(|a| (0..n).map(move |b| hemisphere::clamp_to_disk(hemisphere::element_centre(n, a, b))))
+        .collect();
+    let chunks: Vec<DependentLayer> = (lo / CHUNK..=hi / CHUNK)
+        .into_par_iter()
+        .map_init(
+            || Scratch::new(n),
+            |scratch, c| {
+                let (a, b) = (c * CHUNK, (c + 1) * CHUNK);
+                // Each view's entries in the chunk, then per key the (view, index) pairs (CSR).
+                let ranges: Vec<(usize, usize)> = lists
+                    .iter()
+                    .map(|l| match l {
+                        Some(p) => (p.entries.partition_point(|e| e.0 < a), p.entries.partition_point(|e| e.0 < b)),
+                        None => (0, 0),
+                    })
+                    .collect();
+                let mut out = DependentLayer::new(n);
+                let span = (b - a) as usize;
+                let mut count = std::mem::take(&mut scratch.count);
+                let mut refs = std::mem::take(&mut scratch.refs);
+                count.clear();
+                count.resize(span + 1, 0);
+                for (v, &(s, e)) in ranges.iter().enumerate() {
+                    if let Some(p) = lists[v] {
+                        for x in &p.entries[s..e] {
+                            count[(x.0 - a) as usize + 1] += 1;
+                        }
+                    }
+                }
+                for i in 0..span {
+                    count[i + 1] += count[i];
+                }
+                let total = count[span] as usize;
+                refs.clear();
+                refs.resize(total, (0, 0));
+                let fill = &mut scratch.fill;
+                fill.clear();
+                fill.extend_from_slice(&count[..span]);
+                for (v, &(s, e)) in ranges.iter().enumerate() {
+                    if let Some(p) = lists[v] {
+                        for (i, x) in p.entries[s..e].iter().enumerate() {
+                            let slot = &mut fill[(x.0 - a) as usize];
+                            refs[*slot as usize] = (v as u32, (s + i) as u32);
+                            *slot += 1;
+                        }
+                    }
+                }
+                for off in 0..span {
+                    let (s, e) = (count[off] as usize, count[off + 1] as usize);
+                    if s == e {
+                        continue;
+                    }
+                    let key = a + off as u64;
+                    splat_cell(surface, views, &lists, &refs[s..e], key, k, strength, reach, &centres, scratch);
+                    out.push(key, &scratch.arr, provenance::VIEW);
+                }
+                (scratch.count, scratch.refs) = (count, refs);
+                out
+            },
+        )
+        .collect();
+    DependentLayer::concat(n, &chunks)
+}
+
+/// Per-task buffers.
+struct Scratch {
+    count: Vec<u32>,
+    fill: Vec<u32>,
+    refs: Vec<(u32, u32)>,
+    /// Per element: Σ f·w·m·c, Σ f·w·m, Σ strength.
+    acc: Vec<([f32; 3], f32, f32)>,
+    arr: Vec<[f32; 4]>,
+    disk: Vec<Vec2>,
+    members: Vec<usize>,
+}
+
+impl Scratch {
+    fn new(n: u32) -> Scratch {
+        let n2 = (n * n) as usize;
+        Scratch {
+            count: Vec::new(),
+            fill: Vec::new(),
+            refs: Vec::new(),
+            acc: vec![([0.0; 3], 0.0, 0.0); n2],
+            arr: vec![[0.0; 4]; n2],
+            disk: Vec::new(),
+            members: Vec::new(),
+        }
+    }
+}
+
+/// One cell's array into `scratch.arr` from its views' entries `cell` ((view, entry index)).
+#[allow(clippy::too_many_arguments)]
+fn splat_cell(
+    surface: &Surface,
+    views: &[SplatView<'_>],
+    lists: &[Option<&DependentPart>],
+    cell: &[(u32, u32)],
+    key: u64,
+    k: u32,
+    strength: Strength,
+    reach: f32,
+    centres: &[Vec2],
+    scratch: &mut Scratch,
+) {
+    let (c, ci, cj) = crate::cells::unkey(key, k);
+    let p = surface.point(c, centre_uv(k, ci, cj));
+    let frame = cell_frame(surface, key, k);
+    scratch.acc.iter_mut().for_each(|a| *a = ([0.0; 3], 0.0, 0.0));
+    let add = |acc: &mut ([f32; 3], f32, f32), f: f32, e: &[f32; 4], s: f32| {
+        for ch in 0..3 {
+            acc.0[ch] += f * e[ch];
+        }
+        acc.1 += f * e[3];
+        acc.2 += f * s;
+    };
+    // The strength one view adds per unit of fade.
+    let strength_of = |v: u32, i: u32| -> f32 {
+        let part = lists[v as usize].expect("a view with an entry has a part");
+        let m = part.mask[i as usize];
+        match strength {
+            Strength::Normalised => m,
+            Strength::Report => part.share * m,
+        }
+    };
+    scratch.disk.clear();
+    scratch.members.clear();
+    for (j, &(v, i)) in cell.iter().enumerate() {
+        let view = &views[v as usize];
+        let e = lists[v as usize].expect("a view with an entry has a part").entries[i as usize].1;
+        let s = strength_of(v, i);
+        match view.validity {
+            Validity::Whole => scratch.acc.iter_mut().for_each(|acc| add(acc, 1.0, &e, s)),
+            Validity::Polygon(points, curve) => {
+                let q0 = disk_towards(&frame, p, view.eye);
+                let poly: Vec<Vec2> = points.iter().map(|&x| disk_towards(&frame, p, x)).collect();
+                for (acc, &at) in scratch.acc.iter_mut().zip(centres) {
+                    let f = fade(&poly, q0, at, curve);
+                    if f > 0.0 {
+                        add(acc, f, &e, s);
+                    }
+                }
+            }
+            Validity::Partition => {
+                scratch.disk.push(disk_towards(&frame, p, view.eye));
+                scratch.members.push(j);
+            }
+        }
+    }
+    if !scratch.members.is_empty() {
+        // Ghosts about one view spacing out: the spacing angle in disk units where the views
+        // are (the stereographic map stretches by (1 + |q|²)/2).
+        let mean = scratch.disk.iter().copied().sum::<Vec2>() / scratch.disk.len() as f32;
+        let reach_disk = 0.5 * reach * (1.0 + mean.length_squared().min(1.0));
+        let mut part = Partition::new(&scratch.disk, reach_disk);
+        for (acc, &at) in scratch.acc.iter_mut().zip(centres) {
+            for (owner, f) in part.weights(at) {
+                if owner == GHOST || f <= 0.0 {
+                    continue;
+                }
+                let (v, i) = cell[scratch.members[owner as usize]];
+                let e = lists[v as usize].expect("a view with an entry has a part").entries[i as usize].1;
+                add(acc, f, &e, strength_of(v, i));
+            }
+        }
+    }
+    for (o, acc) in scratch.arr.iter_mut().zip(&scratch.acc) {
+        *o = element(acc.0, acc.1, acc.2);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn report_strength_blends_in_the_rest_of_the_independent_colour() {
+        // The report's rule: α = 0.4 (below 1) with colour (0.5, 0, 0) shows 0.4·(0.5, 0, 0) +
+        // 0.6·independent; α = 3 is normalised and the independent colour plays no part.
+        let e = element([0.2, 0.0, 0.0], 0.4, 0.4);
+        assert!((e[0] - 0.2).abs() < 1e-6 && e[3] == 0.4);
+        let indep = [0.0, 1.0, 0.5];
+        let s = shown(e, indep);
+        assert!((s[0] - 0.2).abs() < 1e-6 && (s[1] - 0.6).abs() < 1e-6 && (s[2] - 0.3).abs() < 1e-6);
+        assert_eq!(element([1.5, 0.0, 3.0], 3.0, 3.0), [0.5, 0.0, 1.0, 1.0]);
+        assert_eq!(shown([0.5, 0.0, 1.0, 1.0], indep), [0.5, 0.0, 1.0]);
+        // Normalised strength: the colour weight (with depth shares) and α (without) differ; a
+        // view at half share but full mask and fade shows at full strength.
+        assert_eq!(element([0.25, 0.5, 0.0], 0.5, 1.0), [0.5, 1.0, 0.0, 1.0]);
+        assert_eq!(element([0.0; 3], 0.0, 0.0), [0.0; 4]);
+    }
+}
