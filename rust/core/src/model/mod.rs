@@ -342,7 +342,7 @@ impl Model {
     fn parts_of(&self, v: &View) -> Result<Parts> {
         let bias = self.settings.lod_bias as f64;
         let base = BaseWeights::new(&self.surface, v, self.settings.weighting);
-        let dependent = |v: &View| fill::parts(v, &fill::shares(v, bias, self.dependent_top()), &base, true);
+        let dependent = |v: &View| fill::dependent_parts(&self.surface, v, bias, self.dependent_top());
         Ok(match v.kind() {
             ViewKind::Independent => Parts::Independent(fill::independent_parts(v, bias, &base)?),
             ViewKind::Dependent => Parts::Dependent(dependent(v)?),

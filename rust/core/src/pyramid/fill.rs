@@ -16,20 +16,19 @@ pub type Entries = Vec<(u64, [f32; 4])>;
 /// A view's entries at one layer: (layer, entries).
 pub type IndependentPart = (u32, Entries);
 
-/// One dependent view's contribution at one layer: its entries (as an independent view's) and
-/// each cell's mask, which the strength α of [`super::splat`] is made of.
+/// One dependent view's contribution at one layer: per cell [m·r, m·g, m·b, m], its colour and
+/// mask (the weights of [`super::splat`] are applied there, per element), and the view's depth
+/// share at the layer.
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct DependentPart {
     pub layer: u32,
-    /// The view's depth share at this layer.
     pub share: f32,
     pub entries: Entries,
-    pub mask: Vec<f32>,
 }
 
 impl DependentPart {
     pub fn bytes(&self) -> usize {
-        self.entries.len() * 24 + self.mask.len() * 4
+        self.entries.len() * 24
     }
 }
 
@@ -65,6 +64,9 @@ pub struct BaseWeights {
 
 impl BaseWeights {
     pub fn new(surface: &Surface, view: &View, weighting: Weighting) -> BaseWeights {
+        if weighting == Weighting::Uniform {
+            return BaseWeights { cells: Vec::new(), weight: Vec::new() };
+        }
         let cells: Vec<u64> = view.base_cells().into_iter().map(u64::from).collect();
         let cam = view.camera();
         let eye = cam.position();
@@ -104,6 +106,9 @@ impl BaseLookup<'_> {
     /// The weight of layer-k cell `key` (ascending between calls).
     #[inline]
     pub fn weight(&mut self, key: u64) -> f32 {
+        if self.base.cells.is_empty() {
+            return 1.0;
+        }
         self.cursor.find(key >> self.shift).map_or(1.0, |i| self.base.weight[i])
     }
 }
@@ -125,30 +130,23 @@ pub fn shares(view: &View, bias: f64, cap: u32) -> Vec<(u32, f32)> {
     out
 }
 
-/// A view's contributions at `shares` (layer, depth share): per layer its entries and, with
-/// `masks`, each cell's mask — from one pass over its cache in parallel chunks.
-pub fn parts(view: &View, shares: &[(u32, f32)], base: &BaseWeights, masks: bool) -> Result<Vec<DependentPart>> {
+/// A view's entries at `shares` (layer, weight): per layer (ascending) each seen cell's colour
+/// and mask weighted by the layer's weight × the cell's base weight — from one pass over its
+/// cache in parallel chunks.
+fn entries_at(view: &View, shares: &[(u32, f32)], base: &BaseWeights) -> Result<Vec<Entries>> {
     let chunks = view.cell_chunks(&shares.iter().map(|s| s.0).collect::<Vec<_>>())?;
     let levels = chunks.layers().to_vec();
     let share_of: Vec<f32> = levels.iter().map(|k| shares.iter().find(|s| s.0 == *k).map_or(0.0, |s| s.1)).collect();
-    let per_chunk: Vec<Vec<(Entries, Vec<f32>)>> = (0..chunks.len())
+    let per_chunk: Vec<Vec<Entries>> = (0..chunks.len())
         .into_par_iter()
         .map(|c| {
             // Sized for the most cells the chunk can hold, so the lists never grow by copying.
-            let mut out: Vec<(Entries, Vec<f32>)> = (0..levels.len())
-                .map(|l| {
-                    let n = chunks.max_cells(c, l);
-                    (Vec::with_capacity(n), if masks { Vec::with_capacity(n) } else { Vec::new() })
-                })
-                .collect();
+            let mut out: Vec<Entries> = (0..levels.len()).map(|l| Vec::with_capacity(chunks.max_cells(c, l))).collect();
             let mut looks: Vec<BaseLookup<'_>> = levels.iter().map(|&k| base.lookup(k)).collect();
             chunks.visit(c, |level, key, rgb, m| {
                 if m > 0.0 {
                     let w = share_of[level] * looks[level].weight(key);
-                    out[level].0.push((key, entry(w, rgb, m)));
-                    if masks {
-                        out[level].1.push(m);
-                    }
+                    out[level].push((key, entry(w, rgb, m)));
                 }
             });
             out
@@ -156,23 +154,30 @@ pub fn parts(view: &View, shares: &[(u32, f32)], base: &BaseWeights, masks: bool
         .collect();
     Ok(shares
         .iter()
-        .map(|&(k, share)| {
+        .map(|&(k, _)| {
             let level = levels.iter().position(|&x| x == k).expect("a layer asked for");
-            DependentPart {
-                layer: k,
-                share,
-                entries: concat(per_chunk.iter().map(|p| p[level].0.as_slice())),
-                mask: concat(per_chunk.iter().map(|p| p[level].1.as_slice())),
-            }
+            concat(per_chunk.iter().map(|p| p[level].as_slice()))
         })
         .collect())
 }
 
 /// Independent contributions of a view at its bracketing layers (with the level-of-detail
-/// `bias`; depth share 1 − f and f).
+/// `bias`; depth share 1 − f and f, times the base weights).
 pub fn independent_parts(view: &View, bias: f64, base: &BaseWeights) -> Result<Vec<IndependentPart>> {
     let s = shares(view, bias, u32::MAX);
-    Ok(parts(view, &s, base, false)?.into_iter().map(|p| (p.layer, p.entries)).collect())
+    Ok(s.iter().map(|p| p.0).zip(entries_at(view, &s, base)?).collect())
+}
+
+/// Dependent contributions of a view at its bracketing layers (with `bias`), moved down to
+/// `cap` where they lie above it.
+pub fn dependent_parts(surface: &Surface, view: &View, bias: f64, cap: u32) -> Result<Vec<DependentPart>> {
+    let s = shares(view, bias, cap);
+    let unit: Vec<(u32, f32)> = s.iter().map(|p| (p.0, 1.0)).collect();
+    let base = BaseWeights::new(surface, view, Weighting::Uniform);
+    Ok(s.iter()
+        .zip(entries_at(view, &unit, &base)?)
+        .map(|(&(layer, share), entries)| DependentPart { layer, share, entries })
+        .collect())
 }
 
 /// A view cell's contribution at a layer where the view's weight is `w` (depth share × base

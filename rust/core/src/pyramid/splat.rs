@@ -5,7 +5,9 @@
 //! whatever n is; the arrays exist only here, for the cells of one chunk of keys at a time, and
 //! leave it compacted ([`DependentLayer`]). Per element, with f the view's fade there:
 //!
-//! * colour = Σ f·w·m·c / Σ f·w·m (w: depth share × base weight, m: mask);
+//! * colour = Σ f·w·m·c / Σ f·w·m, with m the view's mask of the cell and w its depth share —
+//!   or 1 for the views of a partition of unity, whose fades alone interpolate between them
+//!   (weighing them by depth or footprint as well would skew the interpolation);
 //! * α = Σ f·m ([`Strength::Normalised`]: a view shows at full strength from its own camera at
 //!   any depth, its depth shares only weigh it against other views) or Σ f·share·m
 //!   ([`Strength::Report`], the report's rule: a view between two layers shows at part strength
@@ -222,20 +224,21 @@ fn splat_cell(
     let p = surface.point(c, centre_uv(k, ci, cj));
     let frame = cell_frame(surface, key, k);
     scratch.acc.iter_mut().for_each(|a| *a = ([0.0; 3], 0.0, 0.0));
-    let add = |acc: &mut ([f32; 3], f32, f32), f: f32, e: &[f32; 4], s: f32| {
+    // e = [m·rgb, m]: adds fade × colour weight w to the colour sums and fade × strength a.
+    let add = |acc: &mut ([f32; 3], f32, f32), f: f32, e: &[f32; 4], w: f32, a: f32| {
         for ch in 0..3 {
-            acc.0[ch] += f * e[ch];
+            acc.0[ch] += f * w * e[ch];
         }
-        acc.1 += f * e[3];
-        acc.2 += f * s;
+        acc.1 += f * w * e[3];
+        acc.2 += f * a * e[3];
     };
-    // The strength one view adds per unit of fade.
-    let strength_of = |v: u32, i: u32| -> f32 {
-        let part = lists[v as usize].expect("a view with an entry has a part");
-        let m = part.mask[i as usize];
+    // A view's colour weight and strength per unit of fade and mask.
+    let weights = |v: u32, partition: bool| -> (f32, f32) {
+        let share = lists[v as usize].expect("a view with an entry has a part").share;
+        let w = if partition { 1.0 } else { share };
         match strength {
-            Strength::Normalised => m,
-            Strength::Report => part.share * m,
+            Strength::Normalised => (w, 1.0),
+            Strength::Report => (w, share),
         }
     };
     scratch.disk.clear();
@@ -243,16 +246,16 @@ fn splat_cell(
     for (j, &(v, i)) in cell.iter().enumerate() {
         let view = &views[v as usize];
         let e = lists[v as usize].expect("a view with an entry has a part").entries[i as usize].1;
-        let s = strength_of(v, i);
+        let (w, a) = weights(v, false);
         match view.validity {
-            Validity::Whole => scratch.acc.iter_mut().for_each(|acc| add(acc, 1.0, &e, s)),
+            Validity::Whole => scratch.acc.iter_mut().for_each(|acc| add(acc, 1.0, &e, w, a)),
             Validity::Polygon(points, curve) => {
                 let q0 = disk_towards(&frame, p, view.eye);
                 let poly: Vec<Vec2> = points.iter().map(|&x| disk_towards(&frame, p, x)).collect();
                 for (acc, &at) in scratch.acc.iter_mut().zip(centres) {
                     let f = fade(&poly, q0, at, curve);
                     if f > 0.0 {
-                        add(acc, f, &e, s);
+                        add(acc, f, &e, w, a);
                     }
                 }
             }
@@ -275,7 +278,8 @@ fn splat_cell(
                 }
                 let (v, i) = cell[scratch.members[owner as usize]];
                 let e = lists[v as usize].expect("a view with an entry has a part").entries[i as usize].1;
-                add(acc, f, &e, strength_of(v, i));
+                let (w, a) = weights(v, true);
+                add(acc, f, &e, w, a);
             }
         }
     }
