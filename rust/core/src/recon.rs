@@ -332,21 +332,30 @@ pub fn camera_depth(
     Some(d.clamp(0.0, layers as f64))
 }
 
-/// One layer's part of a frame: its share, its texels' independent colours, and what the
-/// dependent data adds to them — per tap cell of the dependent layer (the layer itself, or the
-/// pyramid's highest dependent layer below it) the offset its array gives for this camera.
+/// One dependent layer's part of a frame: its share and taps, and per tap cell with an array
+/// the offset that array gives the independent colour for this camera.
 struct Plan<'a> {
     share: f32,
-    texel_indep: &'a [[f32; 3]],
-    /// The dependent layer's taps, per-texel bits (does it tap a cell with an array?) and per
-    /// tap cell the index into `dep_off`.
     taps: &'a crate::atlas::Taps,
+    /// Per texel a bit: does it tap a cell with an array? Per tap cell the index into `dep_off`.
     texel_dep: &'a [u64],
     dep: &'a [u32],
     dep_off: Vec<[f32; 3]>,
-    /// Per tile: does it tap a cell whose array was looked up this frame? (Else its texels
-    /// take their camera-independent colours.)
+    /// Per tile: does it tap a cell whose array was looked up this frame?
     tile_live: Vec<bool>,
+}
+
+/// The two layers bracketing depth `d` (clamped to [0, `top`]) and their shares: ⌊d⌋ with
+/// 1 − f and ⌊d⌋ + 1 with f.
+fn bracket(d: f64, top: u32) -> Vec<(u32, f32)> {
+    let d = d.clamp(0.0, top as f64);
+    let i = (d.floor() as u32).min(top);
+    let f = (d - i as f64) as f32;
+    let mut shares = vec![(i, 1.0 - f)];
+    if f > 0.0 && i < top {
+        shares.push((i + 1, f));
+    }
+    shares
 }
 
 /// Where a cell with a hemisphere array looks its array up for a camera at `cam`: the bilinear
@@ -425,13 +434,16 @@ pub fn texture(
     let geometry = atlas.geometry(surface, req.deformed);
     let depth = camera_depth(atlas, surface, &geometry, req.camera, req.supersample).unwrap_or(0.0);
     let layers = rest.layers();
-    let d = (depth + req.lod_bias as f64).clamp(0.0, layers as f64);
-    let i = (d.floor() as u32).min(layers);
-    let f = (d - i as f64) as f32;
-    let mut shares = vec![(i, 1.0 - f)];
-    if f > 0.0 && i < layers {
-        shares.push((i + 1, f));
-    }
+    // The independent colour comes from the layers of the biased depth (cells finer than a pixel
+    // hold the average of many views); the dependent offsets from those of the depth itself
+    // (views fill their dependent layers without the bias: few views share a direction, so a
+    // cell must hold whole pixels of each), at most the pyramid's highest dependent layer.
+    let indep_shares = bracket(depth + req.lod_bias as f64, layers);
+    let dep_shares = bracket(depth, pyramid.dependent_top.min(layers));
+    let texel_indep: Vec<(f32, &[[f32; 3]])> = indep_shares
+        .iter()
+        .map(|&(k, share)| (share, resolved.layer(atlas, rest, pyramid, k).texel_indep.as_slice()))
+        .collect();
     let cam = req.camera.position().as_vec3();
     // How much of the dependent colour a cell with an array shows (the rest independent);
     // independent modes never look at the arrays.
@@ -440,45 +452,33 @@ pub fn texture(
         Mode::Full if req.blend < 1.0 => Some(req.blend),
         _ => None,
     };
-    let plans: Vec<Plan<'_>> = shares
-        .iter()
-        .map(|&(k, share)| {
-            let values = resolved.layer(atlas, rest, pyramid, k);
-            let kd = k.min(pyramid.dependent_top);
-            let dvalues = resolved.layer(atlas, rest, pyramid, kd);
-            let (dep_off, tile_live) = match mix {
-                None => (Vec::new(), Vec::new()),
-                Some(b) => {
-                    let mut dep_off = resolved.take_scratch(dvalues.dep_cells.len());
-                    let live = dependent_offsets(dvalues, pyramid, kd, surface, req.deformed, cam, b, &mut dep_off);
-                    (dep_off, live)
-                }
-            };
-            Plan {
-                share,
-                texel_indep: &values.texel_indep,
-                taps: atlas.taps(rest, kd),
-                texel_dep: &dvalues.texel_dep,
-                dep: &dvalues.dep,
-                dep_off,
-                tile_live,
-            }
-        })
-        .collect();
+    let plans: Vec<Plan<'_>> = match mix {
+        None => Vec::new(),
+        Some(b) => dep_shares
+            .iter()
+            .map(|&(k, share)| {
+                let values = resolved.layer(atlas, rest, pyramid, k);
+                let mut dep_off = resolved.take_scratch(values.dep_cells.len());
+                let tile_live = dependent_offsets(values, pyramid, k, surface, req.deformed, cam, b, &mut dep_off);
+                Plan { share, taps: atlas.taps(rest, k), texel_dep: &values.texel_dep, dep: &values.dep, dep_off, tile_live }
+            })
+            .collect(),
+    };
     let texel = |c: usize, t: usize| -> [f32; 4] {
         let mut col = Vec3::ZERO;
+        for (share, ti) in &texel_indep {
+            col += *share * Vec3::from(ti[t]);
+        }
         for plan in &plans {
-            let mut v = Vec3::from(plan.texel_indep[t]);
-            if !plan.dep_off.is_empty() && plan.tile_live[c] && plan.texel_dep[t / 64] & (1 << (t % 64)) != 0 {
+            if plan.tile_live[c] && plan.texel_dep[t / 64] & (1 << (t % 64)) != 0 {
                 let (idx, w) = (plan.taps.idx[t], plan.taps.w[t]);
                 for q in 0..4 {
                     let d = plan.dep[idx[q] as usize];
                     if d != NO_DEPENDENT {
-                        v += w[q] * Vec3::from(plan.dep_off[d as usize]);
+                        col += (plan.share * w[q]) * Vec3::from(plan.dep_off[d as usize]);
                     }
                 }
             }
-            col += plan.share * v;
         }
         [col.x, col.y, col.z, 1.0]
     };

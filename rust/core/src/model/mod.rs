@@ -56,9 +56,10 @@ pub struct Settings {
     pub unseen_color: [f32; 3],
     /// Atlas tile size T (texels per layer-0 cell side); `None` = [`crate::atlas::default_texels_per_cell`].
     pub texels_per_cell: Option<u32>,
-    /// Level-of-detail bias: views fill, and cameras read, the layers bracketing their depth plus
-    /// this many (cells finer than a pixel keep the photos' detail through the resampling); 0 is
-    /// the report's rule.
+    /// Level-of-detail bias of the independent pyramid: views fill, and cameras read, its layers
+    /// bracketing their depth plus this many (cells finer than a pixel, each the average of many
+    /// views, keep the photos' detail through the resampling); 0 is the report's rule. Dependent
+    /// data stays at the layers of the depth itself.
     pub lod_bias: f32,
     /// How strongly dependent views show (α of §6.1).
     pub strength: Strength,
@@ -342,7 +343,8 @@ impl Model {
     fn parts_of(&self, v: &View) -> Result<Parts> {
         let bias = self.settings.lod_bias as f64;
         let base = BaseWeights::new(&self.surface, v, self.settings.weighting);
-        let dependent = |v: &View| fill::dependent_parts(&self.surface, v, bias, self.dependent_top());
+        // Dependent views fill the layers of their depth itself (see recon::texture).
+        let dependent = |v: &View| fill::dependent_parts(&self.surface, v, 0.0, self.dependent_top());
         Ok(match v.kind() {
             ViewKind::Independent => Parts::Independent(fill::independent_parts(v, bias, &base)?),
             ViewKind::Dependent => Parts::Dependent(dependent(v)?),
