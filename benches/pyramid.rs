@@ -72,7 +72,7 @@ fn camera(i: usize, size: (u32, u32)) -> Camera {
 }
 
 fn model(surface: &Arc<Surface>, mesh: &GpuMesh) -> Model {
-    let settings = Settings { hemisphere: 8, supersample: 2, unseen_color: [0.5; 3], texels_per_cell: None };
+    let settings = Settings::default();
     let mut m = Model::new(surface.clone(), settings).expect("model");
     for i in 0..VIEWS {
         let v = View::new(surface, mesh, camera(i, SIZE), image(i, SIZE), ViewKind::Independent, 2).expect("view");
@@ -106,14 +106,19 @@ fn benches(c: &mut Criterion) {
 
     let mut g = c.benchmark_group("pyramid");
     g.sample_size(10).measurement_time(Duration::from_secs(8));
+    let (bias, weighting) = (m.settings().lod_bias as f64, m.settings().weighting);
+    let parts = |v: &View| {
+        let base = fill::BaseWeights::new(&surface, v, weighting);
+        fill::independent_parts(v, bias, &base).expect("parts")
+    };
     let independent: Vec<_> = views
         .iter()
         .filter(|v| v.read().expect("lock").kind() == ViewKind::Independent)
-        .map(|v| fill::independent_parts(&v.read().expect("lock")).expect("parts"))
+        .map(|v| parts(&v.read().expect("lock")))
         .collect();
     g.bench_function("fill: one 1 MP view's contributions", |b| {
         let v = views[1].read().expect("lock");
-        b.iter(|| black_box(fill::independent_parts(&v).expect("parts")))
+        b.iter(|| black_box(parts(&v)))
     });
     let refs: Vec<&[fill::IndependentPart]> = independent.iter().map(|p| p.as_slice()).collect();
     g.bench_function(format!("fill: sum {} independent views", refs.len()), |b| {

@@ -72,7 +72,7 @@ pub fn model(
     size: (u32, u32),
 ) -> Model {
     let mesh = GpuMesh::new(surface).expect("gpu mesh");
-    let settings = Settings { hemisphere: 8, supersample: 2, unseen_color: [0.5; 3], texels_per_cell };
+    let settings = Settings { texels_per_cell, ..Settings::default() };
     let mut m = Model::new(surface.clone(), settings).expect("model");
     let total = independent + dependent;
     for i in 0..total {

@@ -236,7 +236,9 @@ def _vdtex_scores(
     """vdtex's held-out scores on `test` built from `train`, with `vdtex eval` options."""
     from vdtex.cli import parser
 
-    opts = parser().parse_args(["eval", "--mesh", args.mesh, "--colmap", "x", "--images", "x", *shlex.split(args.vdtex)])
+    opts = parser().parse_args(
+        ["eval", "--mesh", args.mesh, "--colmap", "x", "--images", "x", *shlex.split(args.vdtex)]
+    )
     from vdtex.eval import evaluate_heldout
 
     scores = evaluate_heldout(train, test, args.mesh, **_eval_kwargs(opts))

@@ -252,10 +252,10 @@ def test_evaluate_dependent_and_errors(scene: dict[str, Path]) -> None:
     # dependent views' hats do not reach.
     scores = evaluate(records, scene["mesh.obj"], holdout=8, layers=2, dependent=["002.png", 4, 6])
     assert len(scores) == 1 and scores[0].psnr > 22.0, scores
-    # Only dependent views: the held-out camera sits where its missing neighbour's hat would be,
-    # at the edge of the others' hats, so little of it is covered by view data (unseen grey).
+    # Every photo view-dependent: each also feeds the independent base coat (kind "both"), so the
+    # held-out view, between the others' directions, is at least as good.
     alone = evaluate(records, scene["mesh.obj"], holdout=8, layers=2, dependent="all")
-    assert alone[0].psnr < scores[0].psnr
+    assert alone[0].psnr > scores[0].psnr - 0.5, (alone, scores)
     with pytest.raises(ValueError, match="at least 2"):
         evaluate(records, scene["mesh.obj"], holdout=1)
     with pytest.raises(ValueError, match="no view named"):

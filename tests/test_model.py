@@ -11,6 +11,8 @@ import vdtex
 from vdtex import Provenance
 
 RED, GREEN, BLUE = (1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0)
+# The report's rules (these tests check them; the library's defaults go beyond the report).
+REPORT = vdtex.REPORT_RULES
 
 
 @pytest.fixture(scope="module")
@@ -39,7 +41,7 @@ def shares(view: vdtex.View) -> dict[int, float]:
 
 def test_views_blend_by_depth_share_and_mask(surface) -> None:
     """The report's rule end to end: colour = Σ w·m·c / Σ w·m over the views bracketing a layer."""
-    m = vdtex.Model(surface)
+    m = vdtex.Model(surface, **REPORT)
     a = m.add_view(flat(RED), cam(3.0))
     b = m.add_view(flat(GREEN), cam(3.6, azimuth=8))
     m.build()
@@ -60,13 +62,13 @@ def test_views_blend_by_depth_share_and_mask(surface) -> None:
 
 
 def test_a_view_at_an_integer_depth_touches_one_layer(surface) -> None:
-    close = vdtex.Model(surface)
+    close = vdtex.Model(surface, **REPORT)
     v = close.add_view(flat(RED, (640, 480)), cam(1.15, fov=90, size=(640, 480)))
     close.build()
     assert v.depth == surface.layers
     assert (close.layer(surface.layers).provenance == Provenance.VIEW).any()
     assert not (close.layer(surface.layers - 1).provenance == Provenance.VIEW).any()
-    far = vdtex.Model(surface)
+    far = vdtex.Model(surface, **REPORT)
     v = far.add_view(flat(RED, (32, 24)), cam(300.0, fov=1, size=(32, 24)))
     far.build()
     assert v.depth == 0
@@ -75,7 +77,7 @@ def test_a_view_at_an_integer_depth_touches_one_layer(surface) -> None:
 
 
 def test_alpha_below_one_blends_exactly_the_rest_of_the_independent_colour(surface) -> None:
-    m = vdtex.Model(surface, hemisphere=4)
+    m = vdtex.Model(surface, hemisphere=4, **REPORT)
     c = cam(3.0)
     m.add_view(flat(BLUE), c)
     dep = m.add_view(flat(RED, alpha=0.5), c, kind="dependent")  # α = share × 0.5 < 1
@@ -90,14 +92,14 @@ def test_alpha_below_one_blends_exactly_the_rest_of_the_independent_colour(surfa
         assert (layer.dependent_cells[rows] == inner).all()
         arr = layer.dependent[rows]  # (m, n, n, 4), fade 1 everywhere (no extreme points)
         alpha = arr[..., 3]
-        assert np.allclose(alpha, 0.5 * w, atol=1e-6)
+        assert np.allclose(alpha, 0.5 * w, atol=2e-4)  # stored as f16
         indep = layer.independent[inner][:, None, None, :]
         want = alpha[..., None] * np.array(RED) + (1 - alpha[..., None]) * indep
-        assert np.allclose(arr[..., :3], want, atol=1e-5)
+        assert np.allclose(arr[..., :3], want, atol=1e-3)
 
 
 def test_fade_is_full_at_the_view_and_zero_outside_its_extreme_points(surface) -> None:
-    m = vdtex.Model(surface, hemisphere=16)
+    m = vdtex.Model(surface, hemisphere=16, **REPORT)
     c = cam(3.0)
     m.add_view(flat(BLUE), c)
     at = np.zeros(3)
@@ -128,7 +130,7 @@ def test_fade_is_full_at_the_view_and_zero_outside_its_extreme_points(surface) -
 
 
 def test_far_views_fill_the_fine_layers_by_upsampling_not_grey(surface) -> None:
-    m = vdtex.Model(surface)
+    m = vdtex.Model(surface, **REPORT)
     views = [m.add_view(flat(RED, (48, 36)), cam(12.0, az, size=(48, 36))) for az in (0, 120, 240)]
     m.build()
     assert all(v.depth < 2 for v in views)

@@ -180,9 +180,9 @@ def test_a_flipped_byte_is_a_checksum_mismatch(saved, tmp_path) -> None:
 
 def test_another_format_version_says_which(saved, tmp_path) -> None:
     b = bytearray(saved.read_bytes())
-    b[8:12] = struct.pack("<I", 2)
+    b[8:12] = struct.pack("<I", 3)
     b[12:16] = struct.pack("<I", zlib.crc32(bytes(b[:12]) + bytes(b[16:24])))
-    with pytest.raises(vdtex.FormatError, match="format version 2, this vdtex reads 1; upgrade vdtex"):
+    with pytest.raises(vdtex.FormatError, match="format version 3, this vdtex reads 2; upgrade vdtex"):
         vdtex.Model.load(damaged(saved, tmp_path, bytes(b)))
 
 

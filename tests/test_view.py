@@ -122,8 +122,8 @@ def test_bad_view_input(sphere: vdtex.Surface, camera) -> None:
         vdtex.View(sphere, img[..., 0], camera)
     with pytest.raises(TypeError, match="uint8, uint16 or float32"):
         vdtex.View(sphere, img.astype(np.int32), camera)
-    with pytest.raises(ValueError, match='kind must be "independent" or "dependent"'):
-        vdtex.View(sphere, img, camera, kind="both")
+    with pytest.raises(ValueError, match='kind must be "independent", "dependent" or "both"'):
+        vdtex.View(sphere, img, camera, kind="photo")
     with pytest.raises(ValueError, match=r"mask must have shape \(120, 160\)"):
         vdtex.View(sphere, img, camera, mask=np.ones((10, 10)))
     with pytest.raises(ValueError, match="NaN"):

@@ -14,7 +14,7 @@ from .camera import Camera
 from .errors import CameraError, FormatError, GpuError, MeshError, MeshWarning, VdtexError
 from .gpu import gpu_info
 from .image import read_image, save_image
-from .model import Layer, Model, Provenance
+from .model import DEFAULT_LOD_BIAS, REPORT_RULES, Layer, Model, Provenance
 from .paint import paint_template
 from .plot import contact_sheet, plot_views
 from .raster import Raster, rasterize
@@ -22,6 +22,8 @@ from .surface import Surface
 from .view import View
 
 __all__ = [
+    "DEFAULT_LOD_BIAS",
+    "REPORT_RULES",
     "BlendFunction",
     "BlendPoint",
     "Camera",

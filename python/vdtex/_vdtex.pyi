@@ -122,6 +122,11 @@ class Model:
         supersample: int,
         unseen_color: tuple[float, float, float],
         texels_per_cell: int | None = None,
+        lod_bias: float | None = None,
+        dependent_strength: str = "normalised",
+        weighting: str = "footprint",
+        dependent_layers: int | None = None,
+        memory_limit: int | None = None,
     ) -> Model: ...
     def add_view(self, view: View, extreme_points: Any, fade: Any) -> int: ...
     def remove_view(self, id: int) -> None: ...

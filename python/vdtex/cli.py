@@ -615,9 +615,8 @@ def _info(args: argparse.Namespace) -> None:
     ]
     views = _view_summaries(model)
     kinds = [v["kind"] for v in views]
-    lines.append(
-        f"views     {len(views)} ({kinds.count('independent')} independent, {kinds.count('dependent')} dependent)"
-    )
+    counts = ", ".join(f"{kinds.count(k)} {k}" for k in ("independent", "dependent", "both") if k in kinds)
+    lines.append(f"views     {len(views)} ({counts or 'none'})")
     for i, v in enumerate(views):
         depth = v["depth"]
         d = f"{float(depth):5.2f}" if depth is not None else "  n/a"

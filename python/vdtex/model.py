@@ -1,14 +1,22 @@
 """Models: views blended on the surface into the intermediate data of the report (§5, §6).
 
-Every view's cell colours go into a view-independent colour pyramid (independent views) or a
+Every view's cell colours go into a view-independent colour pyramid (independent views), a
 view-dependent pyramid of n×n hemisphere arrays (dependent views, limited by their extreme points
-and fade curves). A view at depth d adds 1 − f of its colour to layer ⌊d⌋ and f to ⌊d⌋ + 1
-(f = d − ⌊d⌋; the report's example sentence inverts this, its formula does not). Gaps are filled
-top-down by flood fill (half a layer-0 cell at layer L, one cell below) and filtering from the
-finer layer, then bottom-up by upsampling; only cells no view reached at any layer are unseen.
+and fade curves), or both (``kind="both"``: a photo of a capture). A view at depth d adds 1 − f of
+its colour to layer ⌊d⌋ and f to ⌊d⌋ + 1 (f = d − ⌊d⌋; the report's example sentence inverts this,
+its formula does not). Gaps are filled top-down by flood fill (half a layer-0 cell at layer L, one
+cell below) and filtering from the finer layer, then bottom-up by upsampling; only cells no view
+reached at any layer are unseen.
 
-Storage is sparse: only cells that views, flood fill or filtering reached are stored; one stored
-dependent cell takes ``hemisphere² · 16 + 9`` bytes (1033 bytes at the default n = 8).
+Beyond the report, for captures (DESIGN.md §4, "Captures"; each an option, :data:`REPORT_RULES`
+restores the report's): the independent pyramid is filled and read ``lod_bias`` layers finer than
+the depth, each view's cells weighted by its footprint there; a dependent view shows at full
+strength from its own camera at any depth; ``extreme_points="auto"`` makes the views' fades a
+partition of unity over the directions each cell was seen from.
+
+Storage is sparse: only cells that views, flood fill or filtering reached are stored, and of a
+dependent cell only the elements that hold weight (8 bytes each, as f16) plus
+``25 + 8·⌈hemisphere²/64⌉`` bytes.
 """
 
 from __future__ import annotations
@@ -35,6 +43,13 @@ if TYPE_CHECKING:
     from .io import ViewRecord
 
 ProgressCallback = Callable[[str, int, int], None]
+
+#: The report's rules throughout, for ``Model(surface, **REPORT_RULES)``: no level-of-detail bias,
+#: α = Σ depth share × mask × fade, every view weighted alike.
+REPORT_RULES: dict[str, Any] = {"lod_bias": 0.0, "dependent_strength": "report", "weighting": "uniform"}
+
+#: The default level-of-detail bias of the independent pyramid (layers); see benches/README.md.
+DEFAULT_LOD_BIAS = 1.5
 
 
 class Provenance(IntEnum):
@@ -108,6 +123,30 @@ class Model:
     texels_per_cell : int, optional
         Side T of each layer-0 cell's tile in the texture atlas (plus a 1-texel border). None:
         2^L, capped so the atlas holds about 4 M texels.
+    lod_bias : float, optional
+        Level-of-detail bias of the independent pyramid, in layers (−4 to 4): views fill, and
+        cameras read, its layers bracketing their depth plus this many, so cells finer than a
+        pixel — each the average of many views — keep the photos' detail through the resampling.
+        None: :data:`DEFAULT_LOD_BIAS` (chosen by held-out scores, benches/README.md); 0 is the
+        report's rule. Dependent data always sits at the layers of the depth itself.
+    dependent_strength : {"normalised", "report"}
+        α of §6.1, the weight a dependent view's colour has over the independent one.
+        "normalised": masks × fades, the depth shares normalised across the two bracketing
+        layers, so a dependent view shows at full strength from its own camera at any depth.
+        "report": Σ depth share × mask × fade, so a view halfway between two layers shows at half
+        strength on each (add it at two distances for full strength).
+    weighting : {"footprint", "uniform"}
+        How a view's cells count against other views' in the independent pyramid: "footprint"
+        by its pixels per unit of surface there (cos θ · r / z³: sharper, more frontal views count
+        more, as in ULR and mvs-texturing), "uniform" by depth share × mask alone (the report).
+    dependent_layers : int, optional
+        The highest layer that holds hemisphere arrays; views at finer layers put their dependent
+        colours there, and cameras at finer layers see its dependent offset on their own layers'
+        independent colours. None: L (the report). Lower saves memory, 4× per layer.
+    memory_limit : int, optional
+        Largest peak memory in bytes a build may take; a build that would need more raises
+        :class:`VdtexError` before allocating, saying which setting lowers it. None: the memory
+        the system has available.
     """
 
     def __init__(
@@ -145,11 +184,15 @@ class Model:
         self._blend_points: list[BlendPoint] = []
         self._blend_falloff: tuple[float | None, float | None] = (None, None)
         self._views: dict[int, View] = {}
-        self._extremes: dict[int, Literal["auto"] | npt.NDArray[np.float64] | None] = {}
+        self._extremes: dict[int, Literal["auto", "nearest"] | npt.NDArray[np.float64] | None] = {}
         self._ids: dict[int, int] = {}  # (Model.load sets this state without __init__: keep it in step)
         self.hemisphere = int(hemisphere)
         self.supersample = int(supersample)
         self.unseen_color = c
+        self.lod_bias = DEFAULT_LOD_BIAS if lod_bias is None else float(lod_bias)
+        self.dependent_strength = dependent_strength
+        self.weighting = weighting
+        self.dependent_layers = None if dependent_layers is None else int(dependent_layers)
 
     def add_view(
         self,
@@ -158,7 +201,7 @@ class Model:
         *,
         kind: Kind = "independent",
         mask: npt.ArrayLike | None = None,
-        extreme_points: Literal["auto"] | npt.ArrayLike | None = None,
+        extreme_points: Literal["auto", "nearest"] | npt.ArrayLike | None = None,
         fade: Literal["linear", "smoothstep"] | npt.ArrayLike = "smoothstep",
     ) -> View:
         """Rasterise and add a view.
@@ -167,14 +210,21 @@ class Model:
         ----------
         image : (H, W, 3|4) uint8, uint16 or float32
         camera : Camera
-        kind : {"independent", "dependent"}
+        kind : {"independent", "dependent", "both"}
+            "both": a photo of a capture, a dependent view that also feeds the independent base
+            coat.
         mask : (H, W), optional
-        extreme_points : None, "auto" or (k, 3) float, dependent views only
+        extreme_points : None, "auto", "nearest" or (k, 3) float, dependent views only
             Camera positions (k ≥ 3, in order around the view's own) bounding where the view is
-            valid; "auto" places 8 at the angle of the nearest other dependent view; None means
-            the whole visible hemisphere with fade 1.
+            valid, with ``fade``. "auto": per cell, the fades of all "auto" views that see it are
+            the partition of unity of their directions' Delaunay triangulation (1 at the view's
+            own direction, 0 at its neighbours', fading out one view spacing beyond them; one view
+            alone covers the hemisphere). "nearest": 8 points at the angle of the nearest other
+            dependent view (the rule before "auto" became a partition). None: the whole visible
+            hemisphere with fade 1.
         fade : "linear", "smoothstep" or (m, 2) float control points from (0, 0) to (1, 1)
-            How the view's weight falls from its own direction (1) to its polygon's edge (0).
+            How the view's weight falls from its own direction (1) to its polygon's edge (0)
+            (explicit and "nearest" extreme points; "auto" fades are linear).
 
         Returns
         -------
@@ -197,7 +247,8 @@ class Model:
         self,
         records: Sequence[ViewRecord],
         *,
-        dependent: Collection[int] = (),
+        dependent: Collection[int] | Literal["all", "none"] = (),
+        kind: Literal["both", "dependent"] = "both",
         progress: ProgressCallback | None = None,
     ) -> list[View]:
         """Add calibrated photos (from :func:`vdtex.io.read_colmap` or :func:`vdtex.io.read_transforms`),
@@ -206,8 +257,12 @@ class Model:
         Parameters
         ----------
         records : sequence of ViewRecord
-        dependent : collection of int
-            Indices into ``records`` that become dependent views (``extreme_points="auto"``).
+        dependent : collection of int, "all" or "none"
+            Indices into ``records`` of the photos that are view-dependent (``kind``, with
+            ``extreme_points="auto"``); the others are independent views.
+        kind : {"both", "dependent"}
+            What the view-dependent photos are: "both" (default) also feeds them into the
+            independent base coat.
         progress : callable(stage, done, total), optional
 
         Returns
@@ -215,12 +270,19 @@ class Model:
         list of View
             In the order of ``records``.
         """
+        if isinstance(dependent, str):
+            if dependent not in ("all", "none"):
+                raise ValueError(f'dependent must be "all", "none" or a collection of indices, got {dependent!r}')
+            dependent = range(len(records)) if dependent == "all" else ()
+        if kind not in ("both", "dependent"):
+            raise ValueError(f'kind must be "both" or "dependent", got {kind!r}')
+        dependent = set(dependent)
         views = []
         if progress:
             progress("adding views", 0, len(records))
         for i, rec in enumerate(records):
             if i in dependent:
-                views.append(self.add_view(rec.image, rec.camera, kind="dependent", extreme_points="auto"))
+                views.append(self.add_view(rec.image, rec.camera, kind=kind, extreme_points="auto"))
             else:
                 views.append(self.add_view(rec.image, rec.camera))
             if progress:
@@ -237,8 +299,9 @@ class Model:
         del self._views[vid]
         self._extremes.pop(vid, None)
 
-    def extreme_points(self, view: View) -> Literal["auto"] | npt.NDArray[np.float64] | None:
-        """The extreme points ``view`` was added with: None, ``"auto"`` or (k, 3) float64 positions."""
+    def extreme_points(self, view: View) -> Literal["auto", "nearest"] | npt.NDArray[np.float64] | None:
+        """The extreme points ``view`` was added with: None, ``"auto"``, ``"nearest"`` or (k, 3)
+        float64 positions."""
         vid = self._ids.get(id(view))
         if vid is None:
             raise ValueError(f"{view!r} is not a view of this model")
@@ -514,6 +577,8 @@ class Model:
         m._blend_falloff = (info["c_v"], info["c_p"])
         m._views, m._extremes, m._ids = {}, {}, {}
         m.hemisphere, m.supersample = int(info["hemisphere"]), int(info["supersample"])
+        m.lod_bias, m.dependent_strength = float(info["lod_bias"]), info["dependent_strength"]
+        m.weighting, m.dependent_layers = info["weighting"], info["dependent_layers"]
         m.unseen_color = tuple(info["unseen_color"])
         m._source = p
         m._saved_views = tuple(_saved_view(v) for v in info["views"])
@@ -632,4 +697,4 @@ def _vertices(vertices: npt.ArrayLike | None) -> npt.NDArray[np.float32] | None:
     return v
 
 
-__all__ = ["BlendPoint", "Layer", "Mode", "Model", "Provenance", "SavedView"]
+__all__ = ["DEFAULT_LOD_BIAS", "REPORT_RULES", "BlendPoint", "Layer", "Mode", "Model", "Provenance", "SavedView"]

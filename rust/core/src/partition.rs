@@ -87,8 +87,8 @@ impl Partition {
             let (a, b, c) = (self.points[v[0]], self.points[v[1]], self.points[v[2]]);
             let area = orient(a, b, c);
             if area.abs() > 1e-12 {
-                let l = [orient(q, b, c) / area, orient(a, q, c) / area, orient(a, b, q) / area]
-                    .map(|x| x.clamp(0.0, 1.0));
+                let l =
+                    [orient(q, b, c) / area, orient(a, q, c) / area, orient(a, b, q) / area].map(|x| x.clamp(0.0, 1.0));
                 let s = (l[0] + l[1] + l[2]).max(1e-12);
                 return [0, 1, 2].map(|j| (v[j] as u32, l[j] / s));
             }

@@ -460,7 +460,14 @@ pub fn texture(
                 let values = resolved.layer(atlas, rest, pyramid, k);
                 let mut dep_off = resolved.take_scratch(values.dep_cells.len());
                 let tile_live = dependent_offsets(values, pyramid, k, surface, req.deformed, cam, b, &mut dep_off);
-                Plan { share, taps: atlas.taps(rest, k), texel_dep: &values.texel_dep, dep: &values.dep, dep_off, tile_live }
+                Plan {
+                    share,
+                    taps: atlas.taps(rest, k),
+                    texel_dep: &values.texel_dep,
+                    dep: &values.dep,
+                    dep_off,
+                    tile_live,
+                }
             })
             .collect(),
     };

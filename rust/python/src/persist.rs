@@ -46,6 +46,22 @@ pub fn saved_info<'py>(py: Python<'py>, model: &PyModel) -> PyResult<Bound<'py, 
     d.set_item("supersample", s.supersample)?;
     d.set_item("unseen_color", (s.unseen_color[0], s.unseen_color[1], s.unseen_color[2]))?;
     d.set_item("texels_per_cell", s.texels_per_cell)?;
+    d.set_item("lod_bias", s.lod_bias)?;
+    d.set_item(
+        "dependent_strength",
+        match s.strength {
+            vdtex_core::pyramid::splat::Strength::Normalised => "normalised",
+            vdtex_core::pyramid::splat::Strength::Report => "report",
+        },
+    )?;
+    d.set_item(
+        "weighting",
+        match s.weighting {
+            vdtex_core::pyramid::fill::Weighting::Uniform => "uniform",
+            vdtex_core::pyramid::fill::Weighting::Footprint => "footprint",
+        },
+    )?;
+    d.set_item("dependent_layers", s.dependent_layers)?;
     let points: Vec<_> =
         m.blend().points().iter().map(|b| (b.position.to_array(), b.direction.to_array(), b.value)).collect();
     d.set_item("blend_points", points)?;

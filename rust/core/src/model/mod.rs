@@ -326,7 +326,7 @@ impl Model {
         let mut out = Vec::new();
         for (i, mv) in self.views.iter().enumerate() {
             let g = read(&mv.view)?.generation();
-            if !self.cache.get(&mv.id).is_some_and(|c| c.generation == g) {
+            if self.cache.get(&mv.id).is_none_or(|c| c.generation != g) {
                 out.push(i);
             }
         }
@@ -372,8 +372,10 @@ impl Model {
         let stale = self.stale()?;
         let signature = self.dependent_signature(&extremes)?;
         progress("views", total - stale.len(), total);
-        if let Some(p) =
-            self.pyramid.as_ref().filter(|_| ids == self.built_views && stale.is_empty() && signature == self.built_dependent)
+        if let Some(p) = self
+            .pyramid
+            .as_ref()
+            .filter(|_| ids == self.built_views && stale.is_empty() && signature == self.built_dependent)
         {
             progress("done", 1, 1);
             return Ok(p.clone()); // nothing changed since the last build
@@ -486,7 +488,16 @@ impl Model {
                 }
             };
             let bias = self.settings.lod_bias as f64;
-            match repaint::repaint(&v, bias, &base, part, slots, &mut self.sums, &mut independent, &mut self.refill.marks)? {
+            match repaint::repaint(
+                &v,
+                bias,
+                &base,
+                part,
+                slots,
+                &mut self.sums,
+                &mut independent,
+                &mut self.refill.marks,
+            )? {
                 Some(c) => {
                     changed.iter_mut().zip(c).for_each(|(a, b)| *a += b);
                     *generation = v.generation();
@@ -567,9 +578,16 @@ fn build_dependent(
     reach: f32,
 ) -> Vec<DependentLayer> {
     let layers = surface.layers();
-    let mut dependent: Vec<DependentLayer> = (0..=layers)
-        .map(|k| if k <= top { splat::splat_layer(surface, views, k, n, strength, reach) } else { DependentLayer::new(n) })
-        .collect();
+    let mut dependent: Vec<DependentLayer> =
+        (0..=layers)
+            .map(|k| {
+                if k <= top {
+                    splat::splat_layer(surface, views, k, n, strength, reach)
+                } else {
+                    DependentLayer::new(n)
+                }
+            })
+            .collect();
     for k in (0..=top).rev() {
         flood::flood_dependent(surface, &mut dependent[k as usize], k, flood::flood_rings(k, layers), n);
         if k < top {

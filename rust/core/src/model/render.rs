@@ -151,8 +151,9 @@ impl Model {
         let colors = self.coverage_colors()?;
         let recoloured: Vec<Vec<IndependentPart>> = colors
             .iter()
-            .filter_map(|(id, rgb)| match self.cache.get(id)?.parts.independent() {
-                Some(parts) => Some(
+            .filter_map(|(id, rgb)| {
+                let parts = self.cache.get(id)?.parts.independent()?;
+                Some(
                     parts
                         .iter()
                         .map(|(k, entries)| {
@@ -165,8 +166,7 @@ impl Model {
                             )
                         })
                         .collect(),
-                ),
-                None => None,
+                )
             })
             .collect();
         let refs: Vec<&[IndependentPart]> = recoloured.iter().map(|p| p.as_slice()).collect();

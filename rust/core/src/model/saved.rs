@@ -25,13 +25,13 @@
 //! views is an error.
 
 use super::{Model, Settings, read};
-use crate::pyramid::fill::Weighting;
-use crate::pyramid::splat::Strength;
 use crate::blend::BlendPoint;
 use crate::camera::Camera;
 use crate::error::{Error, Result};
 use crate::mesh::{Mesh, MeshReport};
 use crate::persist::{self, Decoder, Encoder};
+use crate::pyramid::fill::Weighting;
+use crate::pyramid::splat::Strength;
 use crate::pyramid::{DependentLayer, IndependentLayer, Pyramid, provenance};
 use crate::surface::Surface;
 use crate::view::ViewKind;

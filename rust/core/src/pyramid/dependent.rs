@@ -114,7 +114,8 @@ impl DependentLayer {
         if m[word] & (1 << bit) == 0 {
             return [0.0; 4];
         }
-        let before: u32 = m[..word].iter().map(|x| x.count_ones()).sum::<u32>() + (m[word] & ((1 << bit) - 1)).count_ones();
+        let before: u32 =
+            m[..word].iter().map(|x| x.count_ones()).sum::<u32>() + (m[word] & ((1 << bit) - 1)).count_ones();
         decode(self.elements[self.start[i] as usize + before as usize])
     }
 
@@ -225,11 +226,14 @@ mod tests {
             let p = l.permuted(&[1, 0]);
             assert_eq!(p.keys, vec![9, 3]);
             assert_eq!(p.array(1), l.array(0));
-            let j = DependentLayer::concat(n, &[l.clone(), {
-                let mut c = DependentLayer::new(n);
-                c.push(12, &a, 3);
-                c
-            }]);
+            let j = DependentLayer::concat(
+                n,
+                &[l.clone(), {
+                    let mut c = DependentLayer::new(n);
+                    c.push(12, &a, 3);
+                    c
+                }],
+            );
             assert_eq!(j.keys, vec![3, 9, 12]);
             assert_eq!(j.array(2), l.array(0));
             assert!(j.inconsistency().is_none());
