@@ -234,21 +234,14 @@ def _vdtex_scores(
     args: argparse.Namespace, train: list[ViewRecord], test: list[ViewRecord]
 ) -> list[tuple[float, float]]:
     """vdtex's held-out scores on `test` built from `train`, with `vdtex eval` options."""
-    from vdtex.cli import parser
+    from vdtex.cli import _dependent_spec, model_options, parser
+    from vdtex.eval import evaluate
 
-    opts = parser().parse_args(
-        ["eval", "--mesh", args.mesh, "--colmap", "x", "--images", "x", *shlex.split(args.vdtex)]
+    opts = parser().parse_args(["eval", "--mesh", args.mesh, "--colmap", "-", *shlex.split(args.vdtex)])
+    scores = evaluate(
+        train, args.mesh, heldout=test, dependent=_dependent_spec(opts.dependent), mode=opts.mode, **model_options(opts)
     )
-    from vdtex.eval import evaluate_heldout
-
-    scores = evaluate_heldout(train, test, args.mesh, **_eval_kwargs(opts))
     return [(s.psnr, s.ssim) for s in scores]
-
-
-def _eval_kwargs(opts: argparse.Namespace) -> dict[str, object]:
-    from vdtex.cli import eval_options
-
-    return eval_options(opts)
 
 
 if __name__ == "__main__":

@@ -11,7 +11,7 @@ from . import io
 from ._vdtex import __version__
 from .blend import BlendFunction, BlendPoint
 from .camera import Camera
-from .errors import CameraError, FormatError, GpuError, MeshError, MeshWarning, VdtexError
+from .errors import CameraError, FormatError, GpuError, MemoryLimitError, MeshError, MeshWarning, VdtexError
 from .gpu import gpu_info
 from .image import read_image, save_image
 from .model import DEFAULT_LOD_BIAS, REPORT_RULES, Layer, Model, Provenance
@@ -31,6 +31,7 @@ __all__ = [
     "FormatError",
     "GpuError",
     "Layer",
+    "MemoryLimitError",
     "MeshError",
     "MeshWarning",
     "Model",

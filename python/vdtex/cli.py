@@ -187,14 +187,44 @@ def _add_capture_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--mesh", metavar="MESH", required=True, help="the object's mesh (Wavefront OBJ)")
 
 
+def _auto_or_int(lo: int, hi: int | None = None) -> Callable[[str], int | str]:
+    whole = _int_at_least(lo, hi)
+
+    def parse(text: str) -> int | str:
+        return "auto" if text == "auto" else whole(text)
+
+    return parse
+
+
+def _bytes(text: str) -> int:
+    """A size such as 8G, 512M or 1000000 (bytes)."""
+    units = {"k": 1 << 10, "m": 1 << 20, "g": 1 << 30, "t": 1 << 40}
+    t = text.strip().lower().removesuffix("ib").removesuffix("b")
+    scale = units.get(t[-1:], 1)
+    number = t[:-1] if t[-1:] in units else t
+    try:
+        value = float(number) * scale
+    except ValueError:
+        value = math.nan
+    if not math.isfinite(value) or value < 1:
+        raise argparse.ArgumentTypeError(f"expected a size such as 8G, 512M or a number of bytes, got {text!r}")
+    return int(value)
+
+
 def _add_model_args(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--layers", type=_int_at_least(0, 12), default=5, metavar="N", help="highest layer L (default 5)")
+    p.add_argument(
+        "--layers",
+        type=_auto_or_int(0, 12),
+        default="auto",
+        metavar="N|auto",
+        help="highest layer L (default auto: the deepest view's depth plus --lod-bias, rounded up, capped by memory)",
+    )
     p.add_argument(
         "--hemisphere",
-        type=_int_at_least(2, 32),
+        type=_auto_or_int(2, 32),
         default=8,
-        metavar="N",
-        help="n of the n×n hemisphere arrays of dependent views (default 8)",
+        metavar="N|auto",
+        help="n of the n×n hemisphere arrays of view-dependent photos (default 8; auto: from the views' spacing)",
     )
     p.add_argument(
         "--supersample",
@@ -214,9 +244,61 @@ def _add_model_args(p: argparse.ArgumentParser) -> None:
         "--dependent",
         default="none",
         metavar="all|none|LIST",
-        help="which views are view-dependent: none (default; all independent), all, or a comma-separated "
-        "list of image names and 0-based indices",
+        help="which photos are view-dependent (specular surfaces): none (default; all independent), all, or a "
+        "comma-separated list of image names and 0-based indices; they also feed the independent base coat",
     )
+    p.add_argument(
+        "--lod-bias",
+        type=_finite,
+        default=None,
+        metavar="B",
+        help="layers finer than their depth that views fill and renders read in the independent pyramid "
+        "(default 1.5; 0: the report's rule)",
+    )
+    p.add_argument(
+        "--dependent-layers",
+        type=_auto_or_int(0, 12),
+        default="auto",
+        metavar="N|auto",
+        help="highest layer with hemisphere arrays (default auto: one below the shallowest view-dependent "
+        "photo's depth)",
+    )
+    p.add_argument(
+        "--dependent-strength",
+        choices=("normalised", "report"),
+        default="normalised",
+        help="α of view-dependent photos: normalised (default; full strength from their own cameras) or the "
+        "report's depth-share rule",
+    )
+    p.add_argument(
+        "--weighting",
+        choices=("footprint", "uniform"),
+        default="footprint",
+        help="how photos count against each other in the independent pyramid (default footprint)",
+    )
+    p.add_argument(
+        "--memory-limit",
+        type=_bytes,
+        default=None,
+        metavar="SIZE",
+        help="refuse builds that would need more than this (8G, 512M; default: the memory available)",
+    )
+
+
+def model_options(args: argparse.Namespace) -> dict[str, Any]:
+    """The model settings of parsed ``vdtex build`` / ``vdtex eval`` arguments, as keyword
+    arguments of :func:`vdtex.capture.capture_model` and :func:`vdtex.eval.evaluate`."""
+    return {
+        "layers": args.layers,
+        "hemisphere": args.hemisphere,
+        "supersample": args.supersample,
+        "texels_per_cell": args.texels_per_cell,
+        "lod_bias": args.lod_bias,
+        "dependent_layers": args.dependent_layers,
+        "dependent_strength": args.dependent_strength,
+        "weighting": args.weighting,
+        "memory_limit": args.memory_limit,
+    }
 
 
 def _read_capture(args: argparse.Namespace) -> list[ViewRecord]:
@@ -371,9 +453,8 @@ def _gpu(args: argparse.Namespace) -> None:
 
 
 def _build(args: argparse.Namespace) -> None:
+    from .capture import capture_model
     from .eval import dependent_indices, held_out
-    from .model import Model
-    from .surface import Surface
 
     say = _Say(args.quiet)
     out = Path(args.output)
@@ -391,15 +472,19 @@ def _build(args: argparse.Namespace) -> None:
     if held:
         shown = ", ".join(names[i] for i in sorted(held))
         print(f"held out {len(held)} of {len(records)} views (index % {args.holdout} == 0): {shown}")
-    surface = Surface.from_obj(args.mesh, layers=args.layers)
-    say(f"mesh {args.mesh}: {surface.num_base_cells} layer-0 cells, layers 0..{surface.layers}")
-    model = Model(
-        surface, hemisphere=args.hemisphere, supersample=args.supersample, texels_per_cell=args.texels_per_cell
-    )
     out.parent.mkdir(parents=True, exist_ok=True)
     bar = say.bar()
-    model.add_records([records[i] for i in use], dependent={j for j, i in enumerate(use) if i in dep}, progress=bar)
-    model.build(progress=bar)
+    model = capture_model(
+        [records[i] for i in use],
+        args.mesh,
+        dependent={j for j, i in enumerate(use) if i in dep},
+        progress=bar,
+        **model_options(args),
+    )
+    surface = model.surface
+    say(f"mesh {args.mesh}: {surface.num_base_cells} layer-0 cells, layers 0..{surface.layers}")
+    if model.layers_note:
+        say(model.layers_note)
     _save_model(model, out, [names[i] for i in use])
     n_dep = sum(1 for i in use if i in dep)
     say(
@@ -538,25 +623,38 @@ def _fmt_ssim(x: float) -> str:
     return "n/a" if math.isnan(x) else f"{x:.4f}"
 
 
+def _read_heldout(args: argparse.Namespace) -> list[ViewRecord] | None:
+    from .io import read_colmap, read_transforms
+
+    if args.heldout_colmap is not None:
+        if args.heldout_images is None:
+            raise ValueError("--heldout-colmap needs --heldout-images DIR, the folder the held-out photos are in")
+        return read_colmap(args.heldout_colmap, args.heldout_images, masks_dir=args.heldout_masks)
+    if args.heldout_transforms is not None:
+        return read_transforms(args.heldout_transforms, images_dir=args.heldout_images, masks_dir=args.heldout_masks)
+    if args.heldout_images is not None or args.heldout_masks is not None:
+        raise ValueError("--heldout-images and --heldout-masks need --heldout-colmap or --heldout-transforms")
+    return None
+
+
 def _eval(args: argparse.Namespace) -> None:
     from .eval import evaluate
 
     say = _Say(args.quiet)
     t0 = time.perf_counter()
     records = _read_capture(args)
+    heldout = _read_heldout(args)
     out = Path(args.output)
     scores = evaluate(
         records,
         args.mesh,
         holdout=args.holdout,
-        layers=args.layers,
-        hemisphere=args.hemisphere,
-        supersample=args.supersample,
-        texels_per_cell=args.texels_per_cell,
+        heldout=heldout,
         dependent=_dependent_spec(args.dependent),
         mode=args.mode,
         out=out,
         progress=not args.quiet,
+        **model_options(args),
     )
     width = max(4, *(len(s.name) for s in scores))
     lines = [f"{'#':>4}  {'view':<{width}}  {'PSNR dB':>8}  {'SSIM':>6}  {'covered':>7}  {'time':>6}"]
@@ -574,8 +672,9 @@ def _eval(args: argparse.Namespace) -> None:
         f.write("index,name,psnr_db,ssim,covered_pixels,pixels,seconds\n")
         for s in scores:
             f.write(f"{s.index},{s.name},{s.psnr:.4f},{s.ssim:.6f},{s.covered},{s.pixels},{s.seconds:.3f}\n")
+    built = len(records) if heldout is not None else len(records) - len(scores)
     say(
-        f"{len(records) - len(scores)} views built, {len(scores)} held out and scored in "
+        f"{built} views built, {len(scores)} held out and scored in "
         f"{time.perf_counter() - t0:.1f} s; side-by-sides (photo | render | error) and scores.csv in {out}"
     )
 
@@ -777,8 +876,14 @@ def parser() -> argparse.ArgumentParser:
         type=_int_at_least(2),
         default=8,
         metavar="K",
-        help="hold out views 0, K, 2K, ... (default 8)",
+        help="hold out views 0, K, 2K, ... (default 8; unused with a separate held-out set)",
     )
+    held = v.add_argument_group("a separate held-out set (instead of --holdout)")
+    one_held = held.add_mutually_exclusive_group()
+    one_held.add_argument("--heldout-colmap", metavar="SPARSE", help="COLMAP model of the held-out photos")
+    one_held.add_argument("--heldout-transforms", metavar="FILE", help="transforms.json of the held-out photos")
+    held.add_argument("--heldout-images", metavar="DIR", help="folder of the held-out photos")
+    held.add_argument("--heldout-masks", metavar="DIR", help="folder of the held-out photos' masks")
     v.add_argument("--mode", choices=MODES, default="full", help="render mode of the held-out views (default full)")
     v.add_argument(
         "-o", "--output", default="vdtex-eval", metavar="DIR", help="folder for the side-by-sides (vdtex-eval/)"

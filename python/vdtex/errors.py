@@ -4,9 +4,9 @@ Every error is a :class:`VdtexError`; wrong shapes and dtypes raise :class:`Valu
 :class:`TypeError`, missing files :class:`FileNotFoundError`.
 """
 
-from ._vdtex import CameraError, FormatError, GpuError, MeshError, VdtexError
+from ._vdtex import CameraError, FormatError, GpuError, MemoryLimitError, MeshError, VdtexError
 
-__all__ = ["CameraError", "FormatError", "GpuError", "MeshError", "VdtexError"]
+__all__ = ["CameraError", "FormatError", "GpuError", "MemoryLimitError", "MeshError", "VdtexError"]
 
 
 class MeshWarning(UserWarning):

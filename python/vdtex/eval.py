@@ -25,7 +25,7 @@ import numpy as np
 import numpy.typing as npt
 
 from .image import save_image
-from .model import Mode, Model
+from .model import Mode
 from .surface import Surface
 
 if TYPE_CHECKING:
@@ -429,18 +429,26 @@ def evaluate(
     records: Sequence[ViewRecord],
     mesh: str | os.PathLike[str] | Surface,
     holdout: int = 8,
-    layers: int = 5,
+    layers: int | Literal["auto"] = "auto",
     *,
-    hemisphere: int = 8,
+    heldout: Sequence[ViewRecord] | None = None,
+    hemisphere: int | Literal["auto"] = 8,
     supersample: int = 2,
     texels_per_cell: int | None = None,
+    lod_bias: float | None = None,
+    dependent_strength: Literal["normalised", "report"] = "normalised",
+    weighting: Literal["footprint", "uniform"] = "footprint",
+    dependent_layers: int | Literal["auto"] | None = "auto",
+    memory_limit: int | None = None,
     dependent: DependentSpec = "none",
+    kind: Literal["both", "dependent"] = "both",
     mode: Mode = "full",
     out: str | os.PathLike[str] | None = None,
     preview_width: int = 1024,
     progress: ProgressCallback | bool | None = None,
 ) -> list[ViewScore]:
-    """Build a model from all views but every ``holdout``-th, render those and score them.
+    """Build a model from all views but every ``holdout``-th (or from all of them, scored on a
+    separate ``heldout`` set), render the held-out views and score them.
 
     Parameters
     ----------
@@ -450,14 +458,24 @@ def evaluate(
     mesh : str, PathLike or Surface
         An OBJ file (read with ``layers``) or a surface (its own layers are used).
     holdout : int
-        Views with ``index % holdout == 0`` (0, K, 2K, …) are held out (K ≥ 2).
-    layers : int
-        Highest layer L of the surface read from ``mesh``.
-    hemisphere, supersample, texels_per_cell
+        Views with ``index % holdout == 0`` (0, K, 2K, …) are held out (K ≥ 2); unused when
+        ``heldout`` is given.
+    layers : int or "auto"
+        Highest layer L of the surface read from ``mesh``; "auto" (default) from the cameras
+        (:func:`vdtex.auto_layers`).
+    heldout : sequence of ViewRecord, optional
+        A separate held-out set (as ``spot_glossy/heldout``): every record is built from and
+        these are scored; a :class:`ViewScore`'s index is then its place in this list.
+    hemisphere, supersample, texels_per_cell, lod_bias, dependent_strength, weighting, memory_limit
         As for :class:`vdtex.Model`.
+    dependent_layers : int, "auto" or None
+        As for :func:`vdtex.capture.capture_model`.
     dependent : "none", "all" or a collection of names / indices
-        Which of the views used for building are dependent (:func:`dependent_indices`;
-        indices count among all records). Dependent views get ``extreme_points="auto"``.
+        Which of the views used for building are view-dependent (:func:`dependent_indices`;
+        indices count among all records). They get ``kind`` and ``extreme_points="auto"``.
+    kind : {"both", "dependent"}
+        What the view-dependent photos are; "both" (default) also feeds them into the
+        independent base coat.
     mode : {"full", "independent", "dependent", "coverage"}
         Render mode of the held-out views.
     out : str or PathLike, optional
@@ -480,7 +498,11 @@ def evaluate(
     ------
     ValueError
         For a bad ``holdout``, no views left to build from, or a bad ``dependent``.
+    vdtex.MemoryLimitError
+        When the build would not fit (the message says which setting lowers it).
     """
+    from .capture import capture_model
+
     cb: ProgressCallback | None
     if progress is True:
         from .cli import ProgressBar
@@ -489,29 +511,45 @@ def evaluate(
     else:
         cb = progress or None
     names = [r.name for r in records]
-    if holdout < 2:
-        raise ValueError(f"holdout must be at least 2 (hold out every K-th view), got {holdout}")
-    test = held_out(len(records), holdout)
-    test_set = set(test)
-    train = [i for i in range(len(records)) if i not in test_set]
+    if heldout is None:
+        if holdout < 2:
+            raise ValueError(f"holdout must be at least 2 (hold out every K-th view), got {holdout}")
+        test_idx = held_out(len(records), holdout)
+        test_set = set(test_idx)
+        train = [i for i in range(len(records)) if i not in test_set]
+        tests = [(i, records[i]) for i in test_idx]
+    else:
+        train = list(range(len(records)))
+        tests = list(enumerate(heldout))
+        if not tests:
+            raise ValueError("heldout: the held-out set is empty")
     if not train:
         raise ValueError(f"holdout {holdout} leaves no view of {len(records)} to build from")
     dep = dependent_indices(names, dependent)
-
-    surface = mesh if isinstance(mesh, Surface) else Surface.from_obj(mesh, layers=layers)
-    model = Model(surface, hemisphere=hemisphere, supersample=supersample, texels_per_cell=texels_per_cell)
-    model.add_records([records[i] for i in train], dependent={j for j, i in enumerate(train) if i in dep}, progress=cb)
-    model.build(progress=cb)
-
+    model = capture_model(
+        [records[i] for i in train],
+        mesh,
+        layers=layers,
+        dependent={j for j, i in enumerate(train) if i in dep},
+        kind=kind,
+        hemisphere=hemisphere,
+        supersample=supersample,
+        texels_per_cell=texels_per_cell,
+        lod_bias=lod_bias,
+        dependent_strength=dependent_strength,
+        weighting=weighting,
+        dependent_layers=dependent_layers,
+        memory_limit=memory_limit,
+        progress=cb,
+    )
     folder = None if out is None else Path(out)
     if folder is not None:
         folder.mkdir(parents=True, exist_ok=True)
     scores = []
     if cb:
-        cb("rendering", 0, len(test))
-    for j, i in enumerate(test):
+        cb("rendering", 0, len(tests))
+    for j, (i, rec) in enumerate(tests):
         t0 = time.perf_counter()
-        rec = records[i]
         photo, photo_mask = _photo_and_mask(rec.image)
         w, h = rec.camera.size
         render = model.render(rec.camera, mode, size=(w, h))
@@ -529,7 +567,7 @@ def evaluate(
             ViewScore(i, rec.name, score_psnr, score_ssim, int(covered.sum()), w * h, time.perf_counter() - t0)
         )
         if cb:
-            cb("rendering", j + 1, len(test))
+            cb("rendering", j + 1, len(tests))
     if cb:
         cb("done", 1, 1)
     return scores

@@ -114,8 +114,10 @@ class Model:
     Parameters
     ----------
     surface : Surface
-    hemisphere : int
-        n of the n×n hemisphere arrays (2–32).
+    hemisphere : int or "auto"
+        n of the n×n hemisphere arrays (2–32). "auto": from the angular spacing of the views
+        with ``extreme_points="auto"`` at each build (about five elements per radian of the
+        typical angle between neighbouring views, 4–32; 8 without such views).
     supersample : int
         Id pixels per image pixel along each axis for the views (1–4).
     unseen_color : (3,) float
@@ -153,7 +155,7 @@ class Model:
         self,
         surface: Surface,
         *,
-        hemisphere: int = 8,
+        hemisphere: int | Literal["auto"] = 8,
         supersample: int = 2,
         unseen_color: tuple[float, float, float] = (0.5, 0.5, 0.5),
         texels_per_cell: int | None = None,
@@ -168,10 +170,15 @@ class Model:
             raise ValueError(f"unseen_color must be (r, g, b), got {unseen_color!r}")
         if texels_per_cell is not None and int(texels_per_cell) < 1:
             raise ValueError(f"texels_per_cell must be at least 1 or None, got {texels_per_cell!r}")
+        if isinstance(hemisphere, str) and hemisphere != "auto":
+            raise ValueError(f'hemisphere must be an integer in 2..=32 or "auto", got {hemisphere!r}')
+        n = 0 if hemisphere == "auto" else int(hemisphere)
+        if n == 0 and hemisphere != "auto":
+            raise ValueError('hemisphere must be in 2..=32 (or "auto"), got 0')
         self.surface = surface
         self._inner = _vdtex.Model(
             surface._inner,
-            int(hemisphere),
+            n,
             int(supersample),
             c,
             None if texels_per_cell is None else int(texels_per_cell),
@@ -186,7 +193,7 @@ class Model:
         self._views: dict[int, View] = {}
         self._extremes: dict[int, Literal["auto", "nearest"] | npt.NDArray[np.float64] | None] = {}
         self._ids: dict[int, int] = {}  # (Model.load sets this state without __init__: keep it in step)
-        self.hemisphere = int(hemisphere)
+        self.hemisphere: int | Literal["auto"] = "auto" if n == 0 else n
         self.supersample = int(supersample)
         self.unseen_color = c
         self.lod_bias = DEFAULT_LOD_BIAS if lod_bias is None else float(lod_bias)
@@ -232,6 +239,11 @@ class Model:
             Setting its ``image`` later (painting) updates this model at the next build.
         """
         self._check_editable()
+        shape = np.shape(image)
+        if len(shape) == 3 and shape[0] > 0 and shape[1] > 0:
+            # The id-pixel cache and the kept image, refused before rasterising if too large.
+            itemsize = 1 if np.asarray(image).dtype == np.uint8 else 4
+            self._inner.check_view_memory(int(shape[1]), int(shape[0]), 4 * itemsize)
         if extreme_points is not None and not isinstance(extreme_points, str):
             extreme_points = np.ascontiguousarray(extreme_points, np.float64)
         if not isinstance(fade, str):
@@ -365,6 +377,34 @@ class Model:
     def nbytes(self) -> int:
         """Bytes of stored intermediate data."""
         return self._inner.nbytes()
+
+    def memory_estimate(self) -> dict[str, int]:
+        """What the last full build was estimated to hold at its peak, in bytes, by item (the
+        views' caches and cell lists, the independent sums and layers, the hemisphere arrays);
+        builds that would exceed the memory available or ``memory_limit`` are refused with it."""
+        return dict(self._inner.memory_estimate())
+
+    @property
+    def hemisphere_size(self) -> int:
+        """n of the n×n hemisphere arrays: the setting, or what "auto" picks from the views (a
+        loaded model: what its build picked)."""
+        return self._inner.hemisphere()
+
+    @property
+    def layers_note(self) -> str | None:
+        """Why the surface has its layers, when a workflow chose them (:func:`vdtex.auto_layers`);
+        kept in model files and shown by ``vdtex info``."""
+        return self._inner.layers_note()
+
+    @layers_note.setter
+    def layers_note(self, note: str | None) -> None:
+        self._inner.set_layers_note(None if note is None else str(note))
+
+    @property
+    def resident_bytes(self) -> int:
+        """Bytes the views (id-pixel caches, images), their cached contributions and the built
+        pyramids hold now."""
+        return self._inner.resident_bytes()
 
     # ----- render time -------------------------------------------------------------------------
 
@@ -576,7 +616,8 @@ class Model:
         m._blend_points = [BlendPoint(tuple(q), tuple(d), float(v)) for q, d, v in info["blend_points"]]
         m._blend_falloff = (info["c_v"], info["c_p"])
         m._views, m._extremes, m._ids = {}, {}, {}
-        m.hemisphere, m.supersample = int(info["hemisphere"]), int(info["supersample"])
+        m.hemisphere = "auto" if int(info["hemisphere"]) == 0 else int(info["hemisphere"])
+        m.supersample = int(info["supersample"])
         m.lod_bias, m.dependent_strength = float(info["lod_bias"]), info["dependent_strength"]
         m.weighting, m.dependent_layers = info["weighting"], info["dependent_layers"]
         m.unseen_color = tuple(info["unseen_color"])

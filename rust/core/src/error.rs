@@ -22,6 +22,9 @@ pub enum Error {
     /// A file is truncated, corrupt or not in the expected format.
     #[error("{0}")]
     Format(String),
+    /// A build or view would need more memory than is available or allowed.
+    #[error("{0}")]
+    Memory(String),
     /// A file could not be read or written.
     #[error("{path}: {source}")]
     Io {

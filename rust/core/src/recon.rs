@@ -282,7 +282,20 @@ pub fn camera_depth(
     camera: &Camera,
     supersample: u32,
 ) -> Option<f64> {
-    let layers = surface.layers();
+    camera_depth_to(atlas, surface, geometry, camera, supersample, surface.layers())
+}
+
+/// [`camera_depth`] clamped to [0, `layers`] instead of the surface's L (up to
+/// [`crate::cells::MAX_LAYERS`]): what a view's depth would be on a surface with more layers.
+pub fn camera_depth_to(
+    atlas: &Atlas,
+    surface: &Surface,
+    geometry: &TexelGeometry,
+    camera: &Camera,
+    supersample: u32,
+    layers: u32,
+) -> Option<f64> {
+    let layers = layers.min(crate::cells::MAX_LAYERS);
     // An even subsample of the texels (about 100 per layer-0 cell on small surfaces).
     let stride = (atlas.num_texels() / 16384).max(1);
     let c = camera.position();

@@ -243,6 +243,24 @@ impl View {
         Ok(())
     }
 
+    /// Bytes the view holds: its cache and its image.
+    pub fn bytes(&self) -> usize {
+        let px = match &self.image.pixels {
+            Pixels::U8(_) => 4,
+            Pixels::F32(_) => 16,
+        };
+        self.samples.len() * 8 + self.image.len() * px
+    }
+
+    /// How many cells of layer `k` the view sees (at least one id pixel).
+    pub fn cells_at(&self, k: u32) -> usize {
+        let shift = self.pixel_bits + 2 * (self.layers - k.min(self.layers));
+        if self.samples.is_empty() {
+            return 0;
+        }
+        1 + self.samples.windows(2).filter(|w| w[0] >> shift != w[1] >> shift).count()
+    }
+
     /// The layer-0 cells the view sees (at least one id pixel), ascending.
     pub fn base_cells(&self) -> Vec<u32> {
         let shift = self.pixel_bits + 2 * self.layers;

@@ -14,6 +14,12 @@ create_exception!(_vdtex, MeshError, VdtexError, "A mesh could not be read or is
 create_exception!(_vdtex, CameraError, VdtexError, "A camera's intrinsics, pose or size are invalid.");
 create_exception!(_vdtex, GpuError, VdtexError, "No usable GPU adapter, or the GPU reported an error.");
 create_exception!(_vdtex, FormatError, VdtexError, "A file is truncated, corrupt or not in the expected format.");
+create_exception!(
+    _vdtex,
+    MemoryLimitError,
+    VdtexError,
+    "A build or view would need more memory than is available or allowed (memory_limit)."
+);
 
 pub fn to_py(e: Error) -> PyErr {
     let msg = e.to_string();
@@ -23,6 +29,7 @@ pub fn to_py(e: Error) -> PyErr {
         Error::Gpu(_) => GpuError::new_err(msg),
         Error::Value(_) => PyValueError::new_err(msg),
         Error::Format(_) => FormatError::new_err(msg),
+        Error::Memory(_) => MemoryLimitError::new_err(msg),
         Error::Io { source, .. } if source.kind() == std::io::ErrorKind::NotFound => PyFileNotFoundError::new_err(msg),
         Error::Io { .. } => PyOSError::new_err(msg),
     }
@@ -46,5 +53,6 @@ pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("CameraError", py.get_type::<CameraError>())?;
     m.add("GpuError", py.get_type::<GpuError>())?;
     m.add("FormatError", py.get_type::<FormatError>())?;
+    m.add("MemoryLimitError", py.get_type::<MemoryLimitError>())?;
     Ok(())
 }

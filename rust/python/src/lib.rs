@@ -25,6 +25,7 @@ fn _vdtex(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<model::PyModel>()?;
     m.add_class::<blend::PyBlendFunction>()?;
     m.add_function(wrap_pyfunction!(gpu::gpu_info, m)?)?;
+    m.add_function(wrap_pyfunction!(model::auto_layers, m)?)?;
     m.add_function(wrap_pyfunction!(gpu::rasterize, m)?)?;
     m.add_function(wrap_pyfunction!(image::read_image, m)?)?;
     m.add_function(wrap_pyfunction!(image::write_png, m)?)?;

@@ -16,6 +16,29 @@ use vdtex_core::model::{Extreme, Model, Settings};
 use vdtex_core::pyramid::{Pyramid, upsample};
 use vdtex_core::recon::Mode;
 
+/// The layers a capture needs (`layers="auto"`): (layers, each camera's depth, why).
+#[pyfunction]
+#[pyo3(signature = (surface, cameras, supersample, lod_bias, hemisphere, dependent, memory_limit=None))]
+pub fn auto_layers(
+    py: Python<'_>,
+    surface: &PySurface,
+    cameras: Vec<PyRef<'_, PyCamera>>,
+    supersample: u32,
+    lod_bias: f32,
+    hemisphere: u32,
+    dependent: bool,
+    memory_limit: Option<u64>,
+) -> PyResult<(u32, Vec<f64>, String)> {
+    let cams: Vec<vdtex_core::Camera> = cameras.iter().map(|c| c.inner).collect();
+    let s = surface.inner.clone();
+    let c = py
+        .detach(|| {
+            vdtex_core::model::auto_layers(&s, &cams, supersample, lod_bias, hemisphere, dependent, memory_limit)
+        })
+        .py_err()?;
+    Ok((c.layers, c.depths, c.reason))
+}
+
 #[pyclass(module = "vdtex._vdtex", name = "Model", frozen)]
 pub struct PyModel {
     pub(crate) inner: Mutex<Model>,
@@ -206,6 +229,34 @@ impl PyModel {
     /// Bytes of stored intermediate data.
     fn nbytes(&self) -> PyResult<usize> {
         Ok(self.built()?.0.bytes())
+    }
+    /// The last full build's memory estimate: [(what, bytes)].
+    fn memory_estimate(&self) -> PyResult<Vec<(String, u64)>> {
+        Ok(self.lock()?.last_estimate().items.clone())
+    }
+    /// Bytes the views, their cached contributions and the pyramid hold.
+    fn resident_bytes(&self) -> PyResult<u64> {
+        self.lock()?.resident_bytes().py_err()
+    }
+    /// Raises MemoryLimitError when a width × height view would not fit.
+    fn check_view_memory(&self, width: u32, height: u32, bytes_per_pixel: u64) -> PyResult<()> {
+        self.lock()?.check_view_memory(width, height, bytes_per_pixel).py_err()
+    }
+    /// n of the hemisphere arrays (the next build's, for "auto").
+    fn hemisphere(&self) -> PyResult<u32> {
+        self.lock()?.hemisphere().py_err()
+    }
+    /// The highest layer with hemisphere arrays.
+    fn dependent_top(&self) -> PyResult<u32> {
+        Ok(self.lock()?.dependent_top())
+    }
+    /// Why the surface has its layers (kept in the model file), or None.
+    fn layers_note(&self) -> PyResult<Option<String>> {
+        Ok(self.lock()?.layers_note().map(str::to_owned))
+    }
+    fn set_layers_note(&self, note: Option<String>) -> PyResult<()> {
+        self.lock()?.set_layers_note(note);
+        Ok(())
     }
 
     /// (atlas side A, texels per cell T).

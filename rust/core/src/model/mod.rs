@@ -18,8 +18,11 @@ use rayon::prelude::*;
 use std::collections::HashMap;
 use std::sync::{Arc, RwLock};
 
+mod estimate;
+mod layers;
 mod render;
 mod saved;
+pub use layers::{LayerChoice, auto_layers};
 pub use render::Texture;
 pub use saved::{Loaded, SavedView};
 
@@ -91,6 +94,10 @@ impl Default for Settings {
     }
 }
 
+/// `Settings::hemisphere` value that picks n from the views' spacing at each build
+/// ([`Model::hemisphere`]).
+pub const AUTO_HEMISPHERE: u32 = 0;
+
 /// The default level-of-detail bias (see `benches/README.md`, "Held-out scores").
 pub const DEFAULT_LOD_BIAS: f32 = 1.5;
 
@@ -108,8 +115,8 @@ impl Settings {
         if self.memory_limit == Some(0) {
             return Err(Error::Value("memory_limit must be positive (bytes), or None for the memory available".into()));
         }
-        if !hemisphere::SIZE_RANGE.contains(&self.hemisphere) {
-            return Err(Error::Value(format!("hemisphere must be in 2..=32, got {}", self.hemisphere)));
+        if self.hemisphere != AUTO_HEMISPHERE && !hemisphere::SIZE_RANGE.contains(&self.hemisphere) {
+            return Err(Error::Value(format!("hemisphere must be in 2..=32 (or \"auto\"), got {}", self.hemisphere)));
         }
         if !crate::gpu::raster::SUPERSAMPLE_RANGE.contains(&self.supersample) {
             return Err(Error::Value(format!("supersample must be in 1..=4, got {}", self.supersample)));
@@ -186,6 +193,10 @@ pub struct Model {
     render: render::RenderState,
     /// Set for a model loaded from a `.vdt` file: render-only, no source views.
     loaded: Option<Loaded>,
+    /// The memory estimate of the last full build.
+    estimate: crate::memory::Estimate,
+    /// Why the surface has the layers it has, when they were chosen from the data.
+    layers_note: Option<String>,
 }
 
 /// Build stages reported to a progress callback: (stage, done, total).
@@ -215,6 +226,8 @@ impl Model {
             refill: Default::default(),
             slots: HashMap::new(),
             loaded: None,
+            estimate: Default::default(),
+            layers_note: None,
         })
     }
 
@@ -333,6 +346,37 @@ impl Model {
         Ok(out)
     }
 
+    /// n of the n×n hemisphere arrays the next build makes: the setting, or for "auto" about
+    /// five elements per radian of the typical angle between neighbouring "auto" views (so
+    /// neighbouring directions are a few elements apart), even, in 4..=32; 8 without such views.
+    pub fn hemisphere(&self) -> Result<u32> {
+        if self.settings.hemisphere != AUTO_HEMISPHERE {
+            return Ok(self.settings.hemisphere);
+        }
+        if let Some(p) = self.loaded_pyramid() {
+            return Ok(p.hemisphere);
+        }
+        let eyes = self.partition_eyes()?;
+        if eyes.len() < 2 {
+            return Ok(hemisphere::DEFAULT_SIZE);
+        }
+        let angle = spacing(&eyes, self.render.centre().as_dvec3()) as f64;
+        let n = (AUTO_ELEMENTS_PER_RADIAN / angle / 2.0).round() * 2.0;
+        Ok(n.clamp(4.0, 32.0) as u32)
+    }
+
+    /// Camera positions of the dependent views whose fades are the partition of unity.
+    fn partition_eyes(&self) -> Result<Vec<DVec3>> {
+        let mut out = Vec::new();
+        for mv in &self.views {
+            let v = read(&mv.view)?;
+            if v.kind().dependent() && mv.extreme == Extreme::Auto {
+                out.push(v.camera().position());
+            }
+        }
+        Ok(out)
+    }
+
     /// The highest layer with hemisphere arrays.
     pub fn dependent_top(&self) -> u32 {
         let l = self.surface.layers();
@@ -352,6 +396,19 @@ impl Model {
         })
     }
 
+    /// Why the surface has its layers ([`auto_layers`]), kept in the model file.
+    pub fn layers_note(&self) -> Option<&str> {
+        self.layers_note.as_deref()
+    }
+    pub fn set_layers_note(&mut self, note: Option<String>) {
+        self.layers_note = note;
+    }
+
+    /// The memory estimate the last full build was checked against.
+    pub fn last_estimate(&self) -> &crate::memory::Estimate {
+        &self.estimate
+    }
+
     /// Bytes of the views' cached contributions.
     pub fn cache_bytes(&self) -> usize {
         self.cache.values().map(|c| c.parts.bytes()).sum()
@@ -363,7 +420,7 @@ impl Model {
             return Ok(p); // a loaded model is built and has nothing to rebuild from
         }
         let surface = self.surface.clone();
-        let (n, layers) = (self.settings.hemisphere, surface.layers());
+        let (n, layers) = (self.hemisphere()?, surface.layers());
         let extremes = self.resolve_extremes()?;
         let total = self.views.len();
         let ids: Vec<u64> = self.views.iter().map(|v| v.id).collect();
@@ -389,6 +446,10 @@ impl Model {
         }
         // A failed repaint leaves the views it could not finish stale.
         let stale = self.stale()?;
+        let dependent_fresh = kept_dependent.is_none() || signature != self.built_dependent;
+        let (estimate, new) = self.build_estimate(&stale, dependent_fresh)?;
+        estimate.check("this build", new, self.settings.memory_limit, &self.lowering_advice(&estimate))?;
+        self.estimate = estimate;
         // In parallel over views (each also parallel inside); the results do not depend on the
         // order they finish in.
         let fresh: Vec<(u64, Cached)> = stale
@@ -424,7 +485,7 @@ impl Model {
                     };
                     views.push(SplatView { eye: read(&mv.view)?.camera().position(), validity, parts });
                 }
-                let reach = spacing(&views, self.render.centre().as_dvec3());
+                let reach = spacing(&self.partition_eyes()?, self.render.centre().as_dvec3());
                 Arc::new(build_dependent(&surface, &views, n, self.dependent_top(), self.settings.strength, reach))
             }
         };
@@ -518,15 +579,14 @@ fn signature_kept(built: &[(u64, u64, Resolved, FadeCurve)], now: &[(u64, u64, R
     built == now
 }
 
-/// The typical angle between neighbouring dependent views that share the partition of unity:
-/// the median, over those views, of the angle to the nearest other one, seen from `centre`
-/// (the middle of the surface). 0.5 rad when there are fewer than two.
-fn spacing(views: &[SplatView<'_>], centre: DVec3) -> f32 {
-    let dirs: Vec<DVec3> = views
-        .iter()
-        .filter(|v| matches!(v.validity, Validity::Partition))
-        .map(|v| (v.eye - centre).normalize_or_zero())
-        .collect();
+/// Hemisphere elements per radian of view spacing for `hemisphere="auto"` (benches/README.md).
+const AUTO_ELEMENTS_PER_RADIAN: f64 = 5.0;
+
+/// The typical angle between neighbouring views at `eyes`: the median, over the views, of the
+/// angle to the nearest other one, seen from `centre` (the middle of the surface). 0.5 rad when
+/// there are fewer than two.
+fn spacing(eyes: &[DVec3], centre: DVec3) -> f32 {
+    let dirs: Vec<DVec3> = eyes.iter().map(|e| (*e - centre).normalize_or_zero()).collect();
     if dirs.len() < 2 {
         return 0.5;
     }

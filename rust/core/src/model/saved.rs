@@ -5,7 +5,7 @@
 //! * `SETT` settings: hemisphere n (u32), supersample (u32), unseen colour (3 f32), texels per
 //!   cell (u32, 0 = the default), level-of-detail bias (f32), dependent strength (u8: 0
 //!   normalised, 1 report), weighting (u8: 0 uniform, 1 footprint), highest dependent layer (u32,
-//!   u32::MAX = L).
+//!   u32::MAX = L), why the surface has its layers (u8 flag, then count + UTF-8 bytes).
 //! * `MESH` the cleaned input mesh and layers: layers (u32), the cleaning report (zero-area faces,
 //!   non-manifold edges: u64 each), positions (count, 3 f32 each), CSR face offsets and indices
 //!   (count, u32 each). `Surface::new` of it rebuilds the same cells, so keys stay valid.
@@ -91,10 +91,14 @@ impl Model {
                 v.name = n.clone();
             }
         }
-        let (settings, surface, blend) = (&self.settings, &*self.surface, self.blend());
+        let (settings, surface, blend, note) = (&self.settings, &*self.surface, self.blend(), self.layers_note());
         let (c_v, c_p) = self.blend_overrides();
         persist::write_file(path, |e| {
-            e.section(*b"SETT", |e| write_settings(e, settings))?;
+            e.section(*b"SETT", |e| {
+                write_settings(e, settings)?;
+                e.u8(note.is_some() as u8)?;
+                note.map_or(Ok(()), |n| e.str(n))
+            })?;
             e.section(*b"MESH", |e| write_mesh(e, surface))?;
             e.section(*b"PYRM", |e| write_pyramid(e, &pyramid))?;
             e.section(*b"COVR", |e| write_pyramid(e, &coverage))?;
@@ -117,13 +121,24 @@ impl Model {
     /// no source views (see [`Model::loaded`]).
     pub fn load(path: &Path) -> Result<Model> {
         persist::read_file(path, |d| {
-            let settings = d.section(*b"SETT", read_settings)?;
+            let (settings, note) = d.section(*b"SETT", |d| {
+                let s = read_settings(d)?;
+                let note = match d.u8("layers note")? {
+                    0 => None,
+                    1 => Some(d.str("layers note")?),
+                    x => return Err(d.corrupt(format!("settings: layers-note flag {x}, expected 0 or 1"))),
+                };
+                Ok((s, note))
+            })?;
             let surface = Arc::new(d.section(*b"MESH", read_mesh)?);
             let layers = surface.layers();
             let mut model = Model::new(surface.clone(), settings).map_err(|e| d.corrupt(e))?;
-            let n = settings.hemisphere;
+            model.layers_note = note;
+            // "auto" was resolved at the build: the pyramid says which n.
+            let n = (settings.hemisphere != super::AUTO_HEMISPHERE).then_some(settings.hemisphere);
             let pyramid = d.section(*b"PYRM", |d| read_pyramid(d, &surface, n, "pyramid"))?;
-            let coverage = d.section(*b"COVR", |d| read_pyramid(d, &surface, n, "coverage pyramid"))?;
+            let coverage =
+                d.section(*b"COVR", |d| read_pyramid(d, &surface, Some(pyramid.hemisphere), "coverage pyramid"))?;
             if !coverage.dependent.is_empty() {
                 return Err(d.corrupt("the coverage pyramid has dependent layers"));
             }
@@ -302,11 +317,18 @@ fn check_cells(d: &Decoder<'_>, what: &str, keys: &[u64], prov: &[u8], num_cells
     Ok(())
 }
 
-fn read_pyramid(d: &mut Decoder<'_>, surface: &Surface, n: u32, what: &str) -> Result<Pyramid> {
+fn read_pyramid(d: &mut Decoder<'_>, surface: &Surface, n: Option<u32>, what: &str) -> Result<Pyramid> {
     let hemisphere = d.u32(what)?;
-    if hemisphere != n {
-        return Err(d.corrupt(format!("{what}: hemisphere {hemisphere}, the settings say {n}")));
+    match n {
+        Some(n) if hemisphere != n => {
+            return Err(d.corrupt(format!("{what}: hemisphere {hemisphere}, the settings say {n}")));
+        }
+        _ if !crate::hemisphere::SIZE_RANGE.contains(&hemisphere) => {
+            return Err(d.corrupt(format!("{what}: hemisphere {hemisphere}, expected 2..=32")));
+        }
+        _ => {}
     }
+    let n = hemisphere;
     let unseen = d.slice::<f32>(3, what)?;
     let layers = surface.layers();
     let count = d.u32(what)?;

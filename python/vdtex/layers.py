@@ -1,0 +1,72 @@
+"""Layers from the data (``layers="auto"``): the highest layer a capture's views reach, from the
+cameras alone, capped by memory (rust/core/src/model/layers.rs)."""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Sequence
+from typing import TYPE_CHECKING, NamedTuple, Union
+
+from . import _vdtex
+from .camera import Camera
+from .surface import Surface
+
+if TYPE_CHECKING:
+    from .io import ViewRecord
+
+
+class LayerChoice(NamedTuple):
+    """What :func:`auto_layers` chose."""
+
+    #: The highest layer L.
+    layers: int
+    #: Each camera's depth (its view's would match within a quarter layer), not clamped to L.
+    depths: list[float]
+    #: Why, in one line: the deepest view, the level-of-detail bias, and any cap by memory.
+    reason: str
+
+
+def auto_layers(
+    mesh: Union[str, os.PathLike[str], Surface],
+    cameras: Sequence[Union[Camera, ViewRecord]],
+    *,
+    supersample: int = 2,
+    lod_bias: float | None = None,
+    hemisphere: int = 8,
+    dependent: bool = False,
+    memory_limit: int | None = None,
+) -> LayerChoice:
+    """The layers a model of these views needs.
+
+    L = ⌈max depth + lod_bias⌉ (views fill the independent pyramid ``lod_bias`` layers finer than
+    their depth), at least 1, lowered while the worst case of the pyramids would take more than
+    half the memory available (or than ``memory_limit``).
+
+    Parameters
+    ----------
+    mesh : str, PathLike or Surface
+        The object (its layer-0 cells are what counts).
+    cameras : sequence of Camera or ViewRecord
+    supersample, lod_bias, hemisphere, memory_limit
+        As for :class:`vdtex.Model`.
+    dependent : bool
+        Whether some views are view-dependent (their hemisphere arrays count).
+    """
+    from .model import DEFAULT_LOD_BIAS
+
+    surface = mesh if isinstance(mesh, Surface) else Surface.from_obj(mesh, layers=0)
+    cams = [c if isinstance(c, Camera) else c.camera for c in cameras]
+    bias = DEFAULT_LOD_BIAS if lod_bias is None else float(lod_bias)
+    layers, depths, reason = _vdtex.auto_layers(
+        surface._inner,
+        [c._inner for c in cams],
+        int(supersample),
+        bias,
+        int(hemisphere),
+        bool(dependent),
+        None if memory_limit is None else int(memory_limit),
+    )
+    return LayerChoice(int(layers), [float(d) for d in depths], reason)
+
+
+__all__ = ["LayerChoice", "auto_layers"]

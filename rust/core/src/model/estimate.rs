@@ -1,0 +1,164 @@
+//! What a model's build and its next view will take (see [`crate::memory`]), estimated from the
+//! views' caches before anything big is allocated: the views' cell lists, the sums, the gap-filled
+//! independent layers and the dependent arrays, as upper bounds from cell counts.
+
+use super::{Model, read};
+use crate::memory::{Estimate, human};
+use crate::pyramid::{dependent_bytes_per_cell, fill};
+use rayon::prelude::*;
+
+/// Bytes of one entry of a view's cell lists, and of one summed cell.
+const ENTRY: u64 = 24;
+const SUMMED: u64 = 40;
+/// Stored independent cell (key, RGB, weight, provenance) and what incremental refills keep of it.
+const STORED: u64 = 25 + 21;
+
+impl Model {
+    /// Bytes the views and their cached contributions hold now.
+    pub fn resident_bytes(&self) -> Result<u64, crate::Error> {
+        let mut views = 0u64;
+        for mv in &self.views {
+            views += read(&mv.view)?.bytes() as u64;
+        }
+        Ok(views + self.cache_bytes() as u64 + self.pyramid.as_ref().map_or(0, |p| p.bytes() as u64))
+    }
+
+    /// The peak a build from the current views would reach: (estimate, of it the bytes not yet
+    /// allocated). `stale` are the views whose contributions it computes.
+    pub(super) fn build_estimate(
+        &self,
+        stale: &[usize],
+        dependent_fresh: bool,
+    ) -> Result<(Estimate, u64), crate::Error> {
+        let surface = &self.surface;
+        let layers = surface.layers();
+        let bias = self.settings.lod_bias as f64;
+        let top = self.dependent_top();
+        let n = self.hemisphere()?;
+        let mut e = Estimate::default();
+        let mut views_bytes = 0u64;
+        for mv in &self.views {
+            views_bytes += read(&mv.view)?.bytes() as u64;
+        }
+        e.add("views' caches", views_bytes);
+        let kept: u64 = self
+            .views
+            .iter()
+            .enumerate()
+            .filter(|(i, _)| !stale.contains(i))
+            .filter_map(|(_, mv)| self.cache.get(&mv.id))
+            .map(|c| c.parts.bytes() as u64)
+            .sum();
+        e.add("views' cell lists (kept)", kept);
+        // Per view: cells seen per layer for its independent and dependent shares.
+        let per_view: Vec<(Vec<u64>, Vec<u64>, Vec<u32>, bool)> = self
+            .views
+            .par_iter()
+            .map(|mv| {
+                let v = read(&mv.view)?;
+                let count = |shares: Vec<(u32, f32)>| -> Vec<u64> {
+                    let mut c = vec![0u64; layers as usize + 1];
+                    for (k, _) in shares {
+                        c[k as usize] += v.cells_at(k) as u64;
+                    }
+                    c
+                };
+                let kind = v.kind();
+                let ind = if kind.independent() { count(fill::shares(&v, bias, u32::MAX)) } else { Vec::new() };
+                let dep = if kind.dependent() { count(fill::shares(&v, 0.0, top)) } else { Vec::new() };
+                Ok((ind, dep, v.base_cells(), kind.dependent()))
+            })
+            .collect::<Result<_, crate::Error>>()?;
+        let mut new_lists = 0u64;
+        for (i, (ind, dep, _, _)) in per_view.iter().enumerate() {
+            if stale.contains(&i) {
+                new_lists += (ind.iter().sum::<u64>() + dep.iter().sum::<u64>()) * ENTRY;
+            }
+        }
+        e.add("views' cell lists (new)", new_lists);
+        // Cells of each layer inside the layer-0 cells the views see: a bound on any layer's size.
+        let mut seen = vec![false; surface.num_base_cells()];
+        let mut seen_dep = vec![false; surface.num_base_cells()];
+        for (_, _, base, dependent) in &per_view {
+            for &c in base {
+                seen[c as usize] = true;
+                if *dependent {
+                    seen_dep[c as usize] = true;
+                }
+            }
+        }
+        let within = |flags: &[bool], k: u32| flags.iter().filter(|&&b| b).count() as u64 * (1u64 << (2 * k));
+        let total_at = |lists: &dyn Fn(&(Vec<u64>, Vec<u64>, Vec<u32>, bool)) -> &Vec<u64>, k: usize| -> u64 {
+            per_view.iter().map(|p| lists(p).get(k).copied().unwrap_or(0)).sum()
+        };
+        // Independent: the sums, then the stored layers after flood fill and filtering.
+        let (mut sums, mut stored, mut above) = (0u64, 0u64, 0u64);
+        for k in (0..=layers).rev() {
+            let cap = within(&seen, k);
+            let summed = total_at(&|p| &p.0, k as usize).min(cap);
+            sums += summed * SUMMED;
+            let flood = if k == layers { (3 * summed).min(cap) } else { summed };
+            let s = (summed + flood + above).min(cap);
+            stored += s * STORED;
+            above = s;
+        }
+        e.add("independent sums", sums);
+        e.add("independent layers", stored);
+        if dependent_fresh {
+            // Stored elements: the disk's share of the n × n square, a cap on what the views'
+            // directions cover; flood fill and filtering may double a layer, and joining its
+            // parts holds it twice for a moment.
+            let per_cell =
+                dependent_bytes_per_cell(n) as u64 + ((n * n) as f64 * std::f64::consts::FRAC_PI_4) as u64 * 8;
+            let (mut dep, mut largest) = (0u64, 0u64);
+            for k in 0..=top.min(layers) {
+                let cells = (2 * total_at(&|p| &p.1, k as usize)).min(within(&seen_dep, k));
+                dep += cells * per_cell;
+                largest = largest.max(cells * per_cell);
+            }
+            e.add("hemisphere arrays", dep + largest);
+        }
+        let new = e.total() - views_bytes - kept;
+        Ok((e, new))
+    }
+
+    /// What lowers a build's memory, for its refusal.
+    pub(super) fn lowering_advice(&self, e: &Estimate) -> String {
+        let biggest = e.items.iter().max_by_key(|i| i.1).map(|i| i.0.as_str()).unwrap_or("");
+        let l = self.surface.layers();
+        let top = self.dependent_top();
+        let n = self.hemisphere().unwrap_or(self.settings.hemisphere);
+        let general = format!(
+            "fewer layers (now {l}; each layer less quarters the finest), a smaller lod_bias (now {}) or \
+             supersample (now {}; views' caches grow with its square)",
+            self.settings.lod_bias, self.settings.supersample
+        );
+        match biggest {
+            "hemisphere arrays" => format!(
+                "lower it with dependent_layers (now {top}; each layer less quarters the arrays), a smaller \
+                 hemisphere (now {n}: n² elements per cell), or {general}"
+            ),
+            _ => format!("lower it with {general}"),
+        }
+    }
+
+    /// Refuses a view of `width` × `height` pixels whose cache (8 bytes per covered id pixel at
+    /// most) and image would not fit next to what the model holds.
+    pub fn check_view_memory(&self, width: u32, height: u32, image_bytes_per_pixel: u64) -> Result<(), crate::Error> {
+        let s = self.settings.supersample as u64;
+        let px = width as u64 * height as u64;
+        let mut e = Estimate::default();
+        e.add("the model", self.resident_bytes()?);
+        let new = px * s * s * 8 + px * image_bytes_per_pixel;
+        e.add("the new view", new);
+        e.check(
+            &format!("adding a {width}×{height} view"),
+            new,
+            self.settings.memory_limit,
+            &format!(
+                "lower it with supersample (now {s}: 8 bytes per id pixel, {} for this view) or smaller images",
+                human(px * s * s * 8)
+            ),
+        )
+    }
+}
