@@ -35,7 +35,7 @@ def dependent_layers_for(depths: Sequence[float]) -> int:
 
 def capture_model(
     records: Sequence[ViewRecord],
-    mesh: Union[str, os.PathLike[str], Surface],
+    mesh: str | os.PathLike[str] | Surface,
     *,
     layers: Layers = "auto",
     dependent: Collection[int] = (),

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import os
 from collections.abc import Sequence
-from typing import TYPE_CHECKING, NamedTuple, Union
+from typing import TYPE_CHECKING, NamedTuple
 
 from . import _vdtex
 from .camera import Camera
@@ -27,8 +27,8 @@ class LayerChoice(NamedTuple):
 
 
 def auto_layers(
-    mesh: Union[str, os.PathLike[str], Surface],
-    cameras: Sequence[Union[Camera, ViewRecord]],
+    mesh: str | os.PathLike[str] | Surface,
+    cameras: Sequence[Camera | ViewRecord],
     *,
     supersample: int = 2,
     lod_bias: float | None = None,

@@ -66,7 +66,7 @@ impl Estimate {
     }
     fn sorted(&self) -> Vec<(String, u64)> {
         let mut v = self.items.clone();
-        v.sort_by(|a, b| b.1.cmp(&a.1));
+        v.sort_by_key(|i| std::cmp::Reverse(i.1));
         v
     }
 

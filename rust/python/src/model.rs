@@ -19,6 +19,7 @@ use vdtex_core::recon::Mode;
 /// The layers a capture needs (`layers="auto"`): (layers, each camera's depth, why).
 #[pyfunction]
 #[pyo3(signature = (surface, cameras, supersample, lod_bias, hemisphere, dependent, memory_limit=None))]
+#[allow(clippy::too_many_arguments)]
 pub fn auto_layers(
     py: Python<'_>,
     surface: &PySurface,

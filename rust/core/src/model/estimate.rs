@@ -13,6 +13,15 @@ const SUMMED: u64 = 40;
 /// Stored independent cell (key, RGB, weight, provenance) and what incremental refills keep of it.
 const STORED: u64 = 25 + 21;
 
+/// Per view: cells seen per layer by its independent and its dependent contributions, the layer-0
+/// cells it sees, and whether it is dependent.
+struct Counts {
+    independent: Vec<u64>,
+    dependent: Vec<u64>,
+    base: Vec<u32>,
+    is_dependent: bool,
+}
+
 impl Model {
     /// Bytes the views and their cached contributions hold now.
     pub fn resident_bytes(&self) -> Result<u64, crate::Error> {
@@ -51,7 +60,7 @@ impl Model {
             .sum();
         e.add("views' cell lists (kept)", kept);
         // Per view: cells seen per layer for its independent and dependent shares.
-        let per_view: Vec<(Vec<u64>, Vec<u64>, Vec<u32>, bool)> = self
+        let per_view: Vec<Counts> = self
             .views
             .par_iter()
             .map(|mv| {
@@ -66,36 +75,37 @@ impl Model {
                 let kind = v.kind();
                 let ind = if kind.independent() { count(fill::shares(&v, bias, u32::MAX)) } else { Vec::new() };
                 let dep = if kind.dependent() { count(fill::shares(&v, 0.0, top)) } else { Vec::new() };
-                Ok((ind, dep, v.base_cells(), kind.dependent()))
+                Ok(Counts { independent: ind, dependent: dep, base: v.base_cells(), is_dependent: kind.dependent() })
             })
             .collect::<Result<_, crate::Error>>()?;
         let mut new_lists = 0u64;
-        for (i, (ind, dep, _, _)) in per_view.iter().enumerate() {
+        for (i, c) in per_view.iter().enumerate() {
             if stale.contains(&i) {
-                new_lists += (ind.iter().sum::<u64>() + dep.iter().sum::<u64>()) * ENTRY;
+                new_lists += (c.independent.iter().sum::<u64>() + c.dependent.iter().sum::<u64>()) * ENTRY;
             }
         }
         e.add("views' cell lists (new)", new_lists);
         // Cells of each layer inside the layer-0 cells the views see: a bound on any layer's size.
         let mut seen = vec![false; surface.num_base_cells()];
         let mut seen_dep = vec![false; surface.num_base_cells()];
-        for (_, _, base, dependent) in &per_view {
-            for &c in base {
+        for v in &per_view {
+            for &c in &v.base {
                 seen[c as usize] = true;
-                if *dependent {
+                if v.is_dependent {
                     seen_dep[c as usize] = true;
                 }
             }
         }
         let within = |flags: &[bool], k: u32| flags.iter().filter(|&&b| b).count() as u64 * (1u64 << (2 * k));
-        let total_at = |lists: &dyn Fn(&(Vec<u64>, Vec<u64>, Vec<u32>, bool)) -> &Vec<u64>, k: usize| -> u64 {
-            per_view.iter().map(|p| lists(p).get(k).copied().unwrap_or(0)).sum()
+        let total_at = |dependent: bool, k: usize| -> u64 {
+            let at = |c: &Counts| if dependent { &c.dependent } else { &c.independent }.get(k).copied().unwrap_or(0);
+            per_view.iter().map(at).sum()
         };
         // Independent: the sums, then the stored layers after flood fill and filtering.
         let (mut sums, mut stored, mut above) = (0u64, 0u64, 0u64);
         for k in (0..=layers).rev() {
             let cap = within(&seen, k);
-            let summed = total_at(&|p| &p.0, k as usize).min(cap);
+            let summed = total_at(false, k as usize).min(cap);
             sums += summed * SUMMED;
             let flood = if k == layers { (3 * summed).min(cap) } else { summed };
             let s = (summed + flood + above).min(cap);
@@ -112,7 +122,7 @@ impl Model {
                 dependent_bytes_per_cell(n) as u64 + ((n * n) as f64 * std::f64::consts::FRAC_PI_4) as u64 * 8;
             let (mut dep, mut largest) = (0u64, 0u64);
             for k in 0..=top.min(layers) {
-                let cells = (2 * total_at(&|p| &p.1, k as usize)).min(within(&seen_dep, k));
+                let cells = (2 * total_at(true, k as usize)).min(within(&seen_dep, k));
                 dep += cells * per_cell;
                 largest = largest.max(cells * per_cell);
             }
