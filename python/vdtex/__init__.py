@@ -14,6 +14,7 @@ from .camera import Camera
 from .errors import CameraError, FormatError, GpuError, MemoryLimitError, MeshError, MeshWarning, VdtexError
 from .gpu import gpu_info
 from .image import read_image, save_image
+from .layers import LayerChoice, auto_layers
 from .model import DEFAULT_LOD_BIAS, REPORT_RULES, Layer, Model, Provenance
 from .paint import paint_template
 from .plot import contact_sheet, plot_views
@@ -31,6 +32,7 @@ __all__ = [
     "FormatError",
     "GpuError",
     "Layer",
+    "LayerChoice",
     "MemoryLimitError",
     "MeshError",
     "MeshWarning",
@@ -41,6 +43,7 @@ __all__ = [
     "VdtexError",
     "View",
     "__version__",
+    "auto_layers",
     "contact_sheet",
     "gpu_info",
     "io",

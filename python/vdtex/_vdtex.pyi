@@ -8,6 +8,8 @@ import numpy as np
 import numpy.typing as npt
 
 __all__ = [
+    "DEFAULT_LOD_BIAS",
+    "DEPENDENT_LAYERS_BELOW_DEPTH",
     "BlendFunction",
     "Camera",
     "CameraError",
@@ -20,6 +22,7 @@ __all__ = [
     "VdtexError",
     "View",
     "__version__",
+    "auto_dependent_layers",
     "auto_layers",
     "gpu_info",
     "load_model",
@@ -33,6 +36,8 @@ __all__ = [
 ]
 
 __version__: str
+DEPENDENT_LAYERS_BELOW_DEPTH: int
+DEFAULT_LOD_BIAS: float
 
 class VdtexError(Exception): ...
 class MeshError(VdtexError): ...
@@ -205,8 +210,10 @@ def auto_layers(
     lod_bias: float,
     hemisphere: int,
     dependent: bool,
+    dependent_layers: int | None = None,
     memory_limit: int | None = None,
-) -> tuple[int, list[float], str]: ...
+) -> tuple[int, int, list[float], str]: ...
+def auto_dependent_layers(depths: Sequence[float]) -> int: ...
 def gpu_info() -> dict[str, Any]: ...
 def rasterize(
     surface: Surface, camera: Camera, supersample: int, max_tile: int

@@ -4,12 +4,12 @@
 
 from __future__ import annotations
 
-import math
 import os
 from collections.abc import Collection, Sequence
 from typing import TYPE_CHECKING, Any, Callable, Literal, Union
 
-from .layers import auto_layers
+from . import _vdtex
+from .layers import DEPENDENT_LAYERS_BELOW_DEPTH, auto_layers
 from .model import Model
 from .surface import Surface
 
@@ -18,19 +18,6 @@ if TYPE_CHECKING:
 
 ProgressCallback = Callable[[str, int, int], None]
 Layers = Union[int, Literal["auto"]]
-
-#: ``dependent_layers="auto"`` keeps hemisphere arrays this many layers coarser than the shallowest
-#: view-dependent photo's depth: cells of a few pixels, so each view's colour there averages
-#: enough pixels that neighbouring directions differ by their appearance, not by sampling noise
-#: (benches/README.md, "Held-out scores").
-DEPENDENT_LAYERS_BELOW_DEPTH = 1
-
-
-def dependent_layers_for(depths: Sequence[float]) -> int:
-    """``dependent_layers="auto"``: ⌊min depth⌋ − :data:`DEPENDENT_LAYERS_BELOW_DEPTH`, at least 0."""
-    if not depths:
-        return 0
-    return max(0, math.floor(min(depths)) - DEPENDENT_LAYERS_BELOW_DEPTH)
 
 
 def capture_model(
@@ -65,48 +52,43 @@ def capture_model(
     dependent : collection of int
         Indices into ``records`` of the view-dependent photos (``kind``, ``extreme_points="auto"``).
     dependent_layers : int, "auto" or None
-        As for :class:`vdtex.Model`; "auto": :func:`dependent_layers_for` of the view-dependent
-        photos' depths (None: L).
+        As for :class:`vdtex.Model`; "auto": :data:`vdtex.layers.DEPENDENT_LAYERS_BELOW_DEPTH`
+        layers below the shallowest view-dependent photo's depth (None: L).
     hemisphere, supersample, texels_per_cell, lod_bias, dependent_strength, weighting, memory_limit
         As for :class:`vdtex.Model`.
     build : bool
         Build before returning.
     """
     dep = set(dependent)
+    fixed_top = None if dependent_layers is None or dependent_layers == "auto" else int(dependent_layers)
+    auto_top = dependent_layers == "auto" and bool(dep)
     note = None
-    depths: list[float] = []
     if isinstance(mesh, Surface):
-        surface = mesh
-        if dep and dependent_layers == "auto":
-            depths = auto_layers(surface, [records[i] for i in sorted(dep)], supersample=supersample).depths
+        surface: Surface | None = mesh
     else:
-        if layers == "auto" or (dep and dependent_layers == "auto"):
-            base = Surface.from_obj(mesh, layers=0)
-            n = 8 if hemisphere == "auto" else int(hemisphere)
-            choice = auto_layers(
-                base,
-                records,
-                supersample=supersample,
-                lod_bias=lod_bias,
-                hemisphere=n,
-                dependent=bool(dep),
-                memory_limit=memory_limit,
-            )
+        surface = None if layers == "auto" else Surface.from_obj(mesh, layers=int(layers))
+    top = fixed_top
+    if surface is None or auto_top:
+        choice = auto_layers(
+            surface if surface is not None else Surface.from_obj(mesh, layers=0),  # type: ignore[arg-type]
+            records,
+            supersample=supersample,
+            lod_bias=lod_bias,
+            hemisphere=8 if hemisphere == "auto" else int(hemisphere),
+            dependent=bool(dep),
+            dependent_layers=fixed_top,
+            memory_limit=memory_limit,
+        )
+        if surface is None:
+            surface = Surface.from_obj(mesh, layers=choice.layers)  # type: ignore[arg-type]
+            note = choice.reason
+        if auto_top:
             depths = [choice.depths[i] for i in sorted(dep)]
-            if layers == "auto":
-                layers, note = choice.layers, choice.reason
-        surface = Surface.from_obj(mesh, layers=int(layers))
-    top: int | None
-    if dependent_layers == "auto":
-        top = dependent_layers_for(depths) if dep else None
-        if top is not None:
-            top = min(top, surface.layers)
+            top = min(surface.layers, _vdtex.auto_dependent_layers(depths))
             note = (note + "; " if note else "") + (
                 f"hemisphere arrays up to layer {top}, {DEPENDENT_LAYERS_BELOW_DEPTH} below the shallowest "
                 f"view-dependent photo's depth {min(depths):.2f}"
             )
-    else:
-        top = None if dependent_layers is None else int(dependent_layers)
     kwargs: dict[str, Any] = {
         "hemisphere": hemisphere,
         "supersample": supersample,
@@ -125,4 +107,4 @@ def capture_model(
     return model
 
 
-__all__ = ["DEPENDENT_LAYERS_BELOW_DEPTH", "capture_model", "dependent_layers_for"]
+__all__ = ["capture_model"]

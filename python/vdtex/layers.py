@@ -20,6 +20,9 @@ class LayerChoice(NamedTuple):
 
     #: The highest layer L.
     layers: int
+    #: The highest layer with hemisphere arrays: the one asked for, or ``dependent_layers="auto"``'s
+    #: choice (:data:`DEPENDENT_LAYERS_BELOW_DEPTH` below the shallowest camera's depth).
+    dependent_layers: int
     #: Each camera's depth (its view's would match within a quarter layer), not clamped to L.
     depths: list[float]
     #: Why, in one line: the deepest view, the level-of-detail bias, and any cap by memory.
@@ -34,6 +37,7 @@ def auto_layers(
     lod_bias: float | None = None,
     hemisphere: int = 8,
     dependent: bool = False,
+    dependent_layers: int | None = None,
     memory_limit: int | None = None,
 ) -> LayerChoice:
     """The layers a model of these views needs.
@@ -50,23 +54,32 @@ def auto_layers(
     supersample, lod_bias, hemisphere, memory_limit
         As for :class:`vdtex.Model`.
     dependent : bool
-        Whether some views are view-dependent (their hemisphere arrays count).
+        Whether the views are view-dependent (their hemisphere arrays count).
+    dependent_layers : int, optional
+        The highest layer with hemisphere arrays; None: ``dependent_layers="auto"``, ⌊min depth⌋ −
+        :data:`DEPENDENT_LAYERS_BELOW_DEPTH`, at least 0.
     """
     from .model import DEFAULT_LOD_BIAS
 
     surface = mesh if isinstance(mesh, Surface) else Surface.from_obj(mesh, layers=0)
     cams = [c if isinstance(c, Camera) else c.camera for c in cameras]
     bias = DEFAULT_LOD_BIAS if lod_bias is None else float(lod_bias)
-    layers, depths, reason = _vdtex.auto_layers(
+    layers, top, depths, reason = _vdtex.auto_layers(
         surface._inner,
         [c._inner for c in cams],
         int(supersample),
         bias,
         int(hemisphere),
         bool(dependent),
+        None if dependent_layers is None else int(dependent_layers),
         None if memory_limit is None else int(memory_limit),
     )
-    return LayerChoice(int(layers), [float(d) for d in depths], reason)
+    return LayerChoice(int(layers), int(top), [float(d) for d in depths], reason)
 
 
-__all__ = ["LayerChoice", "auto_layers"]
+#: ``dependent_layers="auto"`` keeps hemisphere arrays this many layers coarser than the shallowest
+#: view's depth: cells of a few pixels, so each view's colour there averages enough pixels that
+#: neighbouring directions differ by their appearance, not by sampling noise.
+DEPENDENT_LAYERS_BELOW_DEPTH: int = _vdtex.DEPENDENT_LAYERS_BELOW_DEPTH
+
+__all__ = ["DEPENDENT_LAYERS_BELOW_DEPTH", "LayerChoice", "auto_layers"]

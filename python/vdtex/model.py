@@ -49,7 +49,7 @@ ProgressCallback = Callable[[str, int, int], None]
 REPORT_RULES: dict[str, Any] = {"lod_bias": 0.0, "dependent_strength": "report", "weighting": "uniform"}
 
 #: The default level-of-detail bias of the independent pyramid (layers); see benches/README.md.
-DEFAULT_LOD_BIAS = 1.5
+DEFAULT_LOD_BIAS: float = _vdtex.DEFAULT_LOD_BIAS
 
 
 class Provenance(IntEnum):

@@ -26,6 +26,7 @@ fn _vdtex(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<blend::PyBlendFunction>()?;
     m.add_function(wrap_pyfunction!(gpu::gpu_info, m)?)?;
     m.add_function(wrap_pyfunction!(model::auto_layers, m)?)?;
+    m.add_function(wrap_pyfunction!(model::auto_dependent_layers, m)?)?;
     m.add_function(wrap_pyfunction!(gpu::rasterize, m)?)?;
     m.add_function(wrap_pyfunction!(image::read_image, m)?)?;
     m.add_function(wrap_pyfunction!(image::write_png, m)?)?;
@@ -35,5 +36,7 @@ fn _vdtex(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(persist::load_model, m)?)?;
     m.add_function(wrap_pyfunction!(persist::saved_info, m)?)?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
+    m.add("DEPENDENT_LAYERS_BELOW_DEPTH", vdtex_core::model::DEPENDENT_LAYERS_BELOW_DEPTH)?;
+    m.add("DEFAULT_LOD_BIAS", vdtex_core::model::DEFAULT_LOD_BIAS)?;
     Ok(())
 }

@@ -16,9 +16,10 @@ use vdtex_core::model::{Extreme, Model, Settings};
 use vdtex_core::pyramid::{Pyramid, upsample};
 use vdtex_core::recon::Mode;
 
-/// The layers a capture needs (`layers="auto"`): (layers, each camera's depth, why).
+/// The layers a capture needs (`layers="auto"`): (layers, highest dependent layer, each camera's
+/// depth, why).
 #[pyfunction]
-#[pyo3(signature = (surface, cameras, supersample, lod_bias, hemisphere, dependent, memory_limit=None))]
+#[pyo3(signature = (surface, cameras, supersample, lod_bias, hemisphere, dependent, dependent_layers=None, memory_limit=None))]
 #[allow(clippy::too_many_arguments)]
 pub fn auto_layers(
     py: Python<'_>,
@@ -28,16 +29,32 @@ pub fn auto_layers(
     lod_bias: f32,
     hemisphere: u32,
     dependent: bool,
+    dependent_layers: Option<u32>,
     memory_limit: Option<u64>,
-) -> PyResult<(u32, Vec<f64>, String)> {
+) -> PyResult<(u32, u32, Vec<f64>, String)> {
     let cams: Vec<vdtex_core::Camera> = cameras.iter().map(|c| c.inner).collect();
     let s = surface.inner.clone();
     let c = py
         .detach(|| {
-            vdtex_core::model::auto_layers(&s, &cams, supersample, lod_bias, hemisphere, dependent, memory_limit)
+            vdtex_core::model::auto_layers(
+                &s,
+                &cams,
+                supersample,
+                lod_bias,
+                hemisphere,
+                dependent,
+                dependent_layers,
+                memory_limit,
+            )
         })
         .py_err()?;
-    Ok((c.layers, c.depths, c.reason))
+    Ok((c.layers, c.dependent_layers, c.depths, c.reason))
+}
+
+/// `dependent_layers="auto"` for views at `depths`.
+#[pyfunction]
+pub fn auto_dependent_layers(depths: Vec<f64>) -> u32 {
+    vdtex_core::model::auto_dependent_layers(&depths)
 }
 
 #[pyclass(module = "vdtex._vdtex", name = "Model", frozen)]

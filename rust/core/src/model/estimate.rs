@@ -78,12 +78,26 @@ impl Model {
                 Ok(Counts { independent: ind, dependent: dep, base: v.base_cells(), is_dependent: kind.dependent() })
             })
             .collect::<Result<_, crate::Error>>()?;
+        // New: the stale views' lists; photos' independent lists are made for the build and, in a
+        // model of photos alone, stream through it one view and layer at a time.
+        let repaintable = per_view.iter().any(|c| !c.is_dependent);
         let mut new_lists = 0u64;
+        let mut one_photo = 0u64;
         for (i, c) in per_view.iter().enumerate() {
+            let photo = c.is_dependent && !c.independent.is_empty();
+            let own = c.dependent.iter().sum::<u64>() + if photo { 0 } else { c.independent.iter().sum::<u64>() };
             if stale.contains(&i) {
-                new_lists += (c.independent.iter().sum::<u64>() + c.dependent.iter().sum::<u64>()) * ENTRY;
+                new_lists += own * ENTRY;
+            }
+            if photo {
+                if repaintable {
+                    new_lists += c.independent.iter().sum::<u64>() * ENTRY;
+                } else {
+                    one_photo = one_photo.max(c.independent.iter().max().copied().unwrap_or(0) * ENTRY);
+                }
             }
         }
+        new_lists += one_photo;
         e.add("views' cell lists (new)", new_lists);
         // Cells of each layer inside the layer-0 cells the views see: a bound on any layer's size.
         let mut seen = vec![false; surface.num_base_cells()];
@@ -101,12 +115,13 @@ impl Model {
             let at = |c: &Counts| if dependent { &c.dependent } else { &c.independent }.get(k).copied().unwrap_or(0);
             per_view.iter().map(at).sum()
         };
-        // Independent: the sums, then the stored layers after flood fill and filtering.
+        // Independent: the sums (a model of photos alone: one layer's dense f32 buffer over the
+        // seen layer-0 cells at a time), then the stored layers after flood fill and filtering.
         let (mut sums, mut stored, mut above) = (0u64, 0u64, 0u64);
         for k in (0..=layers).rev() {
             let cap = within(&seen, k);
             let summed = total_at(false, k as usize).min(cap);
-            sums += summed * SUMMED;
+            sums = if repaintable { sums + summed * SUMMED } else { sums.max(if summed > 0 { cap * 16 } else { 0 }) };
             let flood = if k == layers { (3 * summed).min(cap) } else { summed };
             let s = (summed + flood + above).min(cap);
             stored += s * STORED;

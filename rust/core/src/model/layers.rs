@@ -15,6 +15,8 @@ use rayon::prelude::*;
 #[derive(Clone, Debug, PartialEq)]
 pub struct LayerChoice {
     pub layers: u32,
+    /// The highest layer with hemisphere arrays: the one given, or [`auto_dependent_layers`].
+    pub dependent_layers: u32,
     /// Each camera's depth (its views' would be the same within a quarter layer), unclamped.
     pub depths: Vec<f64>,
     pub reason: String,
@@ -23,11 +25,31 @@ pub struct LayerChoice {
 /// Bytes of a stored independent cell with what refills keep of it, as the build estimate counts.
 const STORED: u64 = 46;
 
-/// The highest layer views of `cameras` reach: ⌈max depth + lod_bias⌉ (views fill the independent
-/// pyramid that far; dependent data stays at the depth itself), at least 1, at most
-/// [`MAX_LAYERS`], lowered while the worst case of the pyramids (every cell of the layer-0 cells,
-/// or three per id pixel, whichever is fewer) would take more than half the memory available
-/// (or than `memory_limit`) next to the views' caches. `surface` is the mesh at any L.
+/// `dependent_layers="auto"` keeps hemisphere arrays this many layers coarser than the shallowest
+/// view's depth: cells of a few pixels, so each view's colour there averages enough pixels that
+/// neighbouring directions differ by their appearance, not by sampling noise (benches/README.md,
+/// "Held-out scores").
+pub const DEPENDENT_LAYERS_BELOW_DEPTH: u32 = 1;
+
+/// `dependent_layers="auto"`: ⌊min depth⌋ − [`DEPENDENT_LAYERS_BELOW_DEPTH`], at least 0.
+pub fn auto_dependent_layers(depths: &[f64]) -> u32 {
+    let shallowest = depths.iter().cloned().fold(f64::INFINITY, f64::min);
+    if !shallowest.is_finite() {
+        return 0;
+    }
+    (shallowest.max(0.0).floor() as u32).saturating_sub(DEPENDENT_LAYERS_BELOW_DEPTH)
+}
+
+/// Views' shares below this at the layer above their depth are not worth a layer.
+const SHARE_WORTH_A_LAYER: f64 = 0.25;
+
+/// The highest layer views of `cameras` reach: ⌈max depth + lod_bias − 0.25⌉ (views fill the
+/// independent pyramid that far, dependent data stays at the depth itself; a layer that would get
+/// less than a quarter of the deepest view is left out), at least 1, at most [`MAX_LAYERS`],
+/// lowered while the pyramids could take more than half the memory available (or than
+/// `memory_limit`) next to the views' caches: every cell of the layer-0 cells some camera faces
+/// at the top layer (flood fill reaches them), and below it those or two per id pixel, whichever
+/// is fewer. `surface` is the mesh at any L.
 pub fn auto_layers(
     surface: &Surface,
     cameras: &[Camera],
@@ -35,6 +57,7 @@ pub fn auto_layers(
     lod_bias: f32,
     hemisphere: u32,
     dependent: bool,
+    dependent_layers: Option<u32>,
     memory_limit: Option<u64>,
 ) -> Result<LayerChoice> {
     if cameras.is_empty() {
@@ -48,18 +71,20 @@ pub fn auto_layers(
         .map(|c| camera_depth_to(&atlas, surface, &geometry, c, supersample, MAX_LAYERS).unwrap_or(0.0))
         .collect();
     let deepest = depths.iter().cloned().fold(0.0f64, f64::max);
-    let want = ((deepest + lod_bias as f64).ceil() as i64).clamp(1, MAX_LAYERS as i64) as u32;
+    let reach = deepest + lod_bias as f64;
+    let want = ((reach - SHARE_WORTH_A_LAYER).ceil() as i64).clamp(1, MAX_LAYERS as i64) as u32;
     let s2 = (supersample * supersample) as u64;
     let id_pixels: u64 = cameras.iter().map(|c| c.size().0 as u64 * c.size().1 as u64 * s2).sum();
     let caches = id_pixels * 8;
     let budget = memory_limit.or_else(|| available().map(|a| a / 2));
-    let base = surface.num_base_cells() as u64;
-    let dep_top = deepest.ceil().max(0.0) as u32;
+    let base = faced_base_cells(surface, cameras);
+    let dep_auto = dependent_layers.unwrap_or_else(|| auto_dependent_layers(&depths));
+    let dep_top = dep_auto.min(deepest.ceil().max(0.0) as u32);
     let per_dep = dependent_bytes_per_cell(hemisphere) as u64
         + ((hemisphere * hemisphere) as f64 * std::f64::consts::FRAC_PI_4) as u64 * 8;
     let worst = |l: u32| -> u64 {
-        let cells = |k: u32| (base << (2 * k)).min(3 * id_pixels);
-        let ind: u64 = (0..=l).map(|k| cells(k) * STORED).sum();
+        let cells = |k: u32| (base << (2 * k)).min(2 * id_pixels);
+        let ind: u64 = (0..l).map(|k| cells(k) * STORED).sum::<u64>() + (base << (2 * l)) * STORED;
         let dep: u64 = if dependent { (0..=l.min(dep_top)).map(|k| cells(k) * per_dep).sum() } else { 0 };
         caches + ind + dep
     };
@@ -69,8 +94,7 @@ pub fn auto_layers(
     }
     let mut reason = format!(
         "layers 0..{layers}: the deepest view reaches depth {deepest:.2}; with lod_bias {lod_bias} views fill layers up \
-         to {:.2}, rounded up to {want}",
-        deepest + lod_bias as f64
+         to {reach:.2}, which needs L = {want}"
     );
     if layers < want {
         reason.push_str(&format!(
@@ -79,5 +103,26 @@ pub fn auto_layers(
             human(budget.unwrap_or(0))
         ));
     }
-    Ok(LayerChoice { layers, depths, reason })
+    Ok(LayerChoice { layers, dependent_layers: dep_auto.min(layers), depths, reason })
+}
+
+/// Layer-0 cells that some camera faces with its centre inside the image (occlusion ignored:
+/// a bound on what the views can see).
+fn faced_base_cells(surface: &Surface, cameras: &[Camera]) -> u64 {
+    let centre = glam::Vec2::splat(0.5);
+    (0..surface.num_base_cells() as u32)
+        .into_par_iter()
+        .filter(|&c| {
+            let p = surface.point(c, centre).as_dvec3();
+            let (n, _) = surface.frame(c, centre);
+            cameras.iter().any(|cam| {
+                let (px, z) = cam.project(p);
+                let (w, h) = cam.size();
+                z > 0.0
+                    && n.as_dvec3().dot(cam.position() - p) > 0.0
+                    && (0.0..=w as f64).contains(&px.x)
+                    && (0.0..=h as f64).contains(&px.y)
+            })
+        })
+        .count() as u64
 }

@@ -22,7 +22,7 @@ mod estimate;
 mod layers;
 mod render;
 mod saved;
-pub use layers::{LayerChoice, auto_layers};
+pub use layers::{DEPENDENT_LAYERS_BELOW_DEPTH, LayerChoice, auto_dependent_layers, auto_layers};
 pub use render::Texture;
 pub use saved::{Loaded, SavedView};
 
@@ -141,15 +141,18 @@ pub struct ModelView {
 enum Parts {
     Independent(Vec<IndependentPart>),
     Dependent(Vec<DependentPart>),
-    /// A capture photo: its independent parts (at its bracketing layers) and its dependent ones
-    /// (the same, moved down to the highest dependent layer where they lie above it).
-    Both(Vec<IndependentPart>, Vec<DependentPart>),
+    /// A capture photo: its independent parts (at its bracketing layers, biased) and its
+    /// dependent ones (at its depth, moved down to the highest dependent layer). The independent
+    /// ones, the larger by far, are made again for each build that needs them and dropped after
+    /// it: a photo is not repainted in place, and its cache then costs its coarse dependent lists.
+    Both(Option<Vec<IndependentPart>>, Vec<DependentPart>),
 }
 
 impl Parts {
     fn independent(&self) -> Option<&[IndependentPart]> {
         match self {
-            Parts::Independent(p) | Parts::Both(p, _) => Some(p),
+            Parts::Independent(p) | Parts::Both(Some(p), _) => Some(p),
+            Parts::Both(None, _) => None,
             Parts::Dependent(_) => None,
         }
     }
@@ -386,13 +389,16 @@ impl Model {
     /// One view's contributions with this model's settings.
     fn parts_of(&self, v: &View) -> Result<Parts> {
         let bias = self.settings.lod_bias as f64;
-        let base = BaseWeights::new(&self.surface, v, self.settings.weighting);
         // Dependent views fill the layers of their depth itself (see recon::texture).
         let dependent = |v: &View| fill::dependent_parts(&self.surface, v, 0.0, self.dependent_top());
         Ok(match v.kind() {
-            ViewKind::Independent => Parts::Independent(fill::independent_parts(v, bias, &base)?),
+            ViewKind::Independent => {
+                let base = BaseWeights::new(&self.surface, v, self.settings.weighting);
+                Parts::Independent(fill::independent_parts(v, bias, &base)?)
+            }
             ViewKind::Dependent => Parts::Dependent(dependent(v)?),
-            ViewKind::Both => Parts::Both(fill::independent_parts(v, bias, &base)?, dependent(v)?),
+            // Made when a build needs them (see `build`).
+            ViewKind::Both => Parts::Both(None, dependent(v)?),
         })
     }
 
@@ -407,6 +413,28 @@ impl Model {
     /// The memory estimate the last full build was checked against.
     pub fn last_estimate(&self) -> &crate::memory::Estimate {
         &self.estimate
+    }
+
+    /// Makes again the independent parts of photos (kind `Both`) that the last build dropped.
+    fn restore_photo_parts(&mut self) -> Result<()> {
+        let missing: Vec<usize> = (0..self.views.len())
+            .filter(|&i| matches!(self.cache.get(&self.views[i].id).map(|c| &c.parts), Some(Parts::Both(None, _))))
+            .collect();
+        let bias = self.settings.lod_bias as f64;
+        let made: Vec<(u64, Vec<IndependentPart>)> = missing
+            .par_iter()
+            .map(|&i| {
+                let v = read(&self.views[i].view)?;
+                let base = BaseWeights::new(&self.surface, &v, self.settings.weighting);
+                Ok((self.views[i].id, fill::independent_parts(&v, bias, &base)?))
+            })
+            .collect::<Result<_>>()?;
+        for (id, p) in made {
+            if let Some(Cached { parts: Parts::Both(slot, _), .. }) = self.cache.get_mut(&id) {
+                *slot = Some(p);
+            }
+        }
+        Ok(())
     }
 
     /// Bytes of the views' cached contributions.
@@ -462,15 +490,41 @@ impl Model {
             .collect::<Result<_>>()?;
         progress("views", total, total);
         self.cache.extend(fresh);
-        let ind_parts: Vec<&[IndependentPart]> =
-            self.views.iter().filter_map(|mv| self.cache[&mv.id].parts.independent()).collect();
         progress("independent", 0, 1);
         let unseen = self.settings.unseen_color;
         self.pyramid = None;
-        self.sums = fill::accumulate_independent(&ind_parts, layers);
         self.slots.clear();
-        let independent = fill_gaps(&surface, self.sums.iter().map(fill::Sums::to_layer).collect());
-        self.refill = update::Refill::prepare(&surface, &independent);
+        // In-place repaints of independent views need the sums and every view's parts; a model
+        // without such views (a capture of photos) keeps neither: its photos stream through
+        // the accumulation one at a time, their independent parts made for it and dropped.
+        let repaintable = self.views.iter().any(|mv| matches!(self.cache[&mv.id].parts, Parts::Independent(_)));
+        let summed: Vec<IndependentLayer> = if repaintable {
+            self.restore_photo_parts()?;
+            let ind_parts: Vec<&[IndependentPart]> =
+                self.views.iter().filter_map(|mv| self.cache[&mv.id].parts.independent()).collect();
+            self.sums = fill::accumulate_independent(&ind_parts, layers);
+            self.sums.iter().map(fill::Sums::to_layer).collect()
+        } else {
+            self.sums = Vec::new();
+            let guards: Vec<_> = self
+                .views
+                .iter()
+                .filter(|mv| matches!(self.cache[&mv.id].parts, Parts::Both(..)))
+                .map(|mv| read(&mv.view))
+                .collect::<Result<_>>()?;
+            let views: Vec<&View> = guards.iter().map(|g| &**g).collect();
+            let base: Vec<BaseWeights> =
+                views.par_iter().map(|v| BaseWeights::new(&surface, v, self.settings.weighting)).collect();
+            let bias = self.settings.lod_bias as f64;
+            fill::accumulate_streamed(&views, &base, bias, layers, surface.num_base_cells())?
+        };
+        for c in self.cache.values_mut() {
+            if let Parts::Both(p, _) = &mut c.parts {
+                *p = None;
+            }
+        }
+        let independent = fill_gaps(&surface, summed);
+        self.refill = if repaintable { update::Refill::prepare(&surface, &independent) } else { Default::default() };
         progress("dependent", 0, 1);
         let dependent = match kept_dependent.filter(|_| signature == self.built_dependent) {
             Some(d) => d,

@@ -149,26 +149,26 @@ impl Model {
             return Ok(c.clone());
         }
         let colors = self.coverage_colors()?;
+        // Each view's parts at its depth itself (no level-of-detail bias: a coverage image needs
+        // no detail finer than a pixel, and this keeps it to a fraction of the pyramid's
+        // memory), made one view at a time and recoloured at once.
         let recoloured: Vec<Vec<IndependentPart>> = colors
             .iter()
-            .filter_map(|(id, rgb)| {
-                let parts = self.cache.get(id)?.parts.independent()?;
-                Some(
-                    parts
-                        .iter()
-                        .map(|(k, entries)| {
-                            (
-                                *k,
-                                entries
-                                    .iter()
-                                    .map(|&(key, s)| (key, [s[3] * rgb[0], s[3] * rgb[1], s[3] * rgb[2], s[3]]))
-                                    .collect(),
-                            )
-                        })
-                        .collect(),
-                )
+            .map(|(id, rgb)| {
+                let Some(mv) = self.views.iter().find(|v| v.id == *id) else { return Ok(Vec::new()) };
+                let v = read(&mv.view)?;
+                let base = fill::BaseWeights::new(&self.surface, &v, self.settings.weighting);
+                let parts = fill::independent_parts(&v, 0.0, &base)?;
+                Ok(parts
+                    .into_iter()
+                    .map(|(k, entries)| {
+                        let e =
+                            entries.iter().map(|&(key, s)| (key, [s[3] * rgb[0], s[3] * rgb[1], s[3] * rgb[2], s[3]]));
+                        (k, e.collect())
+                    })
+                    .collect())
             })
-            .collect();
+            .collect::<Result<_>>()?;
         let refs: Vec<&[IndependentPart]> = recoloured.iter().map(|p| p.as_slice()).collect();
         let sums = fill::accumulate_independent(&refs, self.surface.layers());
         let independent = super::fill_gaps(&self.surface, sums.iter().map(fill::Sums::to_layer).collect());

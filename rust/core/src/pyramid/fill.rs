@@ -3,7 +3,7 @@
 //! to the hemisphere arrays of the dependent one ([`super::splat`]). Beyond the report, a view's
 //! cells can also be weighted by how well it sees them ([`Weighting::Footprint`]).
 
-use super::{Cursor, IndependentLayer, concat, provenance};
+use super::{Cursor, IndependentLayer, concat_owned, provenance};
 use crate::error::Result;
 use crate::surface::Surface;
 use crate::view::View;
@@ -152,11 +152,19 @@ fn entries_at(view: &View, shares: &[(u32, f32)], base: &BaseWeights) -> Result<
             out
         })
         .collect();
+    // Per level, the chunks' lists (moved, so each is freed once joined).
+    let mut by_level: Vec<Vec<Entries>> = levels.iter().map(|_| Vec::with_capacity(per_chunk.len())).collect();
+    for lists in per_chunk {
+        for (all, l) in by_level.iter_mut().zip(lists) {
+            all.push(l);
+        }
+    }
+    let mut joined: Vec<Option<Entries>> = by_level.into_iter().map(|l| Some(concat_owned(l))).collect();
     Ok(shares
         .iter()
         .map(|&(k, _)| {
             let level = levels.iter().position(|&x| x == k).expect("a layer asked for");
-            concat(per_chunk.iter().map(|p| p[level].as_slice()))
+            joined[level].take().unwrap_or_default()
         })
         .collect())
 }
@@ -178,6 +186,68 @@ pub fn dependent_parts(surface: &Surface, view: &View, bias: f64, cap: u32) -> R
         .zip(entries_at(view, &unit, &base)?)
         .map(|(&(layer, share), entries)| DependentPart { layer, share, entries })
         .collect())
+}
+
+/// The independent view cells of every layer from photos that keep no parts: one layer at a
+/// time, each view's entries there made (one pass over its cache) and added, in view order, into
+/// a dense buffer over the cells of the layer-0 cells the views see, then dropped. The peak holds
+/// one layer's buffer and one view's entries, however many photos there are; the sums are f32,
+/// deterministic (view order). `base` holds each view's base weights.
+pub fn accumulate_streamed(
+    views: &[&View],
+    base: &[BaseWeights],
+    bias: f64,
+    layers: u32,
+    num_base: usize,
+) -> Result<Vec<IndependentLayer>> {
+    const UNSEEN: u32 = u32::MAX;
+    let mut slot = vec![UNSEEN; num_base];
+    for v in views {
+        for c in v.base_cells() {
+            slot[c as usize] = 0;
+        }
+    }
+    let mut seen: Vec<u32> = Vec::new();
+    for (c, s) in slot.iter_mut().enumerate() {
+        if *s != UNSEEN {
+            *s = seen.len() as u32;
+            seen.push(c as u32);
+        }
+    }
+    let shares: Vec<Vec<(u32, f32)>> = views.iter().map(|v| shares(v, bias, u32::MAX)).collect();
+    let mut out = Vec::with_capacity(layers as usize + 1);
+    for k in 0..=layers {
+        let per = 1usize << (2 * k);
+        let mut buf: Vec<[f32; 4]> = Vec::new();
+        for (i, v) in views.iter().enumerate() {
+            let Some(&(_, share)) = shares[i].iter().find(|s| s.0 == k) else { continue };
+            if buf.is_empty() {
+                buf = vec![[0.0; 4]; seen.len() * per];
+            }
+            let entries = entries_at(v, &[(k, share)], &base[i])?.pop().unwrap_or_default();
+            for (key, e) in entries {
+                let at = slot[(key >> (2 * k)) as usize] as usize * per + (key as usize & (per - 1));
+                let b = &mut buf[at];
+                for c in 0..4 {
+                    b[c] += e[c];
+                }
+            }
+        }
+        let mut layer = IndependentLayer::default();
+        for (j, cells) in buf.chunks(per).enumerate() {
+            let first = (seen[j] as u64) << (2 * k);
+            for (local, s) in cells.iter().enumerate() {
+                if s[3] > 0.0 {
+                    layer.keys.push(first + local as u64);
+                    layer.rgb.push([s[0] / s[3], s[1] / s[3], s[2] / s[3]]);
+                    layer.weight.push(s[3]);
+                }
+            }
+        }
+        layer.provenance = vec![provenance::VIEW; layer.keys.len()];
+        out.push(layer);
+    }
+    Ok(out)
 }
 
 /// A view cell's contribution at a layer where the view's weight is `w` (depth share × base
@@ -217,13 +287,14 @@ pub fn colour(s: &[f64; 4]) -> [f32; 3] {
 /// chunks summed densely in parallel, each key's values added in view order, so the result is
 /// deterministic. Cells with zero total weight are dropped.
 pub fn accumulate_independent(parts: &[&[IndependentPart]], layers: u32) -> Vec<Sums> {
-    (0..=layers)
-        .map(|k| {
-            let lists: Vec<&[(u64, [f32; 4])]> =
-                parts.iter().flat_map(|p| p.iter().filter(|(l, _)| *l == k).map(|(_, e)| e.as_slice())).collect();
-            accumulate_layer(&lists)
-        })
-        .collect()
+    (0..=layers).map(|k| accumulate_independent_at(parts, k)).collect()
+}
+
+/// [`accumulate_independent`] of one layer.
+pub fn accumulate_independent_at(parts: &[&[IndependentPart]], k: u32) -> Sums {
+    let lists: Vec<&[(u64, [f32; 4])]> =
+        parts.iter().flat_map(|p| p.iter().filter(|(l, _)| *l == k).map(|(_, e)| e.as_slice())).collect();
+    accumulate_layer(&lists)
 }
 
 /// Largest key range summed densely by one task.
@@ -274,10 +345,8 @@ fn accumulate_layer(lists: &[&[(u64, [f32; 4])]]) -> Sums {
             },
         )
         .collect();
-    Sums {
-        keys: concat(chunks.iter().map(|c| c.keys.as_slice())),
-        sums: concat(chunks.iter().map(|c| c.sums.as_slice())),
-    }
+    let (keys, sums): (Vec<Vec<u64>>, Vec<Vec<[f64; 4]>>) = chunks.into_iter().map(|c| (c.keys, c.sums)).unzip();
+    Sums { keys: concat_owned(keys), sums: concat_owned(sums) }
 }
 
 #[cfg(test)]

@@ -137,6 +137,16 @@ where
     out
 }
 
+/// [`concat`] of owned lists, each freed as soon as it is copied: the peak is the result plus one
+/// list, not twice the result.
+pub fn concat_owned<T: Copy>(lists: Vec<Vec<T>>) -> Vec<T> {
+    let mut out = Vec::with_capacity(lists.iter().map(Vec::len).sum());
+    for l in lists {
+        out.extend_from_slice(&l);
+    }
+    out
+}
+
 /// Bytes one stored dependent cell takes besides its stored elements (8 bytes each, four f16):
 /// its key, provenance, element offset and n² mask bits.
 pub fn dependent_bytes_per_cell(n: u32) -> usize {
