@@ -50,6 +50,7 @@ const SHARE_WORTH_A_LAYER: f64 = 0.25;
 /// `memory_limit`) next to the views' caches: every cell of the layer-0 cells some camera faces
 /// at the top layer (flood fill reaches them), and below it those or two per id pixel, whichever
 /// is fewer. `surface` is the mesh at any L.
+#[allow(clippy::too_many_arguments)]
 pub fn auto_layers(
     surface: &Surface,
     cameras: &[Camera],
