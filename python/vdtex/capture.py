@@ -84,7 +84,8 @@ def capture_model(
             note = choice.reason
         if auto_top:
             depths = [choice.depths[i] for i in sorted(dep)]
-            top = min(surface.layers, _vdtex.auto_dependent_layers(depths))
+            # The rule for the view-dependent photos, and no higher than memory allows.
+            top = min(surface.layers, choice.dependent_layers, _vdtex.auto_dependent_layers(depths))
             note = (note + "; " if note else "") + (
                 f"hemisphere arrays up to layer {top}, {DEPENDENT_LAYERS_BELOW_DEPTH} below the shallowest "
                 f"view-dependent photo's depth {min(depths):.2f}"

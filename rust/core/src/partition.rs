@@ -73,6 +73,11 @@ impl Partition {
         Partition { points: views.to_vec(), tri, hull, reach: reach.max(1e-6), last: 0 }
     }
 
+    /// Whether one view covers the whole hemisphere (there are not two distinct directions).
+    pub fn is_single(&self) -> bool {
+        self.hull.len() <= 1
+    }
+
     /// The views' weights at disk point `q`: up to three (view, weight), weights ≥ 0 summing to 1
     /// inside the views' hull, less within `reach` of it, nothing beyond.
     pub fn weights(&mut self, q: Vec2) -> [(u32, f32); 3] {

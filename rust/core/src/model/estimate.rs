@@ -130,11 +130,18 @@ impl Model {
         e.add("independent sums", sums);
         e.add("independent layers", stored);
         if dependent_fresh {
-            // Stored elements: the disk's share of the n × n square, a cap on what the views'
-            // directions cover; flood fill and filtering may double a layer, and joining its
-            // parts holds it twice for a moment.
-            let per_cell =
-                dependent_bytes_per_cell(n) as u64 + ((n * n) as f64 * std::f64::consts::FRAC_PI_4) as u64 * 8;
+            // Stored elements: the share of the n × n square the views' directions cover; flood
+            // fill and filtering may double a layer, and joining its parts holds it twice for a
+            // moment.
+            let mut cameras = Vec::new();
+            for mv in &self.views {
+                let v = read(&mv.view)?;
+                if v.kind().dependent() {
+                    cameras.push(*v.camera());
+                }
+            }
+            let share = super::layers::covered_share(surface, &cameras);
+            let per_cell = dependent_bytes_per_cell(n) as u64 + ((n * n) as f64 * share) as u64 * 8;
             let (mut dep, mut largest) = (0u64, 0u64);
             for k in 0..=top.min(layers) {
                 let cells = (2 * total_at(true, k as usize)).min(within(&seen_dep, k));

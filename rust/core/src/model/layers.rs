@@ -79,19 +79,28 @@ pub fn auto_layers(
     let caches = id_pixels * 8;
     let budget = memory_limit.or_else(|| available().map(|a| a / 2));
     let base = faced_base_cells(surface, cameras);
-    let dep_auto = dependent_layers.unwrap_or_else(|| auto_dependent_layers(&depths));
-    let dep_top = dep_auto.min(deepest.ceil().max(0.0) as u32);
-    let per_dep = dependent_bytes_per_cell(hemisphere) as u64
-        + ((hemisphere * hemisphere) as f64 * std::f64::consts::FRAC_PI_4) as u64 * 8;
-    let worst = |l: u32| -> u64 {
-        let cells = |k: u32| (base << (2 * k)).min(2 * id_pixels);
-        let ind: u64 = (0..l).map(|k| cells(k) * STORED).sum::<u64>() + (base << (2 * l)) * STORED;
-        let dep: u64 = if dependent { (0..=l.min(dep_top)).map(|k| cells(k) * per_dep).sum() } else { 0 };
-        caches + ind + dep
+    let cells = |k: u32| (base << (2 * k)).min(2 * id_pixels);
+    // The independent pyramid: its top layer flood-filled within the faced layer-0 cells.
+    let independent = |l: u32| -> u64 {
+        caches + (0..l).map(|k| cells(k) * STORED).sum::<u64>() + (base << (2 * l)) * STORED
     };
     let mut layers = want;
-    while layers > 1 && budget.is_some_and(|b| worst(layers) > b) {
+    while layers > 1 && budget.is_some_and(|b| independent(layers) > b) {
         layers -= 1;
+    }
+    // The hemisphere arrays: per cell the share of the n × n elements the cameras' directions
+    // (and one spacing around them) cover, up to the disk.
+    let per_dep = dependent_bytes_per_cell(hemisphere) as u64
+        + ((hemisphere * hemisphere) as f64 * covered_share(surface, cameras)) as u64 * 8;
+    let arrays = |top: u32| -> u64 { (0..=top).map(|k| cells(k) * per_dep).sum() };
+    let asked = dependent_layers.is_some();
+    let mut dep_top = dependent_layers.unwrap_or_else(|| auto_dependent_layers(&depths)).min(layers);
+    let dep_want = dep_top;
+    if dependent && !asked {
+        let left = budget.map(|b| b.saturating_sub(independent(layers)));
+        while dep_top > 0 && left.is_some_and(|b| arrays(dep_top) > b) {
+            dep_top -= 1;
+        }
     }
     let mut reason = format!(
         "layers 0..{layers}: the deepest view reaches depth {deepest:.2}; with lod_bias {lod_bias} views fill layers up \
@@ -100,11 +109,37 @@ pub fn auto_layers(
     if layers < want {
         reason.push_str(&format!(
             "; capped at {layers} by memory (L = {want} could need {}, {} allowed)",
-            human(worst(want)),
+            human(independent(want)),
             human(budget.unwrap_or(0))
         ));
     }
-    Ok(LayerChoice { layers, dependent_layers: dep_auto.min(layers), depths, reason })
+    if dependent && dep_top < dep_want {
+        reason.push_str(&format!(
+            "; hemisphere arrays capped at layer {dep_top} by memory (layer {dep_want} could need {})",
+            human(arrays(dep_want))
+        ));
+    }
+    Ok(LayerChoice { layers, dependent_layers: dep_top, depths, reason })
+}
+
+/// The share of an n × n hemisphere array that the cameras' directions cover: a cap from their
+/// mean direction out to the farthest one plus one spacing, mapped to the disk (radius
+/// tan(θ/2)), over the square; π/4 (the disk) at most.
+pub(super) fn covered_share(surface: &Surface, cameras: &[Camera]) -> f64 {
+    let (lo, hi) = surface
+        .positions()
+        .iter()
+        .fold((glam::Vec3::splat(f32::MAX), glam::Vec3::splat(f32::MIN)), |(lo, hi), p| (lo.min(*p), hi.max(*p)));
+    let centre = (0.5 * (lo + hi)).as_dvec3();
+    let dirs: Vec<glam::DVec3> = cameras.iter().map(|c| (c.position() - centre).normalize_or_zero()).collect();
+    let mean = dirs.iter().copied().sum::<glam::DVec3>().normalize_or_zero();
+    if mean == glam::DVec3::ZERO {
+        return std::f64::consts::FRAC_PI_4;
+    }
+    let spread = dirs.iter().map(|d| d.angle_between(mean)).fold(0.0f64, f64::max);
+    let spacing = super::spacing(&cameras.iter().map(|c| c.position()).collect::<Vec<_>>(), centre) as f64;
+    let r = ((spread + spacing).min(std::f64::consts::PI * 0.999) / 2.0).tan();
+    (std::f64::consts::FRAC_PI_4 * r * r).min(std::f64::consts::FRAC_PI_4)
 }
 
 /// Layer-0 cells that some camera faces with its centre inside the image (occlusion ignored:

@@ -639,7 +639,7 @@ const AUTO_ELEMENTS_PER_RADIAN: f64 = 5.0;
 /// The typical angle between neighbouring views at `eyes`: the median, over the views, of the
 /// angle to the nearest other one, seen from `centre` (the middle of the surface). 0.5 rad when
 /// there are fewer than two.
-fn spacing(eyes: &[DVec3], centre: DVec3) -> f32 {
+pub(super) fn spacing(eyes: &[DVec3], centre: DVec3) -> f32 {
     let dirs: Vec<DVec3> = eyes.iter().map(|e| (*e - centre).normalize_or_zero()).collect();
     if dirs.len() < 2 {
         return 0.5;

@@ -99,6 +99,16 @@ impl DependentLayer {
         out
     }
 
+    /// Appends the cells of `other` (whose keys need not follow this layer's: callers sort).
+    pub fn append(&mut self, other: DependentLayer) {
+        let offset = self.elements.len() as u64;
+        self.keys.extend_from_slice(&other.keys);
+        self.provenance.extend_from_slice(&other.provenance);
+        self.mask.extend_from_slice(&other.mask);
+        self.start.extend(other.start[1..].iter().map(|s| s + offset));
+        self.elements.extend_from_slice(&other.elements);
+    }
+
     /// Cell `i`'s mask words.
     #[inline]
     pub fn cell_mask(&self, i: usize) -> &[u64] {

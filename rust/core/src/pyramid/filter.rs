@@ -67,39 +67,46 @@ pub fn filter_independent(surface: &Surface, fine: &IndependentLayer, coarse: &m
 pub fn filter_dependent(surface: &Surface, fine: &DependentLayer, coarse: &mut DependentLayer, k: u32, n: u32) {
     let n2 = (n * n) as usize;
     let parents = missing_parents(&fine.keys, |p| coarse.find(p).is_some());
-    let arrays: Vec<Vec<[f32; 4]>> = parents
-        .par_iter()
-        .map(|&p| {
-            let to = cell_frame(surface, p, k);
+    // Compacted as they are made, in chunks (dense arrays of every parent would take 16 · n²
+    // bytes each).
+    let chunk = parents.len().div_ceil(4 * rayon::current_num_threads()).max(64);
+    let parts: Vec<DependentLayer> = parents
+        .par_chunks(chunk)
+        .map(|ps| {
+            let mut out = DependentLayer::new(n);
             let mut num = vec![[0.0f32; 4]; n2]; // Σ area·P, Σ area·a
             let mut tmp = vec![[0.0f32; 4]; n2];
             let mut src = vec![[0.0f32; 4]; n2];
-            let mut area_all = 0.0f32;
-            for q in 0..4 {
-                let child = (p << 2) | q;
-                let a = cell_area(surface, child, k + 1);
-                area_all += a;
-                if let Some(i) = fine.find(child) {
-                    // (P, a) is premultiplied already: weightless elements add nothing.
-                    fine.array_into(i, &mut src);
-                    resample(&src, &cell_frame(surface, child, k + 1), &to, n, &mut tmp);
-                    for (s, t) in num.iter_mut().zip(&tmp) {
-                        for c in 0..4 {
-                            s[c] += a * t[c];
+            for &p in ps {
+                let to = cell_frame(surface, p, k);
+                num.fill([0.0; 4]);
+                let mut area_all = 0.0f32;
+                for q in 0..4 {
+                    let child = (p << 2) | q;
+                    let a = cell_area(surface, child, k + 1);
+                    area_all += a;
+                    if let Some(i) = fine.find(child) {
+                        // (P, a) is premultiplied already: weightless elements add nothing.
+                        fine.array_into(i, &mut src);
+                        resample(&src, &cell_frame(surface, child, k + 1), &to, n, &mut tmp);
+                        for (s, t) in num.iter_mut().zip(&tmp) {
+                            for c in 0..4 {
+                                s[c] += a * t[c];
+                            }
                         }
                     }
                 }
+                // Missing children count as weightless: where nothing is left (a = 0) the element
+                // shows the cell's independent colour.
+                let inv = 1.0 / area_all.max(f32::MIN_POSITIVE);
+                num.iter_mut().for_each(|s| *s = s.map(|v| v * inv));
+                out.push(p, &num, provenance::FILTERED);
             }
-            // Missing children count as weightless: where nothing is left (a = 0) the element
-            // shows the cell's independent colour.
-            let inv = 1.0 / area_all.max(f32::MIN_POSITIVE);
-            num.iter().map(|s| s.map(|v| v * inv)).collect()
+            out
         })
         .collect();
     let start = coarse.keys.len();
-    for (p, arr) in parents.into_iter().zip(arrays) {
-        coarse.push(p, &arr, provenance::FILTERED);
-    }
+    coarse.append(DependentLayer::concat(n, &parts));
     sort_dependent(coarse, &[0, start]);
 }
 

@@ -95,7 +95,8 @@ pub fn flood_independent(surface: &Surface, layer: &mut IndependentLayer, k: u32
 }
 
 /// Floods a dependent layer in place; each neighbour's array is resampled into the new cell's
-/// frame before averaging.
+/// frame before averaging. New cells are compacted as they are made (in chunks, in parallel):
+/// dense n² arrays of a whole ring would take 16 bytes × n² per cell.
 pub fn flood_dependent(surface: &Surface, layer: &mut DependentLayer, k: u32, rings: u32, n: u32) {
     let n2 = (n * n) as usize;
     let mut filled = Filled::new(&layer.keys, surface.num_cells(k));
@@ -104,32 +105,36 @@ pub fn flood_dependent(surface: &Surface, layer: &mut DependentLayer, k: u32, ri
         if next.is_empty() {
             break;
         }
-        let arrays: Vec<Vec<[f32; 4]>> = next
-            .par_iter()
-            .map(|(key, nb)| {
-                let to = cell_frame(surface, *key, k);
-                let mut acc = vec![[0.0f32; 4]; n2];
-                let mut tmp = vec![[0.0f32; 4]; n2];
-                let mut src = vec![[0.0f32; 4]; n2];
-                for &i in nb {
-                    let from = cell_frame(surface, layer.keys[i], k);
-                    layer.array_into(i, &mut src);
-                    resample(&src, &from, &to, n, &mut tmp);
-                    for (a, t) in acc.iter_mut().zip(&tmp) {
-                        for c in 0..4 {
-                            a[c] += t[c] / nb.len() as f32;
+        let chunk = next.len().div_ceil(4 * rayon::current_num_threads()).max(64);
+        let src: &DependentLayer = layer;
+        let parts: Vec<DependentLayer> = next
+            .par_chunks(chunk)
+            .map(|cells| {
+                let mut out = DependentLayer::new(n);
+                let (mut acc, mut tmp, mut arr) = (vec![[0.0f32; 4]; n2], vec![[0.0f32; 4]; n2], vec![[0.0f32; 4]; n2]);
+                for (key, nb) in cells {
+                    let to = cell_frame(surface, *key, k);
+                    acc.fill([0.0; 4]);
+                    for &i in nb {
+                        let from = cell_frame(surface, src.keys[i], k);
+                        src.array_into(i, &mut arr);
+                        resample(&arr, &from, &to, n, &mut tmp);
+                        for (a, t) in acc.iter_mut().zip(&tmp) {
+                            for c in 0..4 {
+                                a[c] += t[c] / nb.len() as f32;
+                            }
                         }
                     }
+                    out.push(*key, &acc, provenance::FLOOD);
                 }
-                acc
+                out
             })
             .collect();
         let start = layer.keys.len();
-        let mut keys = Vec::with_capacity(next.len());
-        for ((key, _), arr) in next.into_iter().zip(arrays) {
-            layer.push(key, &arr, provenance::FLOOD);
-            keys.push(key);
-        }
+        let ring = DependentLayer::concat(n, &parts);
+        drop(parts);
+        let keys = ring.keys.clone();
+        layer.append(ring);
         filled.add_ring(keys, start);
     }
     let starts: Vec<usize> = filled.rings.iter().map(|r| r.1).collect();

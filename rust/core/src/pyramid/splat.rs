@@ -266,12 +266,25 @@ fn splat_cell(
         }
     }
     if !scratch.members.is_empty() {
-        // Ghosts about one view spacing out: the spacing angle in disk units where the views
-        // are (the stereographic map stretches by (1 + |q|²)/2).
+        // The weight runs out about one view spacing beyond the views: the spacing angle in
+        // disk units where the views are (the stereographic map stretches by (1 + |q|²)/2).
         let mean = scratch.disk.iter().copied().sum::<Vec2>() / scratch.disk.len() as f32;
         let reach_disk = 0.5 * reach * (1.0 + mean.length_squared().min(1.0));
         let mut part = Partition::new(&scratch.disk, reach_disk);
+        // Elements beyond the views' box (plus the reach) get nothing: only those inside are
+        // looked up (a capture's directions usually cover a small part of the disk).
+        let (lo, hi) = if part.is_single() {
+            (Vec2::splat(-2.0), Vec2::splat(2.0))
+        } else {
+            let (lo, hi) = scratch.disk.iter().fold((Vec2::splat(f32::MAX), Vec2::splat(f32::MIN)), |(l, h), q| {
+                (l.min(*q), h.max(*q))
+            });
+            (lo - Vec2::splat(reach_disk), hi + Vec2::splat(reach_disk))
+        };
         for (acc, &at) in scratch.acc.iter_mut().zip(centres) {
+            if at.x < lo.x || at.y < lo.y || at.x > hi.x || at.y > hi.y {
+                continue;
+            }
             for (owner, f) in part.weights(at) {
                 if owner == GHOST || f <= 0.0 {
                     continue;
