@@ -35,6 +35,7 @@ def capture_model(
     weighting: Literal["footprint", "uniform"] = "footprint",
     dependent_layers: Layers | None = "auto",
     memory_limit: int | None = None,
+    partition: Literal["nearest", "delaunay"] = "nearest",
     progress: ProgressCallback | None = None,
     build: bool = True,
 ) -> Model:
@@ -54,7 +55,7 @@ def capture_model(
     dependent_layers : int, "auto" or None
         As for :class:`vdtex.Model`; "auto": :data:`vdtex.layers.DEPENDENT_LAYERS_BELOW_DEPTH`
         layers below the shallowest view-dependent photo's depth (None: L).
-    hemisphere, supersample, texels_per_cell, lod_bias, dependent_strength, weighting, memory_limit
+    hemisphere, supersample, texels_per_cell, lod_bias, dependent_strength, weighting, memory_limit, partition
         As for :class:`vdtex.Model`.
     build : bool
         Build before returning.
@@ -99,6 +100,7 @@ def capture_model(
         "weighting": weighting,
         "dependent_layers": top,
         "memory_limit": memory_limit,
+        "partition": partition,
     }
     model = Model(surface, **kwargs)
     model.layers_note = note

@@ -277,6 +277,13 @@ def _add_model_args(p: argparse.ArgumentParser) -> None:
         help="how photos count against each other in the independent pyramid (default footprint)",
     )
     p.add_argument(
+        "--partition",
+        choices=("nearest", "delaunay"),
+        default="nearest",
+        help="how view-dependent photos share each direction: nearest (default; the three nearest, ULR's "
+        "weights) or delaunay (hat functions of their directions' triangulation)",
+    )
+    p.add_argument(
         "--memory-limit",
         type=_bytes,
         default=None,
@@ -298,6 +305,7 @@ def model_options(args: argparse.Namespace) -> dict[str, Any]:
         "dependent_strength": args.dependent_strength,
         "weighting": args.weighting,
         "memory_limit": args.memory_limit,
+        "partition": args.partition,
     }
 
 

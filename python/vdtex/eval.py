@@ -440,6 +440,7 @@ def evaluate(
     weighting: Literal["footprint", "uniform"] = "footprint",
     dependent_layers: int | Literal["auto"] | None = "auto",
     memory_limit: int | None = None,
+    partition: Literal["nearest", "delaunay"] = "nearest",
     dependent: DependentSpec = "none",
     kind: Literal["both", "dependent"] = "both",
     mode: Mode = "full",
@@ -466,7 +467,7 @@ def evaluate(
     heldout : sequence of ViewRecord, optional
         A separate held-out set (as ``spot_glossy/heldout``): every record is built from and
         these are scored; a :class:`ViewScore`'s index is then its place in this list.
-    hemisphere, supersample, texels_per_cell, lod_bias, dependent_strength, weighting, memory_limit
+    hemisphere, supersample, texels_per_cell, lod_bias, dependent_strength, weighting, memory_limit, partition
         As for :class:`vdtex.Model`.
     dependent_layers : int, "auto" or None
         As for :func:`vdtex.capture.capture_model`.
@@ -540,6 +541,7 @@ def evaluate(
         weighting=weighting,
         dependent_layers=dependent_layers,
         memory_limit=memory_limit,
+        partition=partition,
         progress=cb,
     )
     folder = None if out is None else Path(out)

@@ -147,8 +147,14 @@ class Model:
         independent colours. None: L (the report). Lower saves memory, 4× per layer.
     memory_limit : int, optional
         Largest peak memory in bytes a build may take; a build that would need more raises
-        :class:`VdtexError` before allocating, saying which setting lowers it. None: the memory
-        the system has available.
+        :class:`MemoryLimitError` (a :class:`VdtexError`) before allocating, saying which setting
+        lowers it. None: the memory the system has available.
+    partition : {"nearest", "delaunay"}
+        How the views with ``extreme_points="auto"`` share each direction of a cell's hemisphere
+        (both a partition of unity within their directions' hull, fading out one view spacing
+        beyond): "nearest" (default, the best held-out scores) the three nearest views with
+        Unstructured Lumigraph Rendering's weights 1 − d/d₄; "delaunay" the hat functions of the
+        directions' Delaunay triangulation, exact at each view.
     """
 
     def __init__(
@@ -164,6 +170,7 @@ class Model:
         weighting: Literal["footprint", "uniform"] = "footprint",
         dependent_layers: int | None = None,
         memory_limit: int | None = None,
+        partition: Literal["nearest", "delaunay"] = "nearest",
     ) -> None:
         c = tuple(float(x) for x in unseen_color)
         if len(c) != 3:
@@ -187,6 +194,7 @@ class Model:
             weighting,
             None if dependent_layers is None else int(dependent_layers),
             None if memory_limit is None else int(memory_limit),
+            partition,
         )
         self._blend_points: list[BlendPoint] = []
         self._blend_falloff: tuple[float | None, float | None] = (None, None)
@@ -200,6 +208,7 @@ class Model:
         self.dependent_strength = dependent_strength
         self.weighting = weighting
         self.dependent_layers = None if dependent_layers is None else int(dependent_layers)
+        self.partition = partition
 
     def add_view(
         self,
@@ -224,9 +233,8 @@ class Model:
         extreme_points : None, "auto", "nearest" or (k, 3) float, dependent views only
             Camera positions (k ≥ 3, in order around the view's own) bounding where the view is
             valid, with ``fade``. "auto": per cell, the fades of all "auto" views that see it are
-            the partition of unity of their directions' Delaunay triangulation (1 at the view's
-            own direction, 0 at its neighbours', fading out one view spacing beyond them; one view
-            alone covers the hemisphere). "nearest": 8 points at the angle of the nearest other
+            a partition of unity over their directions (the model's ``partition`` rule, fading
+            out one view spacing beyond them; one view alone covers the hemisphere). "nearest": 8 points at the angle of the nearest other
             dependent view (the rule before "auto" became a partition). None: the whole visible
             hemisphere with fade 1.
         fade : "linear", "smoothstep" or (m, 2) float control points from (0, 0) to (1, 1)
@@ -620,6 +628,7 @@ class Model:
         m.supersample = int(info["supersample"])
         m.lod_bias, m.dependent_strength = float(info["lod_bias"]), info["dependent_strength"]
         m.weighting, m.dependent_layers = info["weighting"], info["dependent_layers"]
+        m.partition = info["partition"]
         m.unseen_color = tuple(info["unseen_color"])
         m._source = p
         m._saved_views = tuple(_saved_view(v) for v in info["views"])

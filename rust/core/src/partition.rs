@@ -2,15 +2,23 @@
 //! §4, "Captures"; `extreme_points="auto"`).
 //!
 //! Per cell, the directions to the cameras of the dependent views that see it map to points on
-//! the hemisphere disk. Their Delaunay triangulation (the stereographic map keeps circles, so it
-//! is the triangulation on the sphere of directions) gives each view the hat function of its
-//! star: 1 at its own direction, falling linearly to 0 at its neighbours' — in the report's terms,
-//! extreme points at the neighbouring views' directions with a linear fade. Within the views'
-//! convex hull the fades sum to exactly 1, so every view wins its own direction and a held-out
-//! direction blends the three views around it. Outside the hull the weights of the nearest hull
-//! point run out linearly over `reach` (about one view spacing), so the data fades into the
-//! independent colour instead of stopping at the hull or stretching to the horizon. One view
-//! alone covers the whole hemisphere with weight 1.
+//! the hemisphere disk. Within the views' convex hull, every direction's weights sum to exactly 1,
+//! shared by the views around it ([`Rule`]):
+//!
+//! * [`Rule::Nearest`] (the default): the three views nearest to the direction, weighted as
+//!   Unstructured Lumigraph Rendering does (Buehler et al. 2001): 1 − d/d₄ with d₄ the distance
+//!   to the fourth nearest, normalised. Smooth, and held-out scores are the best of the rules
+//!   (benches/README.md); a view dominates its own direction (weight 1 against its neighbours'
+//!   1 − d/d₄).
+//! * [`Rule::Delaunay`]: the hat function of each view's star in the views' Delaunay
+//!   triangulation (the stereographic map keeps circles, so it is the triangulation on the sphere
+//!   of directions): 1 at its own direction, 0 at its neighbours' — in the report's terms, extreme
+//!   points at the neighbouring views' directions with a linear fade. Exact at every view.
+//!
+//! Outside the hull the weights (of the nearest hull point, for Delaunay) hold for `reach` (about
+//! one view spacing) and then run out linearly over another, so the data fades into the
+//! independent colour instead of stopping at the hull or stretching to the horizon. One view alone covers the whole hemisphere
+//! with weight 1.
 
 use delaunator::{EMPTY, Point, Triangulation, triangulate};
 use glam::Vec2;
@@ -18,8 +26,29 @@ use glam::Vec2;
 /// A weight slot that holds no view.
 pub const GHOST: u32 = u32::MAX;
 
+/// How the views around a direction share it.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Rule {
+    /// The three nearest views with ULR's weights.
+    Nearest,
+    /// The hat functions of the Delaunay triangulation.
+    Delaunay,
+}
+
+impl std::str::FromStr for Rule {
+    type Err = crate::error::Error;
+    fn from_str(s: &str) -> crate::error::Result<Rule> {
+        match s {
+            "nearest" => Ok(Rule::Nearest),
+            "delaunay" => Ok(Rule::Delaunay),
+            _ => Err(crate::error::Error::Value(format!("partition must be \"nearest\" or \"delaunay\", got {s:?}"))),
+        }
+    }
+}
+
 /// The partition of unity of one cell.
 pub struct Partition {
+    rule: Rule,
     points: Vec<Vec2>,
     tri: Triangulation,
     /// The views' convex hull, counter-clockwise (indices into `points`).
@@ -62,15 +91,15 @@ fn hull(p: &[Vec2]) -> Vec<usize> {
 
 impl Partition {
     /// The partition for views at disk points `views`, fading out `reach` beyond their hull.
-    pub fn new(views: &[Vec2], reach: f32) -> Partition {
+    pub fn new(views: &[Vec2], reach: f32, rule: Rule) -> Partition {
         let hull = hull(views);
-        let tri = if hull.len() >= 3 {
+        let tri = if hull.len() >= 3 && rule == Rule::Delaunay {
             let pts: Vec<Point> = views.iter().map(|p| Point { x: p.x as f64, y: p.y as f64 }).collect();
             triangulate(&pts)
         } else {
             Triangulation { triangles: Vec::new(), halfedges: Vec::new(), hull: Vec::new() }
         };
-        Partition { points: views.to_vec(), tri, hull, reach: reach.max(1e-6), last: 0 }
+        Partition { rule, points: views.to_vec(), tri, hull, reach: reach.max(1e-6), last: 0 }
     }
 
     /// Whether one view covers the whole hemisphere (there are not two distinct directions).
@@ -87,6 +116,9 @@ impl Partition {
             1 => return [(self.hull[0] as u32, 1.0), (GHOST, 0.0), (GHOST, 0.0)],
             _ => {}
         }
+        if self.rule == Rule::Nearest {
+            return self.nearest(q);
+        }
         if let Some(t) = self.locate(q) {
             let v = [0, 1, 2].map(|j| self.tri.triangles[3 * t + j]);
             let (a, b, c) = (self.points[v[0]], self.points[v[1]], self.points[v[2]]);
@@ -100,6 +132,17 @@ impl Partition {
         }
         // Outside the hull (or on a degenerate one): the nearest point of the hull's boundary,
         // its weights shared along its edge, faded by the distance.
+        let (d, (i, j, t)) = self.nearest_on_hull(q);
+        let fade = self.fade(d);
+        if fade <= 0.0 {
+            return none;
+        }
+        [(i as u32, fade * (1.0 - t)), (j as u32, fade * t), (GHOST, 0.0)]
+    }
+
+    /// The distance from `q` to the hull's boundary and where on it: (distance, (i, j, t)) for
+    /// the point (1 − t)·points[i] + t·points[j].
+    fn nearest_on_hull(&self, q: Vec2) -> (f32, (usize, usize, f32)) {
         let m = self.hull.len();
         let edges = if m == 2 { 1 } else { m };
         let (mut best, mut at) = (f32::INFINITY, (0usize, 0usize, 0.0f32));
@@ -113,12 +156,57 @@ impl Partition {
                 (best, at) = (d, (i, j, t));
             }
         }
-        let fade = (1.0 - best.sqrt() / self.reach).max(0.0);
-        if fade <= 0.0 {
-            return none;
+        (best.sqrt(), at)
+    }
+
+    /// The weight left at distance `d` outside the hull: all of it within `reach` (the data
+    /// holds about a view spacing beyond the views), then running out over the next `reach`.
+    fn fade(&self, d: f32) -> f32 {
+        (2.0 - d / self.reach).clamp(0.0, 1.0)
+    }
+
+    /// Whether `q` is inside the (counter-clockwise) hull.
+    fn inside_hull(&self, q: Vec2) -> bool {
+        let m = self.hull.len();
+        m >= 3 && (0..m).all(|e| orient(self.points[self.hull[e]], self.points[self.hull[(e + 1) % m]], q) >= 0.0)
+    }
+
+    /// [`Rule::Nearest`]: the three nearest views with weights 1 − d/d₄ (d₄: the fourth nearest,
+    /// or the farthest plus `reach` when there are fewer), normalised, faded outside the hull.
+    fn nearest(&self, q: Vec2) -> [(u32, f32); 3] {
+        // The four nearest, by squared distance, ascending.
+        let mut best = [(f32::INFINITY, usize::MAX); 4];
+        for (i, p) in self.points.iter().enumerate() {
+            let d = p.distance_squared(q);
+            if d < best[3].0 {
+                best[3] = (d, i);
+                let mut j = 3;
+                while j > 0 && best[j].0 < best[j - 1].0 {
+                    best.swap(j, j - 1);
+                    j -= 1;
+                }
+            }
         }
-        let (i, j, t) = at;
-        [(i as u32, fade * (1.0 - t)), (j as u32, fade * t), (GHOST, 0.0)]
+        let found = best.iter().filter(|b| b.1 != usize::MAX).count();
+        let dist = |k: usize| best[k].0.sqrt();
+        let threshold = if found >= 4 { dist(3) } else { dist(found - 1) + self.reach };
+        let mut w = [(GHOST, 0.0f32); 3];
+        let mut total = 0.0;
+        for k in 0..found.min(3) {
+            let x = (1.0 - dist(k) / threshold.max(1e-12)).max(0.0);
+            w[k] = (best[k].1 as u32, x);
+            total += x;
+        }
+        if total <= 0.0 {
+            // Equidistant from the four: share alike.
+            let share = 1.0 / found.min(3) as f32;
+            for k in 0..found.min(3) {
+                w[k] = (best[k].1 as u32, share);
+            }
+            total = 1.0;
+        }
+        let fade = if self.inside_hull(q) { 1.0 } else { self.fade(self.nearest_on_hull(q).0) };
+        w.map(|(v, x)| (v, x / total * fade))
     }
 
     /// The triangle holding `q`, walking from the last one found; `None` outside the hull.
@@ -169,7 +257,7 @@ mod tests {
     #[test]
     fn weights_are_a_partition_of_unity_inside_the_views_hull() {
         let views = [Vec2::new(-0.4, -0.3), Vec2::new(0.5, -0.2), Vec2::new(0.1, 0.6), Vec2::new(0.0, 0.0)];
-        let mut p = Partition::new(&views, 0.2);
+        let mut p = Partition::new(&views, 0.2, Rule::Delaunay);
         // Each view wins its own direction outright.
         for (i, &v) in views.iter().enumerate() {
             let w = p.weights(v);
@@ -183,18 +271,19 @@ mod tests {
             let at: Vec2 = w.iter().filter(|x| x.0 != GHOST).map(|x| x.1 * views[x.0 as usize]).sum();
             assert!((at - q).length() < 1e-5);
         }
-        // Beyond the hull the weight runs out over `reach`; further out there is none.
-        let w = p.weights(Vec2::new(0.6, -0.2));
+        // Beyond the hull the weight holds for `reach`, runs out over the next; then none.
+        assert!((total(&p.weights(Vec2::new(0.6, -0.2))) - 1.0).abs() < 1e-4);
+        let w = p.weights(Vec2::new(0.8, -0.2));
         assert!((total(&w) - 0.5).abs() < 1e-4, "{w:?}");
         assert_eq!(total(&p.weights(Vec2::new(0.95, -0.2))), 0.0);
     }
 
     #[test]
     fn one_view_covers_everything_and_two_views_share_the_segment() {
-        let mut one = Partition::new(&[Vec2::new(0.3, 0.1)], 0.2);
+        let mut one = Partition::new(&[Vec2::new(0.3, 0.1)], 0.2, Rule::Delaunay);
         assert_eq!(one.weights(Vec2::new(-0.9, 0.0))[0], (0, 1.0));
         let two = [Vec2::new(-0.3, 0.0), Vec2::new(0.3, 0.0)];
-        let mut p = Partition::new(&two, 0.2);
+        let mut p = Partition::new(&two, 0.2, Rule::Delaunay);
         let w = p.weights(Vec2::new(0.0, 0.0));
         assert!((total(&w) - 1.0).abs() < 1e-5);
         for i in 0..2u32 {
@@ -203,8 +292,9 @@ mod tests {
         }
         let w = p.weights(two[1]);
         assert!(w.iter().any(|x| x.0 == 1 && (x.1 - 1.0).abs() < 1e-5), "{w:?}");
-        // Off the segment, within `reach`: partial; beyond: nothing.
-        let side = total(&p.weights(Vec2::new(0.0, 0.1)));
+        // Off the segment: whole within `reach`, partial in the next; beyond: nothing.
+        assert!((total(&p.weights(Vec2::new(0.0, 0.1))) - 1.0).abs() < 1e-4);
+        let side = total(&p.weights(Vec2::new(0.0, 0.3)));
         assert!((side - 0.5).abs() < 1e-4, "{side}");
         assert_eq!(total(&p.weights(Vec2::new(0.8, 0.0))), 0.0);
     }
@@ -212,10 +302,41 @@ mod tests {
     #[test]
     fn collinear_and_repeated_directions_do_not_break_it() {
         let line = [Vec2::new(-0.5, 0.0), Vec2::new(0.0, 0.0), Vec2::new(0.5, 0.0), Vec2::new(0.5, 0.0)];
-        let mut p = Partition::new(&line, 0.1);
+        let mut p = Partition::new(&line, 0.1, Rule::Delaunay);
         let w = p.weights(Vec2::new(0.25, 0.0));
         assert!((total(&w) - 1.0).abs() < 1e-5, "{w:?}");
-        let mut q = Partition::new(&[Vec2::ZERO, Vec2::ZERO], 0.1);
+        let mut q = Partition::new(&[Vec2::ZERO, Vec2::ZERO], 0.1, Rule::Delaunay);
         assert!((total(&q.weights(Vec2::new(0.5, 0.5))) - 1.0).abs() < 1e-6);
+    }
+
+    #[test]
+    fn nearest_views_share_each_direction_as_ulr_weighs_them() {
+        let views = [Vec2::new(-0.4, -0.3), Vec2::new(0.5, -0.2), Vec2::new(0.1, 0.6), Vec2::new(0.0, 0.0)];
+        let mut p = Partition::new(&views, 0.2, Rule::Nearest);
+        for q in [Vec2::new(0.05, 0.1), Vec2::new(-0.2, -0.1), Vec2::new(0.3, 0.0), views[1]] {
+            let w = p.weights(q);
+            assert!((total(&w) - 1.0).abs() < 1e-5, "{q}: {w:?}");
+            // Buehler's weights: 1 − d/d₄ over the three nearest, normalised.
+            let mut d: Vec<(f32, usize)> = views.iter().enumerate().map(|(i, v)| (v.distance(q), i)).collect();
+            d.sort_by(|a, b| a.0.total_cmp(&b.0));
+            let raw: Vec<f32> = d[..3].iter().map(|x| 1.0 - x.0 / d[3].0).collect();
+            let sum: f32 = raw.iter().sum();
+            for (k, x) in d[..3].iter().enumerate() {
+                let got = w.iter().find(|o| o.0 == x.1 as u32).map_or(0.0, |o| o.1);
+                assert!((got - raw[k] / sum).abs() < 1e-5, "{q}: {w:?}");
+            }
+        }
+        // A view dominates its own direction.
+        for (i, &v) in views.iter().enumerate() {
+            let w = p.weights(v);
+            let own = w.iter().find(|o| o.0 == i as u32).map_or(0.0, |o| o.1);
+            assert!(w.iter().all(|o| o.0 == i as u32 || o.1 < own), "view {i}: {w:?}");
+        }
+        // Outside the hull it holds for `reach`, fades over the next and ends.
+        assert!((total(&p.weights(Vec2::new(0.6, -0.2))) - 1.0).abs() < 1e-4);
+        assert!((total(&p.weights(Vec2::new(0.8, -0.2))) - 0.5).abs() < 1e-4);
+        assert_eq!(total(&p.weights(Vec2::new(0.95, -0.2))), 0.0);
+        let mut one = Partition::new(&[Vec2::new(0.3, 0.1)], 0.2, Rule::Nearest);
+        assert_eq!(one.weights(Vec2::new(-0.9, 0.0))[0], (0, 1.0));
     }
 }

@@ -131,7 +131,8 @@ impl PyModel {
     #[new]
     #[pyo3(signature = (
         surface, hemisphere, supersample, unseen_color, texels_per_cell=None, lod_bias=None,
-        dependent_strength="normalised", weighting="footprint", dependent_layers=None, memory_limit=None
+        dependent_strength="normalised", weighting="footprint", dependent_layers=None, memory_limit=None,
+        partition="nearest"
     ))]
     #[allow(clippy::too_many_arguments)]
     fn new(
@@ -145,6 +146,7 @@ impl PyModel {
         weighting: &str,
         dependent_layers: Option<u32>,
         memory_limit: Option<u64>,
+        partition: &str,
     ) -> PyResult<Self> {
         let settings = Settings {
             hemisphere,
@@ -156,6 +158,7 @@ impl PyModel {
             weighting: weighting.parse().py_err()?,
             dependent_layers,
             memory_limit,
+            partition: partition.parse().py_err()?,
         };
         Ok(PyModel { inner: Mutex::new(Model::new(surface.inner.clone(), settings).py_err()?) })
     }

@@ -62,6 +62,13 @@ pub fn saved_info<'py>(py: Python<'py>, model: &PyModel) -> PyResult<Bound<'py, 
         },
     )?;
     d.set_item("dependent_layers", s.dependent_layers)?;
+    d.set_item(
+        "partition",
+        match s.partition {
+            vdtex_core::partition::Rule::Nearest => "nearest",
+            vdtex_core::partition::Rule::Delaunay => "delaunay",
+        },
+    )?;
     let points: Vec<_> =
         m.blend().points().iter().map(|b| (b.position.to_array(), b.direction.to_array(), b.value)).collect();
     d.set_item("blend_points", points)?;

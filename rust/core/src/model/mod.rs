@@ -8,6 +8,7 @@
 use crate::error::{Error, Result};
 use crate::fade::FadeCurve;
 use crate::hemisphere::{self, Frame};
+use crate::partition::Rule;
 use crate::pyramid::fill::{self, BaseWeights, DependentPart, IndependentPart, Weighting};
 use crate::pyramid::splat::{self, SplatView, Strength, Validity};
 use crate::pyramid::{DependentLayer, IndependentLayer, Pyramid, filter, flood, repaint, update};
@@ -74,6 +75,8 @@ pub struct Settings {
     pub dependent_layers: Option<u32>,
     /// Largest peak memory (bytes) a build may take; `None`: the memory available.
     pub memory_limit: Option<u64>,
+    /// How `Auto` views share each direction ([`crate::partition`]).
+    pub partition: Rule,
 }
 
 impl Default for Settings {
@@ -90,6 +93,7 @@ impl Default for Settings {
             weighting: Weighting::Footprint,
             dependent_layers: None,
             memory_limit: None,
+            partition: Rule::Nearest,
         }
     }
 }
@@ -540,7 +544,8 @@ impl Model {
                     views.push(SplatView { eye: read(&mv.view)?.camera().position(), validity, parts });
                 }
                 let reach = spacing(&self.partition_eyes()?, self.render.centre().as_dvec3());
-                Arc::new(build_dependent(&surface, &views, n, self.dependent_top(), self.settings.strength, reach))
+                let (top, strength, rule) = (self.dependent_top(), self.settings.strength, self.settings.partition);
+                Arc::new(build_dependent(&surface, &views, n, top, (strength, reach, rule)))
             }
         };
         progress("done", 1, 1);
@@ -688,20 +693,12 @@ fn build_dependent(
     views: &[SplatView<'_>],
     n: u32,
     top: u32,
-    strength: Strength,
-    reach: f32,
+    (strength, reach, rule): (Strength, f32, Rule),
 ) -> Vec<DependentLayer> {
     let layers = surface.layers();
+    let splat = |k| splat::splat_layer(surface, views, k, n, strength, reach, rule);
     let mut dependent: Vec<DependentLayer> =
-        (0..=layers)
-            .map(|k| {
-                if k <= top {
-                    splat::splat_layer(surface, views, k, n, strength, reach)
-                } else {
-                    DependentLayer::new(n)
-                }
-            })
-            .collect();
+        (0..=layers).map(|k| if k <= top { splat(k) } else { DependentLayer::new(n) }).collect();
     for k in (0..=top).rev() {
         flood::flood_dependent(surface, &mut dependent[k as usize], k, flood::flood_rings(k, layers), n);
         if k < top {

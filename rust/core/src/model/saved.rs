@@ -5,7 +5,8 @@
 //! * `SETT` settings: hemisphere n (u32), supersample (u32), unseen colour (3 f32), texels per
 //!   cell (u32, 0 = the default), level-of-detail bias (f32), dependent strength (u8: 0
 //!   normalised, 1 report), weighting (u8: 0 uniform, 1 footprint), highest dependent layer (u32,
-//!   u32::MAX = L), why the surface has its layers (u8 flag, then count + UTF-8 bytes).
+//!   u32::MAX = L), partition rule (u8: 0 nearest, 1 delaunay), why the surface has its layers (u8
+//!   flag, then count + UTF-8 bytes).
 //! * `MESH` the cleaned input mesh and layers: layers (u32), the cleaning report (zero-area faces,
 //!   non-manifold edges: u64 each), positions (count, 3 f32 each), CSR face offsets and indices
 //!   (count, u32 each). `Surface::new` of it rebuilds the same cells, so keys stay valid.
@@ -31,6 +32,7 @@ use crate::error::{Error, Result};
 use crate::mesh::{Mesh, MeshReport};
 use crate::persist::{self, Decoder, Encoder};
 use crate::pyramid::fill::Weighting;
+use crate::partition::Rule;
 use crate::pyramid::splat::Strength;
 use crate::pyramid::{DependentLayer, IndependentLayer, Pyramid, provenance};
 use crate::surface::Surface;
@@ -212,7 +214,11 @@ fn write_settings(e: &mut Encoder<'_>, s: &Settings) -> io::Result<()> {
         Weighting::Uniform => 0,
         Weighting::Footprint => 1,
     })?;
-    e.u32(s.dependent_layers.unwrap_or(u32::MAX))
+    e.u32(s.dependent_layers.unwrap_or(u32::MAX))?;
+    e.u8(match s.partition {
+        Rule::Nearest => 0,
+        Rule::Delaunay => 1,
+    })
 }
 
 fn read_settings(d: &mut Decoder<'_>) -> Result<Settings> {
@@ -232,6 +238,11 @@ fn read_settings(d: &mut Decoder<'_>) -> Result<Settings> {
         x => return Err(d.corrupt(format!("settings: weighting {x}, expected 0 or 1"))),
     };
     let top = d.u32("highest dependent layer")?;
+    let partition = match d.u8("partition")? {
+        0 => Rule::Nearest,
+        1 => Rule::Delaunay,
+        x => return Err(d.corrupt(format!("settings: partition {x}, expected 0 or 1"))),
+    };
     let s = Settings {
         hemisphere,
         supersample,
@@ -242,6 +253,7 @@ fn read_settings(d: &mut Decoder<'_>) -> Result<Settings> {
         weighting,
         dependent_layers: (top != u32::MAX).then_some(top),
         memory_limit: None,
+        partition,
     };
     s.check().map_err(|e| d.corrupt(format!("settings: {e}")))?;
     Ok(s)

@@ -22,7 +22,7 @@ use super::fill::DependentPart;
 use super::{cell_frame, centre_uv, provenance};
 use crate::fade::{FadeCurve, fade};
 use crate::hemisphere::{self, Frame};
-use crate::partition::{GHOST, Partition};
+use crate::partition::{GHOST, Partition, Rule};
 use crate::surface::Surface;
 use glam::{DVec3, Vec2, Vec3};
 use rayon::prelude::*;
@@ -97,8 +97,9 @@ pub fn disk_towards(frame: &Frame, p: Vec3, target: DVec3) -> Vec2 {
 const CHUNK: u64 = 1 << 12;
 
 /// The view cells of dependent layer k from the views' parts there. `reach` is the angle (in
-/// radians) the partition's ghosts keep outside the views' directions (about the views'
-/// spacing). Deterministic: each cell's views are summed in view order.
+/// radians) over which the partition's weight runs out beyond the views' directions (about the
+/// views' spacing), `rule` how its views share each direction. Deterministic: each cell's views
+/// are summed in view order.
 pub fn splat_layer(
     surface: &Surface,
     views: &[SplatView<'_>],
@@ -106,6 +107,7 @@ pub fn splat_layer(
     n: u32,
     strength: Strength,
     reach: f32,
+    rule: Rule,
 ) -> DependentLayer {
     // Per view, its part at this layer.
     let lists: Vec<Option<&DependentPart>> =
@@ -168,7 +170,7 @@ pub fn splat_layer(
                         continue;
                     }
                     let key = a + off as u64;
-                    splat_cell(surface, views, &lists, &refs[s..e], key, k, strength, reach, &centres, scratch);
+                    splat_cell(surface, views, &lists, &refs[s..e], key, k, (strength, reach, rule), &centres, scratch);
                     out.push(key, &scratch.arr, provenance::VIEW);
                 }
                 (scratch.count, scratch.refs) = (count, refs);
@@ -215,8 +217,7 @@ fn splat_cell(
     cell: &[(u32, u32)],
     key: u64,
     k: u32,
-    strength: Strength,
-    reach: f32,
+    (strength, reach, rule): (Strength, f32, Rule),
     centres: &[Vec2],
     scratch: &mut Scratch,
 ) {
@@ -270,7 +271,7 @@ fn splat_cell(
         // disk units where the views are (the stereographic map stretches by (1 + |q|²)/2).
         let mean = scratch.disk.iter().copied().sum::<Vec2>() / scratch.disk.len() as f32;
         let reach_disk = 0.5 * reach * (1.0 + mean.length_squared().min(1.0));
-        let mut part = Partition::new(&scratch.disk, reach_disk);
+        let mut part = Partition::new(&scratch.disk, reach_disk, rule);
         // Elements beyond the views' box (plus the reach) get nothing: only those inside are
         // looked up (a capture's directions usually cover a small part of the disk).
         let (lo, hi) = if part.is_single() {
