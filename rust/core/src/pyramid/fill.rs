@@ -83,8 +83,7 @@ impl BaseWeights {
                     // Cells the view sees with the smooth normal turned away still count a little.
                     let cos = (normal.as_dvec3().dot(to_cam) / r).max(0.05);
                     let z = cam.to_camera(p).z.max(1e-9 * r);
-                    let g: f64 = std::env::var("VDTEX_GAMMA").ok().and_then(|v| v.parse().ok()).unwrap_or(1.0);
-                    ((cos * r / (z * z * z) * ffxy / 1e6).powf(g)) as f32
+                    (cos * r / (z * z * z) * ffxy / 1e6) as f32
                 })
                 .collect(),
         };
