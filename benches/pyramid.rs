@@ -21,9 +21,11 @@ use vdtex_core::{Camera, Mesh, Surface, View, ViewKind};
 
 const LAYERS: u32 = 5;
 /// Independent views around the object, 1 megapixel each (the issue's painting target), and one
-/// smaller dependent view: a dependent cell holds an 8×8 array (1 KiB), so a megapixel of them
-/// at these depths would be gigabytes.
+/// smaller dependent view (the figures before compact dependent layers were measured with it).
 const VIEWS: usize = 9;
+/// The capture of the dependent re-image: 1 MP photos, every one dependent with "auto" extreme
+/// points, over the independent views' base coat.
+const CAPTURE_VIEWS: usize = 16;
 const SIZE: (u32, u32) = (1024, 1024);
 const DEPENDENT_SIZE: (u32, u32) = (384, 384);
 
@@ -81,6 +83,22 @@ fn model(surface: &Arc<Surface>, mesh: &GpuMesh) -> Model {
     let d = DEPENDENT_SIZE;
     let v = View::new(surface, mesh, camera(VIEWS, d), image(VIEWS, d), ViewKind::Dependent, 2).expect("view");
     m.add_view(Arc::new(RwLock::new(v)), Extreme::None, FadeCurve::Smoothstep).expect("add");
+    m
+}
+
+/// The independent views of [`model`] and [`CAPTURE_VIEWS`] dependent ones of 1 MP with "auto"
+/// extreme points around and above the object.
+fn capture(surface: &Arc<Surface>, mesh: &GpuMesh) -> Model {
+    let mut m = Model::new(surface.clone(), Settings::default()).expect("model");
+    for i in 0..VIEWS {
+        let v = View::new(surface, mesh, camera(i, SIZE), image(i, SIZE), ViewKind::Independent, 2).expect("view");
+        m.add_view(Arc::new(RwLock::new(v)), Extreme::None, FadeCurve::Smoothstep).expect("add");
+    }
+    for i in 0..CAPTURE_VIEWS {
+        let cam = scene::ring_camera(i, CAPTURE_VIEWS, 3.0, SIZE);
+        let v = View::new(surface, mesh, cam, image(20 + i, SIZE), ViewKind::Dependent, 2).expect("view");
+        m.add_view(Arc::new(RwLock::new(v)), Extreme::Auto, FadeCurve::Smoothstep).expect("add");
+    }
     m
 }
 
@@ -164,6 +182,32 @@ fn benches(c: &mut Criterion) {
             |painted| {
                 views[1].write().expect("lock").set_image(painted).expect("image");
                 black_box(m.build(&mut |_, _, _| {}).expect("build"))
+            },
+            criterion::BatchSize::LargeInput,
+        )
+    });
+    let mut cap = capture(&surface, &mesh);
+    let pyr = cap.build(&mut |_, _, _| {}).expect("build");
+    eprintln!(
+        "capture: {VIEWS} independent and {CAPTURE_VIEWS} dependent views of {}×{}, n = {}, dependent layers 0..={}, \
+         stored {:.1} MiB",
+        SIZE.0,
+        SIZE.1,
+        pyr.hemisphere,
+        pyr.dependent_top,
+        pyr.bytes() as f64 / (1 << 20) as f64
+    );
+    let photo = cap.views()[VIEWS + 3].view.clone();
+    let photos = [image(97, SIZE), image(96, SIZE)];
+    g.bench_function("re-image one 1 MP dependent view of a capture and rebuild", |b| {
+        b.iter_batched(
+            || {
+                turn += 1;
+                photos[turn % 2].clone()
+            },
+            |painted| {
+                photo.write().expect("lock").set_image(painted).expect("image");
+                black_box(cap.build(&mut |_, _, _| {}).expect("build"))
             },
             criterion::BatchSize::LargeInput,
         )

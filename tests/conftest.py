@@ -54,6 +54,31 @@ def sphere_mesh(n_lat: int = 16, n_lon: int = 24) -> tuple[np.ndarray, list[list
     return np.array(v), f
 
 
+def around(n: int = 8, radius: float = 4.0, size=(160, 160)) -> list[vdtex.Camera]:
+    """Cameras all around the origin: a ring plus views from above and below."""
+    return (
+        vdtex.camera.orbit(n, radius=radius, elevation_deg=15, size=size)
+        + vdtex.camera.orbit(3, radius=radius, elevation_deg=70, size=size, start_deg=30)
+        + vdtex.camera.orbit(3, radius=radius, elevation_deg=-70, size=size, start_deg=60)
+    )
+
+
+def field_image(surface: vdtex.Surface, camera: vdtex.Camera, field, s: int = 2) -> np.ndarray:
+    """The image a camera sees of a colour field on the surface, antialiased over s×s id pixels."""
+    r = vdtex.rasterize(surface, camera, supersample=s)
+    cell = r.cell.reshape(-1)
+    ok = cell >= 0
+    pts, _, _ = surface.evaluate(cell[ok], r.uv.reshape(-1, 2)[ok])
+    rgba = np.zeros((cell.size, 4), np.float32)
+    rgba[ok, :3] = field(pts, cell[ok])
+    rgba[ok, 3] = 1.0
+    w, h = camera.size
+    rgba = rgba.reshape(h, s, w, s, 4)
+    a = rgba[..., 3:].mean(axis=(1, 3))
+    c = (rgba[..., :3] * rgba[..., 3:]).mean(axis=(1, 3)) / np.maximum(a, 1e-9)
+    return np.concatenate([c, a], -1).astype(np.float32)
+
+
 @pytest.fixture(scope="session")
 def sphere() -> vdtex.Surface:
     v, f = sphere_mesh()

@@ -230,6 +230,7 @@ def test_info(capsys: pytest.CaptureFixture[str], model_file: Path) -> None:
     assert code == 0, err
     assert "layers 0..3" in out
     assert "views     8 (6 independent, 2 both)" in out
+    assert "layers    hemisphere arrays up to layer" in out  # why the layers are what they are
     assert "002.png" in out and "005.png" in out
     rows = [line.split() for line in out.splitlines() if line.strip()[:1].isdigit() and "%" in line]
     assert [int(r[0]) for r in rows] == [0, 1, 2, 3]

@@ -720,6 +720,8 @@ def _info(args: argparse.Namespace) -> None:
         f"settings  hemisphere {model.hemisphere}×{model.hemisphere}, supersample {model.supersample}, "
         f"atlas {model.atlas_size}² texels ({model.texels_per_cell}² per layer-0 cell)",
     ]
+    if model.layers_note:
+        lines.append(f"layers    {model.layers_note}")
     views = _view_summaries(model)
     kinds = [v["kind"] for v in views]
     counts = ", ".join(f"{kinds.count(k)} {k}" for k in ("independent", "dependent", "both") if k in kinds)

@@ -476,6 +476,13 @@ impl Model {
                 return Ok(p);
             }
         }
+        if self.pyramid.is_some() && ids == self.built_views {
+            if let Some(p) = self.resplat(&stale, &extremes, &signature)? {
+                progress("views", total, total);
+                progress("done", 1, 1);
+                return Ok(p);
+            }
+        }
         // A failed repaint leaves the views it could not finish stale.
         let stale = self.stale()?;
         let dependent_fresh = kept_dependent.is_none() || signature != self.built_dependent;
@@ -532,21 +539,7 @@ impl Model {
         progress("dependent", 0, 1);
         let dependent = match kept_dependent.filter(|_| signature == self.built_dependent) {
             Some(d) => d,
-            None => {
-                let mut views = Vec::new();
-                for (mv, ext) in self.views.iter().zip(&extremes) {
-                    let (Some(ext), Some(parts)) = (ext, self.cache[&mv.id].parts.dependent()) else { continue };
-                    let validity = match ext {
-                        Resolved::Whole => Validity::Whole,
-                        Resolved::Partition => Validity::Partition,
-                        Resolved::Polygon(p) => Validity::Polygon(p, &mv.fade),
-                    };
-                    views.push(SplatView { eye: read(&mv.view)?.camera().position(), validity, parts });
-                }
-                let reach = spacing(&self.partition_eyes()?, self.render.centre().as_dvec3());
-                let (top, strength, rule) = (self.dependent_top(), self.settings.strength, self.settings.partition);
-                Arc::new(build_dependent(&surface, &views, n, top, (strength, reach, rule)))
-            }
+            None => self.dependent_pyramid(&extremes)?,
         };
         progress("done", 1, 1);
         self.built_views = ids;
@@ -555,6 +548,72 @@ impl Model {
         let pyr = Arc::new(Pyramid { hemisphere: n, unseen_color: unseen, independent, dependent, dependent_top });
         self.set_pyramid(Some(pyr.clone()));
         Ok(pyr)
+    }
+
+    /// The dependent pyramid splatted from the dependent views' cached parts.
+    fn dependent_pyramid(&self, extremes: &[Option<Resolved>]) -> Result<Arc<Vec<DependentLayer>>> {
+        let mut views = Vec::new();
+        for (mv, ext) in self.views.iter().zip(extremes) {
+            let (Some(ext), Some(parts)) = (ext, self.cache[&mv.id].parts.dependent()) else { continue };
+            let validity = match ext {
+                Resolved::Whole => Validity::Whole,
+                Resolved::Partition => Validity::Partition,
+                Resolved::Polygon(p) => Validity::Polygon(p, &mv.fade),
+            };
+            views.push(SplatView { eye: read(&mv.view)?.camera().position(), validity, parts });
+        }
+        let reach = spacing(&self.partition_eyes()?, self.render.centre().as_dvec3());
+        let (top, strength, rule) = (self.dependent_top(), self.settings.strength, self.settings.partition);
+        Ok(Arc::new(build_dependent(&self.surface, &views, self.hemisphere()?, top, (strength, reach, rule))))
+    }
+
+    /// Updates the built pyramid when only the images of dependent views changed (the views
+    /// of the last build, `stale` among them, with the same validity): their parts are made
+    /// again and the dependent pyramid re-splatted from every view's cached lists, as a build
+    /// from scratch would; the independent pyramid, which they do not feed, is kept. `None`
+    /// where that does not apply (a stale view that feeds the independent pyramid too).
+    fn resplat(
+        &mut self,
+        stale: &[usize],
+        extremes: &[Option<Resolved>],
+        signature: &[(u64, u64, Resolved, FadeCurve)],
+    ) -> Result<Option<Arc<Pyramid>>> {
+        let same_validity = signature.len() == self.built_dependent.len()
+            && signature.iter().zip(&self.built_dependent).all(|(a, b)| a.0 == b.0 && a.2 == b.2 && a.3 == b.3);
+        if !same_validity || stale.is_empty() {
+            return Ok(None);
+        }
+        for &i in stale {
+            let mv = &self.views[i];
+            if read(&mv.view)?.kind() != ViewKind::Dependent
+                || !self.cache.get(&mv.id).is_some_and(|c| matches!(c.parts, Parts::Dependent(_)))
+            {
+                return Ok(None);
+            }
+        }
+        let Some(prev) = self.pyramid.clone() else { return Ok(None) };
+        let fresh: Vec<(u64, Cached)> = stale
+            .par_iter()
+            .map(|&i| {
+                let mv = &self.views[i];
+                let v = read(&mv.view)?;
+                Ok((mv.id, Cached { generation: v.generation(), parts: self.parts_of(&v)? }))
+            })
+            .collect::<Result<_>>()?;
+        self.cache.extend(fresh);
+        let dependent = self.dependent_pyramid(extremes)?;
+        self.set_pyramid(None);
+        let independent = Arc::try_unwrap(prev).map(|p| p.independent).unwrap_or_else(|p| p.independent.clone());
+        let pyr = Arc::new(Pyramid {
+            hemisphere: self.hemisphere()?,
+            unseen_color: self.settings.unseen_color,
+            independent,
+            dependent,
+            dependent_top: self.dependent_top(),
+        });
+        self.built_dependent = signature.to_vec();
+        self.set_pyramid(Some(pyr.clone()));
+        Ok(Some(pyr))
     }
 
     /// What the dependent pyramid is made of: each dependent view's id, generation, validity

@@ -1,0 +1,201 @@
+"""Captures (DESIGN.md §4, "Captures"): photos that feed both pyramids, full strength from a
+view's own camera, the partition of unity of "auto" extreme points, re-imaging dependent views,
+memory refusal, layers from the data."""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import pytest
+from conftest import around, data_dir, field_image, sphere_mesh
+
+import vdtex
+from vdtex import Provenance
+
+SIZE = (160, 160)
+GREY = 0.5
+
+
+@pytest.fixture(scope="module")
+def ball() -> vdtex.Surface:
+    return vdtex.Surface(*sphere_mesh(16, 24), layers=5)
+
+
+def smooth(points: np.ndarray, _cells: np.ndarray) -> np.ndarray:
+    """A smooth colour field on the unit sphere, far from grey."""
+    x, y, z = points.T
+    return np.stack([0.55 + 0.35 * np.sin(2.0 * x + 1.0), 0.3 + 0.25 * y, 0.75 - 0.2 * np.cos(1.5 * z)], 1)
+
+
+def grey_base(surface: vdtex.Surface, **kwargs) -> vdtex.Model:
+    m = vdtex.Model(surface, **kwargs)
+    for cam in around(size=SIZE):
+        m.add_view(np.full((SIZE[1], SIZE[0], 3), GREY, np.float32), cam)
+    return m
+
+
+def camera_at_depth(surface: vdtex.Surface, depth: float, azimuth: float = 30.0) -> vdtex.Camera:
+    """A camera looking at the sphere whose view has the given depth (bisection on the distance)."""
+    blank = np.zeros((SIZE[1], SIZE[0], 3), np.float32)
+
+    def cam(d: float) -> vdtex.Camera:
+        return vdtex.camera.orbit(1, radius=d, elevation_deg=20, start_deg=azimuth, size=SIZE)[0]
+
+    lo, hi = 2.0, 40.0  # depth falls as the camera moves away
+    for _ in range(30):
+        mid = (lo * hi) ** 0.5
+        if vdtex.View(surface, blank, cam(mid)).depth > depth:
+            lo = mid
+        else:
+            hi = mid
+    c = cam((lo * hi) ** 0.5)
+    assert abs(vdtex.View(surface, blank, c).depth - depth) < 0.02
+    return c
+
+
+def covered_psnr(out: np.ndarray, truth: np.ndarray) -> float:
+    covered = (out[..., 3] > 0.999) & (truth[..., 3] > 0.999)
+    assert covered.mean() > 0.2
+    mse = float(((out[..., :3] - truth[..., :3])[covered] ** 2).mean())
+    return 10 * np.log10(1.0 / max(mse, 1e-12))
+
+
+def test_a_dependent_view_between_two_layers_shows_its_own_image_at_full_strength(ball) -> None:
+    """A dependent view at depth 2.5 over a grey base reproduces its image from its camera (the
+    report's rule shows it at about half strength there: its depth share on each layer)."""
+    cam = camera_at_depth(ball, 2.5)
+    img = field_image(ball, cam, smooth)
+    scores = {}
+    for strength in ("normalised", "report"):
+        m = grey_base(ball, dependent_strength=strength)
+        v = m.add_view(img, cam, kind="dependent")
+        assert v.bracketing_layers == (2, 3)
+        m.build()
+        scores[strength] = covered_psnr(m.render(cam), img)
+    assert scores["normalised"] >= 40.0, scores
+    assert scores["report"] < 25.0, scores
+    # A photo alone (kind "both") is its own base coat and shows itself just as well.
+    m = vdtex.Model(ball)
+    m.add_view(img, cam, kind="both")
+    m.build()
+    assert covered_psnr(m.render(cam), img) >= 40.0
+
+
+@pytest.mark.parametrize("apart", [30, 60])
+@pytest.mark.parametrize("partition", ["nearest", "delaunay"])
+def test_two_auto_views_each_win_from_their_own_camera(apart: int, partition: str) -> None:
+    """Two dependent views `apart` degrees apart on the spot cow, "auto" extreme points, grey base:
+    from its own camera each shows its colour on ≥ 95 % of the covered pixels, and on ≥ 95 % of
+    those that see the surface at a grazing angle."""
+    surface = vdtex.Surface.from_obj(data_dir("spot") / "spot_triangulated.obj", layers=4)
+    target = (0.0, 0.1, 0.2)
+    m = vdtex.Model(surface, partition=partition)
+    for cam in around(radius=2.5, size=SIZE):
+        m.add_view(np.full((SIZE[1], SIZE[0], 3), GREY, np.float32), cam)
+    red, blue = np.array([1.0, 0.1, 0.1], np.float32), np.array([0.1, 0.1, 1.0], np.float32)
+    cams = [vdtex.camera.orbit(1, target, 2.2, elevation_deg=20, start_deg=a, size=SIZE)[0] for a in (40, 40 + apart)]
+    for cam, rgb in zip(cams, (red, blue)):
+        m.add_view(np.broadcast_to(rgb, (SIZE[1], SIZE[0], 3)).copy(), cam, kind="dependent", extreme_points="auto")
+    m.build()
+    for cam, own, other in [(cams[0], red, blue), (cams[1], blue, red)]:
+        img = m.render(cam)
+        covered = img[..., 3] > 0.999
+        r = vdtex.rasterize(surface, cam, supersample=1)
+        hit = r.cell >= 0
+        pts, normals, _ = surface.evaluate(r.cell[hit], r.uv[hit])
+        to_cam = cam.position - pts
+        cos = np.full(r.cell.shape, 1.0)
+        cos[hit] = np.abs((normals * to_cam).sum(1)) / np.linalg.norm(to_cam, axis=1)
+        px = img[..., :3]
+        wins = np.linalg.norm(px - own, axis=-1) < np.linalg.norm(px - other, axis=-1)
+        grazing = covered & (cos < 0.3)
+        assert covered.sum() > 1000 and grazing.sum() > 50
+        assert wins[covered].mean() >= 0.95, (apart, partition, wins[covered].mean())
+        assert wins[grazing].mean() >= 0.95, (apart, partition, wins[grazing].mean())
+
+
+def test_a_photo_feeds_both_pyramids(ball) -> None:
+    cam = camera_at_depth(ball, 3.0)
+    img = field_image(ball, cam, smooth)
+    m = vdtex.Model(ball)
+    v = m.add_view(img, cam, kind="both")
+    assert v.kind == "both"
+    m.build()
+    keys, _, mask = v.cell_colors(3)
+    layer = m.layer(3)
+    seen = keys[mask > 0]
+    assert (layer.provenance[seen] == Provenance.VIEW).all()  # the base coat
+    assert np.isin(seen, layer.dependent_cells).mean() > 0.99  # and the hemisphere arrays
+    with pytest.raises(ValueError, match='kind must be "independent", "dependent" or "both"'):
+        m.add_view(img, cam, kind="photo")
+
+
+def test_re_imaging_a_dependent_view_equals_a_build_from_scratch(ball) -> None:
+    """Re-imaging dependent views (with and without a mask) re-splats from the cached lists; the
+    result equals a model built from scratch with the new images."""
+    rng = np.random.default_rng(3)
+    cams = [vdtex.camera.orbit(1, radius=3.0, elevation_deg=15, start_deg=a, size=SIZE)[0] for a in (0, 35, 70)]
+    images = [field_image(ball, c, smooth) for c in cams]
+
+    def model(imgs) -> tuple[vdtex.Model, list[vdtex.View]]:
+        m = grey_base(ball)
+        return m, [m.add_view(i, c, kind="dependent", extreme_points="auto") for i, c in zip(imgs, cams)]
+
+    m, views = model(images)
+    m.build()
+    for step, (i, masked) in enumerate([(1, False), (1, True), (2, False)]):
+        img = rng.random((SIZE[1], SIZE[0], 4)).astype(np.float32)
+        img[..., 3] = 1.0
+        if masked:
+            img[:, : SIZE[0] // 2, 3] = 0.0
+        images[i] = img
+        views[i].image = img
+        assert not m.is_built
+        m.build()
+        fresh, _ = model(images)
+        fresh.build()
+        for k in range(ball.layers + 1):
+            a, b = m.layer(k), fresh.layer(k)
+            for name in ("independent", "weight", "provenance", "dependent_cells", "dependent"):
+                assert np.array_equal(getattr(a, name), getattr(b, name)), (step, k, name)
+        assert np.array_equal(m.render(cams[i]), fresh.render(cams[i])), step
+
+
+def test_a_build_that_cannot_fit_is_refused_at_once(ball) -> None:
+    m = grey_base(ball, memory_limit=4 << 20)
+    cam = camera_at_depth(ball, 3.0)
+    m.add_view(field_image(ball, cam, smooth), cam, kind="both")
+    before = m.resident_bytes
+    t0 = time.perf_counter()
+    with pytest.raises(vdtex.MemoryLimitError) as e:
+        m.build()
+    assert time.perf_counter() - t0 < 1.0
+    msg = str(e.value)
+    assert "needs about" in msg and "memory_limit" in msg and "layers" in msg, msg
+    assert isinstance(e.value, vdtex.VdtexError)
+    assert m.resident_bytes - before < 64 << 20  # nothing big was allocated
+    assert not m.is_built
+    est = m.memory_estimate()
+    assert est["peak"] > 4 << 20
+    # Lifting the limit builds the same model.
+    m.memory_limit = None
+    m.build()
+    assert m.is_built
+
+
+def test_layers_from_the_data_follow_the_deepest_view() -> None:
+    """`layers="auto"`: the highest layer any view reaches (with the level-of-detail bias), capped
+    by memory, with the reason in one line."""
+    d = data_dir("spot_diffuse")
+    records = vdtex.io.read_colmap(d / "sparse", d / "images")[:12]
+    mesh = data_dir("spot") / "spot_triangulated.obj"
+    choice = vdtex.auto_layers(mesh, records)
+    deepest = max(choice.depths)
+    assert choice.layers == int(np.ceil(deepest + vdtex.DEFAULT_LOD_BIAS - 0.25))
+    assert f"{deepest:.2f}" in choice.reason
+    small = vdtex.auto_layers(mesh, records, memory_limit=64 << 20)
+    assert small.layers < choice.layers and "memory" in small.reason
+    m = vdtex.capture_model(records[:4], mesh, layers="auto", dependent=[0, 1], build=False)
+    assert m.surface.layers == choice.layers or m.layers_note
+    assert m.layers_note and "hemisphere arrays up to layer" in m.layers_note
