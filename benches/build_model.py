@@ -25,6 +25,12 @@ def main() -> None:
     p.add_argument("scene", choices=["dtu_scan24", "castle"])
     p.add_argument("--layers", type=int, default=5)
     p.add_argument("--dependent", type=int, default=0, help="make every N-th view dependent (0: none)")
+    p.add_argument(
+        "--kind",
+        choices=["dependent", "both"],
+        default="dependent",
+        help="kind of those views (both: also part of the independent base coat, as `--dependent all`)",
+    )
     p.add_argument("--supersample", type=int, default=2)
     args = p.parse_args()
     d = DATA / args.scene
@@ -36,7 +42,7 @@ def main() -> None:
     t_load = time.perf_counter() - t0
     print(f"{args.scene}: {surface.num_base_cells} layer-0 cells, L = {args.layers}, {len(records)} views")
 
-    model = vdtex.Model(surface, supersample=args.supersample)
+    model = vdtex.Model(surface, supersample=args.supersample, hemisphere="auto")
     t0 = time.perf_counter()
     t_decode = 0.0
     for i, rec in enumerate(records):
@@ -44,9 +50,8 @@ def main() -> None:
         image = rec.image
         t_decode += time.perf_counter() - t1
         dep = args.dependent and i % args.dependent == 0
-        model.add_view(
-            image, rec.camera, kind="dependent" if dep else "independent", extreme_points="auto" if dep else None
-        )
+        kind, extreme = (args.kind, "auto") if dep else ("independent", None)
+        model.add_view(image, rec.camera, kind=kind, extreme_points=extreme)
     t_views = time.perf_counter() - t0
     depths = np.array([v.depth for v in model.views])
     print(f"view depths: min {depths.min():.2f}, median {np.median(depths):.2f}, max {depths.max():.2f}")

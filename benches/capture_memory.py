@@ -103,8 +103,10 @@ def main(argv: list[str] | None = None) -> int:
     if args.one is not None:
         print(json.dumps(one(args.one, args.size)))
         return 0
-    print(f"{'views':>5} {'L':>2} {'dep L':>5} {'add s':>6} {'build s':>7} {'peak RSS':>9} {'held':>8} "
-          f"{'pyramid':>8} {'texture ms':>10} {'render ms':>9}")
+    print(
+        f"{'views':>5} {'L':>2} {'dep L':>5} {'add s':>6} {'build s':>7} {'peak RSS':>9} {'held':>8} "
+        f"{'pyramid':>8} {'texture ms':>10} {'render ms':>9}"
+    )
     for n in args.views:
         r = subprocess.run(
             [sys.executable, __file__, "--one", str(n), "--size", str(args.size)],

@@ -11,6 +11,7 @@ from . import io
 from ._vdtex import __version__
 from .blend import BlendFunction, BlendPoint
 from .camera import Camera
+from .capture import capture_model
 from .errors import CameraError, FormatError, GpuError, MemoryLimitError, MeshError, MeshWarning, VdtexError
 from .gpu import gpu_info
 from .image import read_image, save_image
@@ -44,6 +45,7 @@ __all__ = [
     "View",
     "__version__",
     "auto_layers",
+    "capture_model",
     "contact_sheet",
     "gpu_info",
     "io",

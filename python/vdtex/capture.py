@@ -27,7 +27,7 @@ def capture_model(
     layers: Layers = "auto",
     dependent: Collection[int] = (),
     kind: Literal["both", "dependent"] = "both",
-    hemisphere: int | Literal["auto"] = 8,
+    hemisphere: int | Literal["auto"] = "auto",
     supersample: int = 2,
     texels_per_cell: int | None = None,
     lod_bias: float | None = None,

@@ -222,9 +222,10 @@ def _add_model_args(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--hemisphere",
         type=_auto_or_int(2, 32),
-        default=8,
+        default="auto",
         metavar="N|auto",
-        help="n of the n×n hemisphere arrays of view-dependent photos (default 8; auto: from the views' spacing)",
+        help="n of the n×n hemisphere arrays of view-dependent photos (default auto: about five elements "
+        "per radian of the views' spacing, 4-32)",
     )
     p.add_argument(
         "--supersample",

@@ -432,7 +432,7 @@ def evaluate(
     layers: int | Literal["auto"] = "auto",
     *,
     heldout: Sequence[ViewRecord] | None = None,
-    hemisphere: int | Literal["auto"] = 8,
+    hemisphere: int | Literal["auto"] = "auto",
     supersample: int = 2,
     texels_per_cell: int | None = None,
     lod_bias: float | None = None,

@@ -130,7 +130,9 @@ class Model:
         cameras read, its layers bracketing their depth plus this many, so cells finer than a
         pixel — each the average of many views — keep the photos' detail through the resampling.
         None: :data:`DEFAULT_LOD_BIAS` (chosen by held-out scores, benches/README.md); 0 is the
-        report's rule. Dependent data always sits at the layers of the depth itself.
+        report's rule. Renders read no finer than the atlas holds (log2 ``texels_per_cell``, or
+        the depth itself where that is finer): finer cells would alias. Dependent data always
+        sits at the layers of the depth itself.
     dependent_strength : {"normalised", "report"}
         α of §6.1, the weight a dependent view's colour has over the independent one.
         "normalised": masks × fades, the depth shares normalised across the two bracketing
@@ -234,9 +236,9 @@ class Model:
             Camera positions (k ≥ 3, in order around the view's own) bounding where the view is
             valid, with ``fade``. "auto": per cell, the fades of all "auto" views that see it are
             a partition of unity over their directions (the model's ``partition`` rule, fading
-            out one view spacing beyond them; one view alone covers the hemisphere). "nearest": 8 points at the angle of the nearest other
-            dependent view (the rule before "auto" became a partition). None: the whole visible
-            hemisphere with fade 1.
+            out one view spacing beyond them; one view alone covers the hemisphere). "nearest": 8
+            points at the angle of the nearest other dependent view (the rule before "auto"
+            became a partition). None: the whole visible hemisphere with fade 1.
         fade : "linear", "smoothstep" or (m, 2) float control points from (0, 0) to (1, 1)
             How the view's weight falls from its own direction (1) to its polygon's edge (0)
             (explicit and "nearest" extreme points; "auto" fades are linear).

@@ -17,6 +17,12 @@ use glam::{Vec2, Vec3};
 const SLACK: f32 = 1e-3;
 const ELEMENT_SLACK: f32 = 0.02;
 
+/// Cells are looked up from directions down to asin(this) below their horizon (there at the rim
+/// of the disk, at the direction's azimuth): at a silhouette the hat functions of the texels
+/// just in front reach cells whose centres face slightly away, and those must show their arrays
+/// too, not the independent colour.
+pub const LOOKUP_BELOW: f32 = 0.25;
+
 /// Weighted elements of an n×n array on an 8×8 grid of super-elements (element a → a·8/n), one
 /// bit each at index A·8 + B: exact for n ≤ 8, conservative above.
 pub fn mask_of(arr: &[[f32; 4]], n: u32) -> u64 {
@@ -83,8 +89,9 @@ impl Bound {
     /// l. The hemisphere map (an inverse stereographic projection) sends the cap's boundary to a
     /// circle in the disk, through the points of polar angle φ ± δ on the radial line towards l
     /// (polar angle φ is disk radius tan φ/2): the group is reachable only if a lookup inside the
-    /// circle's bounding box reads a weighted element. Cells whose direction is below the horizon are
-    /// back-facing and never looked up, so a cap entirely below it is unreachable.
+    /// circle's bounding box reads a weighted element. Directions below the horizon are looked up
+    /// at the rim ([`LOOKUP_BELOW`]): the rim points at the azimuths of the cap, within
+    /// asin(sin δ / sin φ) of l's, join the box; a cap entirely further below is unreachable.
     pub fn reachable_from(&self, cam: Vec3) -> bool {
         if self.mask == 0 {
             return false;
@@ -98,18 +105,31 @@ impl Bound {
         let l = self.frame.to_local(to / d);
         let phi = l.y.clamp(-1.0, 1.0).acos();
         let half = std::f32::consts::FRAC_PI_2;
-        if phi - delta >= half {
+        if phi - delta >= half + LOOKUP_BELOW.asin() + SLACK {
             return false;
         }
+        let whole = (Vec2::splat(-1.0), Vec2::splat(1.0));
         let (lo, hi) = if phi + delta >= std::f32::consts::PI - 1e-3 {
-            (Vec2::splat(-1.0), Vec2::splat(1.0))
+            whole
         } else {
             // The radial line towards l: disk points are −(x, z)/(1 + y), so along −(x, z).
             let u = Vec2::new(l.x, l.z);
             let u = if u.length_squared() > 1e-12 { -u.normalize() } else { Vec2::X };
-            let (r0, r1) = (((phi - delta) * 0.5).tan(), ((phi + delta) * 0.5).tan());
+            let (r0, r1) = (((phi - delta).min(half) * 0.5).tan(), ((phi + delta).min(half) * 0.5).tan());
             let (m, h) = (u * 0.5 * (r0 + r1), 0.5 * (r1 - r0));
-            ((m - Vec2::splat(h)).max(Vec2::splat(-1.0)), (m + Vec2::splat(h)).min(Vec2::splat(1.0)))
+            let (mut lo, mut hi) = (m - Vec2::splat(h), m + Vec2::splat(h));
+            if phi + delta > half - SLACK {
+                // Rim points u rotated by at most α lie within 2 sin(α/2) of u.
+                let (sd, sp) = (delta.sin(), phi.sin());
+                let (rlo, rhi) = if phi <= delta || sd >= sp {
+                    whole
+                } else {
+                    let e = 2.0 * ((sd / sp).asin() * 0.5).sin() + SLACK;
+                    (u - Vec2::splat(e), u + Vec2::splat(e))
+                };
+                (lo, hi) = (lo.min(rlo), hi.max(rhi));
+            }
+            (lo.max(Vec2::splat(-1.0)), hi.min(Vec2::splat(1.0)))
         };
         // The lookup at s reads elements ⌊f⌋ and ⌊f⌋ + 1 (within the array), f = (s + 1)·n/2 − 0.5
         // clamped to [0, n − 1]: over [lo, hi] that is ⌊f(lo)⌋ ..= ⌊f(hi)⌋ + 1.
@@ -184,7 +204,7 @@ mod tests {
                 let cam = base + rng.dir() * (0.15 + 3.0 * rng.next());
                 let any = cells.iter().any(|(p, f, m)| {
                     let local = f.to_local((cam - *p).normalize());
-                    local.y > 0.0 && touches(n, *m, local)
+                    local.y > -LOOKUP_BELOW && touches(n, *m, local)
                 });
                 tried += 1;
                 if !bound.reachable_from(cam) {
@@ -212,6 +232,9 @@ mod tests {
         let b = Bound::of(8, f, [(Vec3::ZERO, f, u64::MAX)].into_iter()).expect("one cell");
         assert!(b.reachable_from(Vec3::new(0.0, 5.0, 0.0)));
         assert!(!b.reachable_from(Vec3::new(0.3, -5.0, 0.0)));
+        // Slightly below the horizon the rim is looked up.
+        assert!(b.reachable_from(Vec3::new(5.0, -0.5, 0.0)));
+        assert!(!b.reachable_from(Vec3::new(5.0, -3.0, 0.0)));
         let empty = Bound { mask: 0, ..b };
         assert!(!empty.reachable_from(Vec3::new(0.0, 5.0, 0.0)));
     }

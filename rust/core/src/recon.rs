@@ -373,7 +373,7 @@ fn bracket(d: f64, top: u32) -> Vec<(u32, f32)> {
 
 /// Where a cell with a hemisphere array looks its array up for a camera at `cam`: the bilinear
 /// taps of the direction from the cell centre to the camera, in the cell's own frame; `None`
-/// when the cell faces away or every tap lies outside the weighted extent (it then shows its
+/// when the cell faces away (by more than [`crate::cull::LOOKUP_BELOW`]) or every tap lies outside the weighted extent (it then shows its
 /// independent colour). The direction is taken per cell, not per texel: the camera depth picks
 /// layers whose cells cover about one image pixel, so across a cell the direction changes by
 /// about one pixel's angle (more only when the depth is clamped at L), far below the
@@ -381,7 +381,7 @@ fn bracket(d: f64, top: u32) -> Vec<(u32, f32)> {
 #[inline]
 fn lookup(n: u32, extent: [u8; 4], frame: &Frame, centre: Vec3, cam: Vec3) -> Option<[(usize, f32); 4]> {
     let to_cam = cam - centre;
-    if frame.normal.dot(to_cam) <= 0.0 {
+    if frame.normal.dot(to_cam) <= -crate::cull::LOOKUP_BELOW * to_cam.length() {
         return None;
     }
     let st = hemisphere::to_disk(frame.to_local(to_cam.normalize_or_zero()));
@@ -451,7 +451,11 @@ pub fn texture(
     // hold the average of many views); the dependent offsets from those of the depth itself
     // (views fill their dependent layers without the bias: few views share a direction, so a
     // cell must hold whole pixels of each), at most the pyramid's highest dependent layer.
-    let indep_shares = bracket(depth + req.lod_bias as f64, layers);
+    // Cells finer than the atlas's texels would alias (a texel point-samples them): the biased
+    // layer stops at the atlas's own resolution, log2 of its texels per layer-0 cell, where
+    // filtering has averaged the finer cells — never below the depth itself.
+    let atlas_layer = (atlas.texels_per_cell() as f64).log2();
+    let indep_shares = bracket((depth + req.lod_bias as f64).min(atlas_layer.max(depth)), layers);
     let dep_shares = bracket(depth, pyramid.dependent_top.min(layers));
     let texel_indep: Vec<(f32, &[[f32; 3]])> = indep_shares
         .iter()

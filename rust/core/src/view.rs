@@ -99,7 +99,8 @@ pub struct CellColors {
     pub keys: Vec<u64>,
     /// Σ α·rgb / Σ α per cell (0 where Σ α = 0).
     pub rgb: Vec<[f32; 3]>,
-    /// Mean alpha of the cell's id pixels: the masked fraction of the cell this view sees.
+    /// Mean alpha of the cell's id pixels (each pixel's alpha over its coverage by the surface,
+    /// at most 1): the masked fraction of the cell this view sees.
     pub mask: Vec<f32>,
 }
 
@@ -118,6 +119,20 @@ pub struct View {
     /// Incremented by every `set_image`, so a model knows which views to redo.
     generation: u64,
     image: Image,
+    /// Per image pixel, how many of its id pixels hit the surface: a pixel's alpha over its
+    /// coverage is its mask, so a photo's antialiased silhouette (alpha = coverage) masks
+    /// nothing out — the id pixels already say which parts of the pixel hit the surface.
+    hits: Vec<u8>,
+}
+
+/// [`View::hits`] from the samples.
+fn hits_of(samples: &[u64], pixel_bits: u32, num_pixels: usize) -> Vec<u8> {
+    let mut hits = vec![0u8; num_pixels];
+    let mask = (1u64 << pixel_bits) - 1;
+    for s in samples {
+        hits[(s & mask) as usize] += 1;
+    }
+    hits
 }
 
 impl View {
@@ -170,7 +185,8 @@ impl View {
         samples.par_sort_unstable();
         let depth = depth_of(&samples, pixel_bits, layers, supersample);
         let mean_z = mean_depth(surface, &camera, &samples, pixel_bits + 2 * layers);
-        Ok(View { camera, kind, supersample, layers, samples, pixel_bits, depth, mean_z, generation: 0, image })
+        let hits = hits_of(&samples, pixel_bits, image.len());
+        Ok(View { camera, kind, supersample, layers, samples, pixel_bits, depth, mean_z, generation: 0, image, hits })
     }
 
     pub fn camera(&self) -> &Camera {
@@ -249,7 +265,7 @@ impl View {
             Pixels::U8(_) => 4,
             Pixels::F32(_) => 16,
         };
-        self.samples.len() * 8 + self.image.len() * px
+        self.samples.len() * 8 + self.image.len() * (px + 1)
     }
 
     /// How many cells of layer `k` the view sees (at least one id pixel).
@@ -381,14 +397,27 @@ impl CellChunks<'_> {
         self.view.samples[self.starts[c]] >> self.shifts[level]
     }
     /// Calls `f(level, key, rgb, mask)` for each cell of chunk `c` at every level, in key order
-    /// within a level: rgb = Σ α·rgb / Σ α (0 where Σ α = 0), mask = Σ α / id pixels.
+    /// within a level: rgb = Σ α·rgb / Σ α (0 where Σ α = 0), mask = Σ α / id pixels, with α a
+    /// pixel's alpha over its coverage, at most 1 (see `View::hits`).
     pub fn visit(&self, c: usize, f: impl FnMut(usize, u64, [f32; 3], f32)) {
         let samples = &self.view.samples[self.starts[c]..self.starts[c + 1]];
+        let hits = &self.view.hits;
+        // s² / hits for 0..=16 hits (the most there are at supersample 4).
+        let full = (self.view.supersample * self.view.supersample) as f32;
+        let gain: [f32; 17] = std::array::from_fn(|h| if h == 0 { 0.0 } else { full / h as f32 });
+        let masked = |mut c: [f32; 4], i: usize| {
+            c[3] = (c[3] * gain[hits[i] as usize]).min(1.0);
+            c
+        };
         match &self.view.image.pixels {
-            Pixels::U8(p) => {
-                sum_cells(samples, self.view.pixel_bits, &self.shifts, |i| p[i].map(|c| c as f32 * (1.0 / 255.0)), f)
-            }
-            Pixels::F32(p) => sum_cells(samples, self.view.pixel_bits, &self.shifts, |i| p[i], f),
+            Pixels::U8(p) => sum_cells(
+                samples,
+                self.view.pixel_bits,
+                &self.shifts,
+                |i| masked(p[i].map(|c| c as f32 * (1.0 / 255.0)), i),
+                f,
+            ),
+            Pixels::F32(p) => sum_cells(samples, self.view.pixel_bits, &self.shifts, |i| masked(p[i], i), f),
         }
     }
 }

@@ -181,7 +181,7 @@ impl Model {
         let px = width as u64 * height as u64;
         let mut e = Estimate::default();
         e.add("the model", self.resident_bytes()?);
-        let new = px * s * s * 8 + px * image_bytes_per_pixel;
+        let new = px * s * s * 8 + px * (image_bytes_per_pixel + 1); // + its coverage counts
         e.add("the new view", new);
         e.check(
             &format!("adding a {width}×{height} view"),

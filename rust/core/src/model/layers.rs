@@ -81,9 +81,8 @@ pub fn auto_layers(
     let base = faced_base_cells(surface, cameras);
     let cells = |k: u32| (base << (2 * k)).min(2 * id_pixels);
     // The independent pyramid: its top layer flood-filled within the faced layer-0 cells.
-    let independent = |l: u32| -> u64 {
-        caches + (0..l).map(|k| cells(k) * STORED).sum::<u64>() + (base << (2 * l)) * STORED
-    };
+    let independent =
+        |l: u32| -> u64 { caches + (0..l).map(|k| cells(k) * STORED).sum::<u64>() + (base << (2 * l)) * STORED };
     let mut layers = want;
     while layers > 1 && budget.is_some_and(|b| independent(layers) > b) {
         layers -= 1;

@@ -487,8 +487,10 @@ impl Model {
         let stale = self.stale()?;
         let dependent_fresh = kept_dependent.is_none() || signature != self.built_dependent;
         let (estimate, new) = self.build_estimate(&stale, dependent_fresh)?;
-        estimate.check("this build", new, self.settings.memory_limit, &self.lowering_advice(&estimate))?;
+        // Kept before the check, so a refused build can be looked into (`last_estimate`).
+        let advice = self.lowering_advice(&estimate);
         self.estimate = estimate;
+        self.estimate.check("this build", new, self.settings.memory_limit, &advice)?;
         // In parallel over views (each also parallel inside); the results do not depend on the
         // order they finish in.
         let fresh: Vec<(u64, Cached)> = stale

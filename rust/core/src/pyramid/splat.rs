@@ -277,9 +277,10 @@ fn splat_cell(
         let (lo, hi) = if part.is_single() {
             (Vec2::splat(-2.0), Vec2::splat(2.0))
         } else {
-            let (lo, hi) = scratch.disk.iter().fold((Vec2::splat(f32::MAX), Vec2::splat(f32::MIN)), |(l, h), q| {
-                (l.min(*q), h.max(*q))
-            });
+            let (lo, hi) = scratch
+                .disk
+                .iter()
+                .fold((Vec2::splat(f32::MAX), Vec2::splat(f32::MIN)), |(l, h), q| (l.min(*q), h.max(*q)));
             (lo - Vec2::splat(reach_disk), hi + Vec2::splat(reach_disk))
         };
         for (acc, &at) in scratch.acc.iter_mut().zip(centres) {
