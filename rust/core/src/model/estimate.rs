@@ -79,7 +79,7 @@ impl Model {
             })
             .collect::<Result<_, crate::Error>>()?;
         // New: the stale views' lists; photos' independent lists are made for the build and, in a
-        // model of photos alone, stream through it one view and layer at a time.
+        // model of photos alone, stream through it one view at a time.
         let repaintable = per_view.iter().any(|c| !c.is_dependent);
         let mut new_lists = 0u64;
         let mut one_photo = 0u64;
@@ -93,7 +93,8 @@ impl Model {
                 if repaintable {
                     new_lists += c.independent.iter().sum::<u64>() * ENTRY;
                 } else {
-                    one_photo = one_photo.max(c.independent.iter().max().copied().unwrap_or(0) * ENTRY);
+                    // Added straight into the dense buffers: no lists (a chunk's cut list at most).
+                    one_photo = one_photo.max(c.independent.iter().max().copied().unwrap_or(0) / 64);
                 }
             }
         }
@@ -115,13 +116,14 @@ impl Model {
             let at = |c: &Counts| if dependent { &c.dependent } else { &c.independent }.get(k).copied().unwrap_or(0);
             per_view.iter().map(at).sum()
         };
-        // Independent: the sums (a model of photos alone: one layer's dense f32 buffer over the
-        // seen layer-0 cells at a time), then the stored layers after flood fill and filtering.
+        // Independent: the sums (a model of photos alone: a dense f32 buffer over the seen layer-0
+        // cells for each layer the photos fill), then the stored layers after flood fill and
+        // filtering.
         let (mut sums, mut stored, mut above) = (0u64, 0u64, 0u64);
         for k in (0..=layers).rev() {
             let cap = within(&seen, k);
             let summed = total_at(false, k as usize).min(cap);
-            sums = if repaintable { sums + summed * SUMMED } else { sums.max(if summed > 0 { cap * 16 } else { 0 }) };
+            sums = if repaintable { sums + summed * SUMMED } else { sums + if summed > 0 { cap * 16 } else { 0 } };
             let flood = if k == layers { (3 * summed).min(cap) } else { summed };
             let s = (summed + flood + above).min(cap);
             stored += s * STORED;

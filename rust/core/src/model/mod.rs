@@ -355,7 +355,9 @@ impl Model {
 
     /// n of the n×n hemisphere arrays the next build makes: the setting, or for "auto" about
     /// five elements per radian of the typical angle between neighbouring "auto" views (so
-    /// neighbouring directions are a few elements apart), even, in 4..=32; 8 without such views.
+    /// neighbouring directions are a few elements apart), even, in 4..=16; 8 without such views.
+    /// (Above 16 no capture of benches/README.md scored better — DTU's 49 photos asked for 30 —
+    /// while the dependent build and its memory grow with n².)
     pub fn hemisphere(&self) -> Result<u32> {
         if self.settings.hemisphere != AUTO_HEMISPHERE {
             return Ok(self.settings.hemisphere);
@@ -369,7 +371,7 @@ impl Model {
         }
         let angle = spacing(&eyes, self.render.centre().as_dvec3()) as f64;
         let n = (AUTO_ELEMENTS_PER_RADIAN / angle / 2.0).round() * 2.0;
-        Ok(n.clamp(4.0, 32.0) as u32)
+        Ok(n.clamp(4.0, AUTO_HEMISPHERE_MAX) as u32)
     }
 
     /// Camera positions of the dependent views whose fades are the partition of unity.
@@ -701,6 +703,8 @@ fn signature_kept(built: &[(u64, u64, Resolved, FadeCurve)], now: &[(u64, u64, R
 
 /// Hemisphere elements per radian of view spacing for `hemisphere="auto"` (benches/README.md).
 const AUTO_ELEMENTS_PER_RADIAN: f64 = 5.0;
+/// The largest n `hemisphere="auto"` picks.
+const AUTO_HEMISPHERE_MAX: f64 = 16.0;
 
 /// The typical angle between neighbouring views at `eyes`: the median, over the views, of the
 /// angle to the nearest other one, seen from `centre` (the middle of the surface). 0.5 rad when

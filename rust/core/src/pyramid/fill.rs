@@ -188,11 +188,11 @@ pub fn dependent_parts(surface: &Surface, view: &View, bias: f64, cap: u32) -> R
         .collect())
 }
 
-/// The independent view cells of every layer from photos that keep no parts: one layer at a
-/// time, each view's entries there made (one pass over its cache) and added, in view order, into
-/// a dense buffer over the cells of the layer-0 cells the views see, then dropped. The peak holds
-/// one layer's buffer and one view's entries, however many photos there are; the sums are f32,
-/// deterministic (view order). `base` holds each view's base weights.
+/// The independent view cells of every layer from photos that keep no parts: one view at a
+/// time, its entries at its layers added (one pass over its cache, [`add_into`]), in view order,
+/// into a dense buffer per layer over the cells of the layer-0 cells the views see. The peak
+/// holds those buffers, however many photos there are; the sums are f32, deterministic (view
+/// order). `base` holds each view's base weights.
 pub fn accumulate_streamed(
     views: &[&View],
     base: &[BaseWeights],
@@ -215,24 +215,20 @@ pub fn accumulate_streamed(
         }
     }
     let shares: Vec<Vec<(u32, f32)>> = views.iter().map(|v| shares(v, bias, u32::MAX)).collect();
-    let mut out = Vec::with_capacity(layers as usize + 1);
-    for k in 0..=layers {
-        let per = 1usize << (2 * k);
-        let mut buf: Vec<[f32; 4]> = Vec::new();
-        for (i, v) in views.iter().enumerate() {
-            let Some(&(_, share)) = shares[i].iter().find(|s| s.0 == k) else { continue };
-            if buf.is_empty() {
-                buf = vec![[0.0; 4]; seen.len() * per];
-            }
-            let entries = entries_at(v, &[(k, share)], &base[i])?.pop().unwrap_or_default();
-            for (key, e) in entries {
-                let at = slot[(key >> (2 * k)) as usize] as usize * per + (key as usize & (per - 1));
-                let b = &mut buf[at];
-                for c in 0..4 {
-                    b[c] += e[c];
-                }
+    // One dense buffer per layer some view fills, made when first needed.
+    let mut bufs: Vec<Vec<[f32; 4]>> = (0..=layers).map(|_| Vec::new()).collect();
+    for (i, v) in views.iter().enumerate() {
+        let s: Vec<(u32, f32)> = shares[i].iter().copied().filter(|p| p.0 <= layers).collect();
+        for &(k, _) in &s {
+            if bufs[k as usize].is_empty() {
+                bufs[k as usize] = vec![[0.0; 4]; seen.len() << (2 * k)];
             }
         }
+        add_into(v, &s, &base[i], &slot, &mut bufs)?;
+    }
+    let mut out = Vec::with_capacity(layers as usize + 1);
+    for (k, buf) in bufs.into_iter().enumerate() {
+        let per = 1usize << (2 * k);
         let mut layer = IndependentLayer::default();
         for (j, cells) in buf.chunks(per).enumerate() {
             let first = (seen[j] as u64) << (2 * k);
@@ -248,6 +244,59 @@ pub fn accumulate_streamed(
         out.push(layer);
     }
     Ok(out)
+}
+
+/// Adds a view's entries at its `shares` (layer, weight × base weight) into the dense buffers of
+/// [`accumulate_streamed`] straight from its cache, one pass over it for all its layers, in
+/// parallel over its chunks: a cell's place in a buffer rises with its key, so each chunk (whole
+/// cells, ascending) owns its own stretch of each, and no list of entries is made (on this
+/// machine the fresh pages of such lists cost more than the sums).
+fn add_into(
+    view: &View,
+    shares: &[(u32, f32)],
+    base: &BaseWeights,
+    slot: &[u32],
+    bufs: &mut [Vec<[f32; 4]>],
+) -> Result<()> {
+    if shares.is_empty() {
+        return Ok(());
+    }
+    let chunks = view.cell_chunks(&shares.iter().map(|s| s.0).collect::<Vec<_>>())?;
+    if chunks.is_empty() {
+        return Ok(());
+    }
+    let levels = chunks.layers().to_vec();
+    let at = |key: u64, k: u32| {
+        let per = 1usize << (2 * k);
+        slot[(key >> (2 * k)) as usize] as usize * per + (key as usize & (per - 1))
+    };
+    // Per chunk, per level: (offset of its piece, piece).
+    let mut pieces: Vec<Vec<(usize, &mut [[f32; 4]])>> = (0..chunks.len()).map(|_| Vec::new()).collect();
+    let mut wanted: Vec<Option<&mut Vec<[f32; 4]>>> = bufs.iter_mut().map(Some).collect();
+    for (l, &k) in levels.iter().enumerate() {
+        let buf = wanted[k as usize].take().expect("each layer once");
+        let mut cuts: Vec<usize> = (0..chunks.len()).map(|c| at(chunks.first_key(c, l), k)).collect();
+        cuts[0] = 0;
+        cuts.push(buf.len());
+        for (c, piece) in super::update::split_at_cuts(buf, &cuts).into_iter().enumerate() {
+            pieces[c].push((cuts[c], piece));
+        }
+    }
+    let share_of: Vec<f32> = levels.iter().map(|k| shares.iter().find(|s| s.0 == *k).map_or(0.0, |s| s.1)).collect();
+    pieces.into_par_iter().enumerate().for_each(|(c, mut mine)| {
+        let mut looks: Vec<BaseLookup<'_>> = levels.iter().map(|&k| base.lookup(k)).collect();
+        chunks.visit(c, |l, key, rgb, m| {
+            if m > 0.0 {
+                let e = entry(share_of[l] * looks[l].weight(key), rgb, m);
+                let (offset, piece) = &mut mine[l];
+                let b = &mut piece[at(key, levels[l]) - *offset];
+                for ch in 0..4 {
+                    b[ch] += e[ch];
+                }
+            }
+        });
+    });
+    Ok(())
 }
 
 /// A view cell's contribution at a layer where the view's weight is `w` (depth share × base
