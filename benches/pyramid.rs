@@ -89,7 +89,9 @@ fn model(surface: &Arc<Surface>, mesh: &GpuMesh) -> Model {
 /// The independent views of [`model`] and [`CAPTURE_VIEWS`] dependent ones of 1 MP with "auto"
 /// extreme points around and above the object.
 fn capture(surface: &Arc<Surface>, mesh: &GpuMesh) -> Model {
-    let mut m = Model::new(surface.clone(), Settings::default()).expect("model");
+    // Hemisphere arrays up to one layer below the photos' depth (2.4), as captures choose them.
+    let settings = Settings { dependent_layers: Some(1), ..Settings::default() };
+    let mut m = Model::new(surface.clone(), settings).expect("model");
     for i in 0..VIEWS {
         let v = View::new(surface, mesh, camera(i, SIZE), image(i, SIZE), ViewKind::Independent, 2).expect("view");
         m.add_view(Arc::new(RwLock::new(v)), Extreme::None, FadeCurve::Smoothstep).expect("add");

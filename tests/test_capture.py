@@ -139,15 +139,18 @@ def test_a_photo_feeds_both_pyramids(ball) -> None:
         m.add_view(img, cam, kind="photo")
 
 
-def test_re_imaging_a_dependent_view_equals_a_build_from_scratch(ball) -> None:
-    """Re-imaging dependent views (with and without a mask) re-splats from the cached lists; the
-    result equals a model built from scratch with the new images."""
+@pytest.mark.parametrize("dependent_layers", [2, None])
+def test_re_imaging_a_dependent_view_equals_a_build_from_scratch(ball, dependent_layers) -> None:
+    """Re-imaging dependent views (with and without a mask) re-splats their cells from the cached
+    lists and redoes what depends on them (with arrays up to layer 2; up to L, whose flood reaches
+    many rings, the dependent pyramid is splatted again whole); the result equals a model built
+    from scratch with the new images."""
     rng = np.random.default_rng(3)
     cams = [vdtex.camera.orbit(1, radius=3.0, elevation_deg=15, start_deg=a, size=SIZE)[0] for a in (0, 35, 70)]
     images = [field_image(ball, c, smooth) for c in cams]
 
     def model(imgs) -> tuple[vdtex.Model, list[vdtex.View]]:
-        m = grey_base(ball)
+        m = grey_base(ball, dependent_layers=dependent_layers)
         return m, [m.add_view(i, c, kind="dependent", extreme_points="auto") for i, c in zip(imgs, cams)]
 
     m, views = model(images)

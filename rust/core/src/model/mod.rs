@@ -11,7 +11,7 @@ use crate::hemisphere::{self, Frame};
 use crate::partition::Rule;
 use crate::pyramid::fill::{self, BaseWeights, DependentPart, IndependentPart, Weighting};
 use crate::pyramid::splat::{self, SplatView, Strength, Validity};
-use crate::pyramid::{DependentLayer, IndependentLayer, Pyramid, filter, flood, repaint, update};
+use crate::pyramid::{DependentLayer, IndependentLayer, Pyramid, filter, flood, repaint, resplat, update};
 use crate::surface::Surface;
 use crate::view::{View, ViewKind};
 use glam::{DVec3, Vec2};
@@ -554,8 +554,8 @@ impl Model {
         Ok(pyr)
     }
 
-    /// The dependent pyramid splatted from the dependent views' cached parts.
-    fn dependent_pyramid(&self, extremes: &[Option<Resolved>]) -> Result<Arc<Vec<DependentLayer>>> {
+    /// The dependent views as the splat needs them, with their ids.
+    fn splat_views<'a>(&'a self, extremes: &'a [Option<Resolved>]) -> Result<Vec<(u64, SplatView<'a>)>> {
         let mut views = Vec::new();
         for (mv, ext) in self.views.iter().zip(extremes) {
             let (Some(ext), Some(parts)) = (ext, self.cache[&mv.id].parts.dependent()) else { continue };
@@ -564,11 +564,41 @@ impl Model {
                 Resolved::Partition => Validity::Partition,
                 Resolved::Polygon(p) => Validity::Polygon(p, &mv.fade),
             };
-            views.push(SplatView { eye: read(&mv.view)?.camera().position(), validity, parts });
+            views.push((mv.id, SplatView { eye: read(&mv.view)?.camera().position(), validity, parts }));
         }
+        Ok(views)
+    }
+
+    /// The splat's rules: strength, the partition's reach, its rule.
+    fn splat_rules(&self) -> Result<(Strength, f32, Rule)> {
         let reach = spacing(&self.partition_eyes()?, self.render.centre().as_dvec3());
-        let (top, strength, rule) = (self.dependent_top(), self.settings.strength, self.settings.partition);
-        Ok(Arc::new(build_dependent(&self.surface, &views, self.hemisphere()?, top, (strength, reach, rule))))
+        Ok((self.settings.strength, reach, self.settings.partition))
+    }
+
+    /// The dependent pyramid splatted from the dependent views' cached parts.
+    fn dependent_pyramid(&self, extremes: &[Option<Resolved>]) -> Result<Arc<Vec<DependentLayer>>> {
+        let views: Vec<SplatView<'_>> = self.splat_views(extremes)?.into_iter().map(|(_, v)| v).collect();
+        let (n, top) = (self.hemisphere()?, self.dependent_top());
+        Ok(Arc::new(build_dependent(&self.surface, &views, n, top, self.splat_rules()?)))
+    }
+
+    /// Re-splats the cells of the views `stale` (ids) in `layers`, the last build's dependent
+    /// pyramid, and what depends on them ([`resplat::resplat`]); `false` where that cannot be
+    /// done (the caller builds them again).
+    fn resplat_in_place(
+        &self,
+        layers: &mut [DependentLayer],
+        extremes: &[Option<Resolved>],
+        stale: &[u64],
+    ) -> Result<bool> {
+        if layers.first().is_none_or(|l| l.n != self.hemisphere().unwrap_or(0)) {
+            return Ok(false);
+        }
+        let views = self.splat_views(extremes)?;
+        let at: Vec<usize> =
+            views.iter().enumerate().filter(|(_, (id, _))| stale.contains(id)).map(|(i, _)| i).collect();
+        let views: Vec<SplatView<'_>> = views.into_iter().map(|(_, v)| v).collect();
+        Ok(resplat::resplat(&self.surface, layers, &views, &at, self.dependent_top(), self.splat_rules()?))
     }
 
     /// Updates the built pyramid when only the images of dependent views changed (the views
@@ -595,7 +625,8 @@ impl Model {
                 return Ok(None);
             }
         }
-        let Some(prev) = self.pyramid.clone() else { return Ok(None) };
+        let Some(prev) = self.pyramid.take() else { return Ok(None) };
+        self.render.invalidate();
         let fresh: Vec<(u64, Cached)> = stale
             .par_iter()
             .map(|&i| {
@@ -604,10 +635,35 @@ impl Model {
                 Ok((mv.id, Cached { generation: v.generation(), parts: self.parts_of(&v)? }))
             })
             .collect::<Result<_>>()?;
+        // The same cells as before (a mask that moved to or from zero changes them)?
+        let same_cells = fresh.iter().all(|(id, c)| {
+            let (Some(new), Some(old)) = (c.parts.dependent(), self.cache.get(id).and_then(|o| o.parts.dependent()))
+            else {
+                return false;
+            };
+            new.len() == old.len()
+                && new.iter().zip(old).all(|(a, b)| {
+                    a.layer == b.layer
+                        && a.entries.len() == b.entries.len()
+                        && a.entries.iter().zip(&b.entries).all(|(x, y)| x.0 == y.0)
+                })
+        });
+        let stale_ids: Vec<u64> = fresh.iter().map(|(id, _)| *id).collect();
         self.cache.extend(fresh);
-        let dependent = self.dependent_pyramid(extremes)?;
-        self.set_pyramid(None);
-        let independent = Arc::try_unwrap(prev).map(|p| p.independent).unwrap_or_else(|p| p.independent.clone());
+        let (independent, kept) = match Arc::try_unwrap(prev) {
+            Ok(p) => (p.independent, p.dependent),
+            Err(p) => (p.independent.clone(), p.dependent.clone()),
+        };
+        let dependent = if same_cells {
+            let mut layers = Arc::try_unwrap(kept).unwrap_or_else(|a| (*a).clone());
+            if self.resplat_in_place(&mut layers, extremes, &stale_ids)? {
+                Arc::new(layers)
+            } else {
+                self.dependent_pyramid(extremes)?
+            }
+        } else {
+            self.dependent_pyramid(extremes)?
+        };
         let pyr = Arc::new(Pyramid {
             hemisphere: self.hemisphere()?,
             unseen_color: self.settings.unseen_color,

@@ -75,6 +75,21 @@ impl DependentLayer {
         self.start.push(self.elements.len() as u64);
     }
 
+    /// Overwrites cell `i` with a dense n² array whose weighted elements (a > 0) are those the
+    /// cell stores; `false`, writing nothing, where they differ.
+    pub fn set_array(&mut self, i: usize, arr: &[[f32; 4]]) -> bool {
+        let m = self.cell_mask(i);
+        if arr.iter().enumerate().any(|(e, v)| (v[3] > 0.0) != (m[e / 64] >> (e % 64) & 1 == 1)) {
+            return false;
+        }
+        let mut at = self.start[i] as usize;
+        for v in arr.iter().filter(|v| v[3] > 0.0) {
+            self.elements[at] = encode(*v);
+            at += 1;
+        }
+        true
+    }
+
     /// Appends the layers one after another (their keys ascending across them).
     pub fn concat(n: u32, parts: &[DependentLayer]) -> DependentLayer {
         let cells: usize = parts.iter().map(DependentLayer::len).sum();

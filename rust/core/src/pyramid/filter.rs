@@ -78,28 +78,7 @@ pub fn filter_dependent(surface: &Surface, fine: &DependentLayer, coarse: &mut D
             let mut tmp = vec![[0.0f32; 4]; n2];
             let mut src = vec![[0.0f32; 4]; n2];
             for &p in ps {
-                let to = cell_frame(surface, p, k);
-                num.fill([0.0; 4]);
-                let mut area_all = 0.0f32;
-                for q in 0..4 {
-                    let child = (p << 2) | q;
-                    let a = cell_area(surface, child, k + 1);
-                    area_all += a;
-                    if let Some(i) = fine.find(child) {
-                        // (P, a) is premultiplied already: weightless elements add nothing.
-                        fine.array_into(i, &mut src);
-                        resample(&src, &cell_frame(surface, child, k + 1), &to, n, &mut tmp);
-                        for (s, t) in num.iter_mut().zip(&tmp) {
-                            for c in 0..4 {
-                                s[c] += a * t[c];
-                            }
-                        }
-                    }
-                }
-                // Missing children count as weightless: where nothing is left (a = 0) the element
-                // shows the cell's independent colour.
-                let inv = 1.0 / area_all.max(f32::MIN_POSITIVE);
-                num.iter_mut().for_each(|s| *s = s.map(|v| v * inv));
+                filtered_dependent(surface, fine, p, k, (&mut num, &mut tmp, &mut src));
                 out.push(p, &num, provenance::FILTERED);
             }
             out
@@ -108,6 +87,40 @@ pub fn filter_dependent(surface: &Surface, fine: &DependentLayer, coarse: &mut D
     let start = coarse.keys.len();
     coarse.append(DependentLayer::concat(n, &parts));
     sort_dependent(coarse, &[0, start]);
+}
+
+/// A dependent filtered cell `p` of layer k into `num` from its children in `fine` (`tmp`,
+/// `src`: scratch n² arrays).
+pub fn filtered_dependent(
+    surface: &Surface,
+    fine: &DependentLayer,
+    p: u64,
+    k: u32,
+    (num, tmp, src): (&mut [[f32; 4]], &mut [[f32; 4]], &mut [[f32; 4]]),
+) {
+    let n = fine.n;
+    let to = cell_frame(surface, p, k);
+    num.fill([0.0; 4]); // Σ area·P, Σ area·a
+    let mut area_all = 0.0f32;
+    for q in 0..4 {
+        let child = (p << 2) | q;
+        let a = cell_area(surface, child, k + 1);
+        area_all += a;
+        if let Some(i) = fine.find(child) {
+            // (P, a) is premultiplied already: weightless elements add nothing.
+            fine.array_into(i, src);
+            resample(src, &cell_frame(surface, child, k + 1), &to, n, tmp);
+            for (s, t) in num.iter_mut().zip(tmp.iter()) {
+                for c in 0..4 {
+                    s[c] += a * t[c];
+                }
+            }
+        }
+    }
+    // Missing children count as weightless: where nothing is left (a = 0) the element shows the
+    // cell's independent colour.
+    let inv = 1.0 / area_all.max(f32::MIN_POSITIVE);
+    num.iter_mut().for_each(|s| *s = s.map(|v| v * inv));
 }
 
 #[cfg(test)]

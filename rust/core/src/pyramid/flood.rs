@@ -113,18 +113,7 @@ pub fn flood_dependent(surface: &Surface, layer: &mut DependentLayer, k: u32, ri
                 let mut out = DependentLayer::new(n);
                 let (mut acc, mut tmp, mut arr) = (vec![[0.0f32; 4]; n2], vec![[0.0f32; 4]; n2], vec![[0.0f32; 4]; n2]);
                 for (key, nb) in cells {
-                    let to = cell_frame(surface, *key, k);
-                    acc.fill([0.0; 4]);
-                    for &i in nb {
-                        let from = cell_frame(surface, src.keys[i], k);
-                        src.array_into(i, &mut arr);
-                        resample(&arr, &from, &to, n, &mut tmp);
-                        for (a, t) in acc.iter_mut().zip(&tmp) {
-                            for c in 0..4 {
-                                a[c] += t[c] / nb.len() as f32;
-                            }
-                        }
-                    }
+                    flooded_dependent(surface, src, *key, nb, k, (&mut acc, &mut tmp, &mut arr));
                     out.push(*key, &acc, provenance::FLOOD);
                 }
                 out
@@ -139,6 +128,40 @@ pub fn flood_dependent(surface: &Surface, layer: &mut DependentLayer, k: u32, ri
     }
     let starts: Vec<usize> = filled.rings.iter().map(|r| r.1).collect();
     sort_dependent(layer, &starts);
+}
+
+/// A dependent flood cell's array into `acc`: the mean of its filled neighbours `nb` (indices
+/// into `src`), each resampled into the cell's frame (`tmp`, `arr`: scratch n² arrays).
+pub fn flooded_dependent(
+    surface: &Surface,
+    src: &DependentLayer,
+    key: u64,
+    nb: &[usize],
+    k: u32,
+    (acc, tmp, arr): (&mut [[f32; 4]], &mut [[f32; 4]], &mut [[f32; 4]]),
+) {
+    let n = src.n;
+    let to = cell_frame(surface, key, k);
+    acc.fill([0.0; 4]);
+    for &i in nb {
+        let from = cell_frame(surface, src.keys[i], k);
+        src.array_into(i, arr);
+        resample(arr, &from, &to, n, tmp);
+        for (a, t) in acc.iter_mut().zip(tmp.iter()) {
+            for c in 0..4 {
+                a[c] += t[c] / nb.len() as f32;
+            }
+        }
+    }
+}
+
+/// The filled neighbours of a one-ring flood cell `key` of layer k: the indices of its view
+/// cells, in the order the flood visits them.
+pub fn flood_neighbours(surface: &Surface, layer: &DependentLayer, key: u64, k: u32) -> Vec<usize> {
+    (0..4u8)
+        .filter_map(|d| surface.step(key, k, d))
+        .filter_map(|(nk, _)| layer.find(nk).filter(|&i| layer.provenance[i] == provenance::VIEW))
+        .collect()
 }
 
 /// The order that merges consecutive sorted runs of `keys` (starting at `starts`) into one

@@ -13,6 +13,7 @@ pub mod fill;
 pub mod filter;
 pub mod flood;
 pub mod repaint;
+pub mod resplat;
 pub mod splat;
 pub mod update;
 pub mod upsample;

@@ -181,6 +181,50 @@ pub fn splat_layer(
     DependentLayer::concat(n, &chunks)
 }
 
+/// The arrays of the cells `keys` (ascending, each with an entry of some view) of dependent
+/// layer k, exactly as [`splat_layer`] makes them: for re-splatting the cells of re-imaged views
+/// in place. Dense n² arrays, in the order of `keys`.
+#[allow(clippy::too_many_arguments)]
+pub fn splat_cells(
+    surface: &Surface,
+    views: &[SplatView<'_>],
+    keys: &[u64],
+    k: u32,
+    n: u32,
+    strength: Strength,
+    reach: f32,
+    rule: Rule,
+) -> Vec<Vec<[f32; 4]>> {
+    let lists: Vec<Option<&DependentPart>> =
+        views.iter().map(|v| v.parts.iter().find(|p| p.layer == k && !p.entries.is_empty())).collect();
+    let centres: Vec<Vec2> = (0..n)
+        .flat_map(|a| (0..n).map(move |b| hemisphere::clamp_to_disk(hemisphere::element_centre(n, a, b))))
+        .collect();
+    keys.par_chunks(64)
+        .map_init(
+            || Scratch::new(n),
+            |scratch, ks| {
+                ks.iter()
+                    .map(|&key| {
+                        // The cell's (view, entry) pairs in view order, as the CSR of splat_layer.
+                        let refs: Vec<(u32, u32)> = lists
+                            .iter()
+                            .enumerate()
+                            .filter_map(|(v, l)| {
+                                let i = (*l)?.entries.binary_search_by_key(&key, |e| e.0).ok()?;
+                                Some((v as u32, i as u32))
+                            })
+                            .collect();
+                        splat_cell(surface, views, &lists, &refs, key, k, (strength, reach, rule), &centres, scratch);
+                        scratch.arr.clone()
+                    })
+                    .collect::<Vec<_>>()
+            },
+        )
+        .flatten_iter()
+        .collect()
+}
+
 /// Per-task buffers.
 struct Scratch {
     count: Vec<u32>,
