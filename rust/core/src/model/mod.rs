@@ -458,8 +458,6 @@ impl Model {
         let extremes = self.resolve_extremes()?;
         let total = self.views.len();
         let ids: Vec<u64> = self.views.iter().map(|v| v.id).collect();
-        // The dependent pyramid depends on the dependent views alone (see splat).
-        let kept_dependent = self.pyramid.as_ref().map(|p| p.dependent.clone());
         let stale = self.stale()?;
         let signature = self.dependent_signature(&extremes)?;
         progress("views", total - stale.len(), total);
@@ -485,6 +483,9 @@ impl Model {
                 return Ok(p);
             }
         }
+        // The dependent pyramid depends on the dependent views alone (see splat). (Taken after
+        // the in-place updates, which must own it.)
+        let kept_dependent = self.pyramid.as_ref().map(|p| p.dependent.clone());
         // A failed repaint leaves the views it could not finish stale.
         let stale = self.stale()?;
         let dependent_fresh = kept_dependent.is_none() || signature != self.built_dependent;
