@@ -225,7 +225,7 @@ def _add_model_args(p: argparse.ArgumentParser) -> None:
         default="auto",
         metavar="N|auto",
         help="n of the n×n hemisphere arrays of view-dependent photos (default auto: about five elements "
-        "per radian of the views' spacing, 4-16)",
+        "per radian of the views' spacing, 4-32)",
     )
     p.add_argument(
         "--supersample",

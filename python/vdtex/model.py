@@ -117,7 +117,7 @@ class Model:
     hemisphere : int or "auto"
         n of the n×n hemisphere arrays (2–32). "auto": from the angular spacing of the views
         with ``extreme_points="auto"`` at each build (about five elements per radian of the
-        typical angle between neighbouring views, 4–16; 8 without such views).
+        typical angle between neighbouring views, 4–32; 8 without such views).
     supersample : int
         Id pixels per image pixel along each axis for the views (1–4).
     unseen_color : (3,) float

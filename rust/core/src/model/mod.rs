@@ -355,9 +355,8 @@ impl Model {
 
     /// n of the n×n hemisphere arrays the next build makes: the setting, or for "auto" about
     /// five elements per radian of the typical angle between neighbouring "auto" views (so
-    /// neighbouring directions are a few elements apart), even, in 4..=16; 8 without such views.
-    /// (Above 16 no capture of benches/README.md scored better — DTU's 49 photos asked for 30 —
-    /// while the dependent build and its memory grow with n².)
+    /// neighbouring directions are a few elements apart), even, in 4..=32; 8 without such views.
+    /// (Capped at 16, the castle's held-out score fell from 17.46 to 17.30 dB: benches/README.md.)
     pub fn hemisphere(&self) -> Result<u32> {
         if self.settings.hemisphere != AUTO_HEMISPHERE {
             return Ok(self.settings.hemisphere);
@@ -761,7 +760,7 @@ fn signature_kept(built: &[(u64, u64, Resolved, FadeCurve)], now: &[(u64, u64, R
 /// Hemisphere elements per radian of view spacing for `hemisphere="auto"` (benches/README.md).
 const AUTO_ELEMENTS_PER_RADIAN: f64 = 5.0;
 /// The largest n `hemisphere="auto"` picks.
-const AUTO_HEMISPHERE_MAX: f64 = 16.0;
+const AUTO_HEMISPHERE_MAX: f64 = 32.0;
 
 /// The typical angle between neighbouring views at `eyes`: the median, over the views, of the
 /// angle to the nearest other one, seen from `centre` (the middle of the surface). 0.5 rad when
