@@ -407,6 +407,19 @@ impl Model {
         })
     }
 
+    /// The contributions of the views at `stale` (indices), made again: in parallel over views
+    /// (each also parallel inside); the results do not depend on the order they finish in.
+    fn fresh_parts(&self, stale: &[usize]) -> Result<Vec<(u64, Cached)>> {
+        stale
+            .par_iter()
+            .map(|&i| {
+                let mv = &self.views[i];
+                let v = read(&mv.view)?;
+                Ok((mv.id, Cached { generation: v.generation(), parts: self.parts_of(&v)? }))
+            })
+            .collect()
+    }
+
     /// Why the surface has its layers ([`auto_layers`]), kept in the model file.
     pub fn layers_note(&self) -> Option<&str> {
         self.layers_note.as_deref()
@@ -493,16 +506,7 @@ impl Model {
         let advice = self.lowering_advice(&estimate);
         self.estimate = estimate;
         self.estimate.check("this build", new, self.settings.memory_limit, &advice)?;
-        // In parallel over views (each also parallel inside); the results do not depend on the
-        // order they finish in.
-        let fresh: Vec<(u64, Cached)> = stale
-            .par_iter()
-            .map(|&i| {
-                let mv = &self.views[i];
-                let v = read(&mv.view)?;
-                Ok((mv.id, Cached { generation: v.generation(), parts: self.parts_of(&v)? }))
-            })
-            .collect::<Result<_>>()?;
+        let fresh = self.fresh_parts(&stale)?;
         progress("views", total, total);
         self.cache.extend(fresh);
         progress("independent", 0, 1);
@@ -627,14 +631,7 @@ impl Model {
         }
         let Some(prev) = self.pyramid.take() else { return Ok(None) };
         self.render.invalidate();
-        let fresh: Vec<(u64, Cached)> = stale
-            .par_iter()
-            .map(|&i| {
-                let mv = &self.views[i];
-                let v = read(&mv.view)?;
-                Ok((mv.id, Cached { generation: v.generation(), parts: self.parts_of(&v)? }))
-            })
-            .collect::<Result<_>>()?;
+        let fresh = self.fresh_parts(stale)?;
         // The same cells as before (a mask that moved to or from zero changes them)?
         let same_cells = fresh.iter().all(|(id, c)| {
             let (Some(new), Some(old)) = (c.parts.dependent(), self.cache.get(id).and_then(|o| o.parts.dependent()))
