@@ -725,8 +725,8 @@ def _info(args: argparse.Namespace) -> None:
         lines.append(f"layers    {model.layers_note}")
     views = _view_summaries(model)
     kinds = [v["kind"] for v in views]
-    counts = ", ".join(f"{kinds.count(k)} {k}" for k in ("independent", "dependent", "both") if k in kinds)
-    lines.append(f"views     {len(views)} ({counts or 'none'})")
+    by_kind = ", ".join(f"{kinds.count(k)} {k}" for k in ("independent", "dependent", "both") if k in kinds)
+    lines.append(f"views     {len(views)} ({by_kind or 'none'})")
     for i, v in enumerate(views):
         depth = v["depth"]
         d = f"{float(depth):5.2f}" if depth is not None else "  n/a"
