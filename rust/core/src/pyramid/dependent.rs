@@ -82,10 +82,9 @@ impl DependentLayer {
         if arr.iter().enumerate().any(|(e, v)| (v[3] > 0.0) != (m[e / 64] >> (e % 64) & 1 == 1)) {
             return false;
         }
-        let mut at = self.start[i] as usize;
-        for v in arr.iter().filter(|v| v[3] > 0.0) {
+        let first = self.start[i] as usize;
+        for (at, v) in (first..).zip(arr.iter().filter(|v| v[3] > 0.0)) {
             self.elements[at] = encode(*v);
-            at += 1;
         }
         true
     }

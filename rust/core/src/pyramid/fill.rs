@@ -271,7 +271,8 @@ fn add_into(
         slot[(key >> (2 * k)) as usize] as usize * per + (key as usize & (per - 1))
     };
     // Per chunk, per level: (offset of its piece, piece).
-    let mut pieces: Vec<Vec<(usize, &mut [[f32; 4]])>> = (0..chunks.len()).map(|_| Vec::new()).collect();
+    type Pieces<'a> = Vec<(usize, &'a mut [[f32; 4]])>;
+    let mut pieces: Vec<Pieces<'_>> = (0..chunks.len()).map(|_| Vec::new()).collect();
     let mut wanted: Vec<Option<&mut Vec<[f32; 4]>>> = bufs.iter_mut().map(Some).collect();
     for (l, &k) in levels.iter().enumerate() {
         let buf = wanted[k as usize].take().expect("each layer once");

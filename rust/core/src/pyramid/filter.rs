@@ -4,7 +4,7 @@
 //! remaining elements take the cell's independent colour, with weight 0.
 
 use super::flood::{sort_dependent, sort_independent};
-use super::{DependentLayer, IndependentLayer, cell_area, cell_frame, provenance};
+use super::{Arrays, DependentLayer, IndependentLayer, cell_area, cell_frame, provenance};
 use crate::hemisphere::resample;
 use crate::surface::Surface;
 use rayon::prelude::*;
@@ -91,13 +91,7 @@ pub fn filter_dependent(surface: &Surface, fine: &DependentLayer, coarse: &mut D
 
 /// A dependent filtered cell `p` of layer k into `num` from its children in `fine` (`tmp`,
 /// `src`: scratch n² arrays).
-pub fn filtered_dependent(
-    surface: &Surface,
-    fine: &DependentLayer,
-    p: u64,
-    k: u32,
-    (num, tmp, src): (&mut [[f32; 4]], &mut [[f32; 4]], &mut [[f32; 4]]),
-) {
+pub fn filtered_dependent(surface: &Surface, fine: &DependentLayer, p: u64, k: u32, (num, tmp, src): Arrays<'_>) {
     let n = fine.n;
     let to = cell_frame(surface, p, k);
     num.fill([0.0; 4]); // Σ area·P, Σ area·a

@@ -2,7 +2,7 @@
 //! 4-neighbours, ring by ring, across cell edges and charts, up to a distance limit — half a
 //! layer-0 cell (2^(L−1) cells) at the finest layer, one cell below.
 
-use super::{CellSet, DependentLayer, IndependentLayer, cell_frame, provenance};
+use super::{Arrays, CellSet, DependentLayer, IndependentLayer, cell_frame, provenance};
 use crate::hemisphere::resample;
 use crate::surface::Surface;
 use rayon::prelude::*;
@@ -138,7 +138,7 @@ pub fn flooded_dependent(
     key: u64,
     nb: &[usize],
     k: u32,
-    (acc, tmp, arr): (&mut [[f32; 4]], &mut [[f32; 4]], &mut [[f32; 4]]),
+    (acc, tmp, arr): Arrays<'_>,
 ) {
     let n = src.n;
     let to = cell_frame(surface, key, k);

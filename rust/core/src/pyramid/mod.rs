@@ -23,6 +23,10 @@ use crate::surface::Surface;
 use glam::Vec2;
 
 /// Where a cell's value came from.
+/// An output n² array and two scratch ones, for the per-cell functions of flood fill and
+/// filtering.
+pub type Arrays<'a> = (&'a mut [[f32; 4]], &'a mut [[f32; 4]], &'a mut [[f32; 4]]);
+
 pub mod provenance {
     /// No view reached the cell at any layer: it holds `unseen_color`.
     pub const UNSEEN: u8 = 0;

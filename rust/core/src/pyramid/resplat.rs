@@ -8,7 +8,7 @@
 use super::filter::filtered_dependent;
 use super::flood::{flood_neighbours, flood_rings, flooded_dependent};
 use super::splat::{self, SplatView, Strength};
-use super::{DependentLayer, provenance};
+use super::{Arrays, DependentLayer, provenance};
 use crate::partition::Rule;
 use crate::surface::Surface;
 use rayon::prelude::*;
@@ -90,11 +90,7 @@ pub fn resplat(
 
 /// Recomputes the cells `keys` of `layer` with `value(layer, key, (out, scratch, scratch))`
 /// from the layer as it is (their sources are never among them), then writes them.
-fn redo(
-    layer: &mut DependentLayer,
-    keys: &[u64],
-    value: impl Fn(&DependentLayer, u64, (&mut [[f32; 4]], &mut [[f32; 4]], &mut [[f32; 4]])) + Sync,
-) -> bool {
+fn redo(layer: &mut DependentLayer, keys: &[u64], value: impl Fn(&DependentLayer, u64, Arrays<'_>) + Sync) -> bool {
     let n2 = (layer.n * layer.n) as usize;
     for block in keys.chunks(BLOCK) {
         let src: &DependentLayer = layer;
