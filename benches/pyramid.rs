@@ -126,10 +126,10 @@ fn benches(c: &mut Criterion) {
 
     let mut g = c.benchmark_group("pyramid");
     g.sample_size(10).measurement_time(Duration::from_secs(8));
-    let (bias, weighting) = (m.settings().lod_bias as f64, m.settings().weighting);
+    let (lod, weighting) = (m.lod(), m.settings().weighting);
     let parts = |v: &View| {
         let base = fill::BaseWeights::new(&surface, v, weighting);
-        fill::independent_parts(v, bias, &base).expect("parts")
+        fill::independent_parts(v, lod, &base).expect("parts")
     };
     let independent: Vec<_> = views
         .iter()

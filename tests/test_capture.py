@@ -228,3 +228,23 @@ def test_the_level_of_detail_bias_stops_at_the_atlas_resolution(ball) -> None:
         seen = tex[..., 3] > 0
         spread[bias] = float(tex[seen][:, 0].std())
     assert spread[4.0] < 1.25 * spread[1.0], spread
+
+
+def test_views_fill_one_layer_finer_than_the_atlas_and_no_finer(ball) -> None:
+    """The level-of-detail bias takes a view no further than one layer finer than the atlas's
+    texels (`vdtex.lod`): finer cells would only be filtered away, and on a capture whose
+    atlas is coarse for its layers they were most of the build."""
+    cam = camera_at_depth(ball, 1.0)
+    img = field_image(ball, cam, smooth, s=2)
+
+    def finest_view_layer(texels_per_cell: int) -> int:
+        m = vdtex.Model(ball, lod_bias=2.0, texels_per_cell=texels_per_cell)
+        m.add_view(img, cam, kind="both")
+        m.build()
+        return max(k for k in range(ball.layers + 1) if m.provenance_counts(k).get("view", 0) > 0)
+
+    # Atlas layer 1 (2 texels a cell): the depth 1.0 + 2.0 stops at 1 + 1 = 2.
+    assert finest_view_layer(2) == 2
+    # Atlas layer 5 (32 texels): the bias is not cut, the view's layers bracket its depth + 2.
+    depth = vdtex.View(ball, img, cam).depth
+    assert finest_view_layer(32) == int(np.ceil(depth + 2.0))

@@ -79,6 +79,7 @@ def capture_model(
             dependent=bool(dep),
             dependent_layers=fixed_top,
             memory_limit=memory_limit,
+            texels_per_cell=texels_per_cell,
         )
         if surface is None:
             surface = Surface.from_obj(mesh, layers=choice.layers)  # type: ignore[arg-type]

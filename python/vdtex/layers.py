@@ -39,11 +39,13 @@ def auto_layers(
     dependent: bool = False,
     dependent_layers: int | None = None,
     memory_limit: int | None = None,
+    texels_per_cell: int | None = None,
 ) -> LayerChoice:
     """The layers a model of these views needs.
 
     L = ⌈max depth + lod_bias⌉ (views fill the independent pyramid ``lod_bias`` layers finer than
-    their depth), at least 1, lowered while the worst case of the pyramids would take more than
+    their depth, but no finer than the atlas's texels, log2 ``texels_per_cell``, where their depth
+    is shallower), at least 1, lowered while the worst case of the pyramids would take more than
     half the memory available (or than ``memory_limit``).
 
     Parameters
@@ -51,8 +53,8 @@ def auto_layers(
     mesh : str, PathLike or Surface
         The object (its layer-0 cells are what counts).
     cameras : sequence of Camera or ViewRecord
-    supersample, lod_bias, hemisphere, memory_limit
-        As for :class:`vdtex.Model`.
+    supersample, lod_bias, hemisphere, memory_limit, texels_per_cell
+        As for :class:`vdtex.Model` (``texels_per_cell`` None: the default atlas's).
     dependent : bool
         Whether the views are view-dependent (their hemisphere arrays count).
     dependent_layers : int, optional
@@ -73,6 +75,7 @@ def auto_layers(
         bool(dependent),
         None if dependent_layers is None else int(dependent_layers),
         None if memory_limit is None else int(memory_limit),
+        None if texels_per_cell is None else int(texels_per_cell),
     )
     return LayerChoice(int(layers), int(top), [float(d) for d in depths], reason)
 

@@ -51,8 +51,13 @@ pub struct Atlas {
 /// The default tile size: 2^L (texels no coarser than the finest cells), capped so the atlas
 /// holds about [`DEFAULT_MAX_TEXELS`].
 pub fn default_texels_per_cell(surface: &Surface) -> u32 {
-    let cap = ((DEFAULT_MAX_TEXELS as f64 / surface.num_base_cells() as f64).sqrt() as u32).saturating_sub(2);
-    (1u32 << surface.layers()).min(cap).max(1)
+    default_texels_per_cell_at(surface.num_base_cells(), surface.layers())
+}
+
+/// [`default_texels_per_cell`] for `base_cells` layer-0 cells at L = `layers`.
+pub fn default_texels_per_cell_at(base_cells: usize, layers: u32) -> u32 {
+    let cap = ((DEFAULT_MAX_TEXELS as f64 / base_cells.max(1) as f64).sqrt() as u32).saturating_sub(2);
+    (1u32 << layers.min(31)).min(cap).max(1)
 }
 
 /// Checks a tile size: (tiles per atlas row, atlas side) or an error when the atlas would exceed

@@ -72,8 +72,9 @@ pub fn ancestor(key: u64, fine: u32, k: u32) -> u64 {
 #[inline]
 pub fn cell_index(t: f32, k: u32) -> u32 {
     let n = 1u32 << k;
-    let i = (t * n as f32).floor();
-    if i <= 0.0 { 0 } else { (i as u32).min(n - 1) }
+    let i = t * n as f32;
+    // i ≥ 1: truncation is the floor, without a libm call on baseline x86-64 (NaN gives 0).
+    if i >= 1.0 { (i as u32).min(n - 1) } else { 0 }
 }
 
 /// Key at layer k of the point (u, v) of layer-0 cell c.

@@ -8,7 +8,8 @@
 //! (s, t) = (−1 + (2a + 1)/n, −1 + (2b + 1)/n) and is stored at index a·n + b. Element centres
 //! outside the disk hold the value of the nearest disk point.
 
-use glam::{Vec2, Vec3};
+use glam::{Mat3, Vec2, Vec3};
+use std::sync::OnceLock;
 
 /// Hemisphere array sizes allowed (`hemisphere=n`, default 8).
 pub const SIZE_RANGE: std::ops::RangeInclusive<u32> = 2..=32;
@@ -90,20 +91,61 @@ pub fn bilinear(n: u32, p: Vec2) -> [(usize, f32); 4] {
 /// An n×n array expressed in `from`'s frame, resampled into `to`'s frame: each element of the
 /// result looks up, bilinearly, the direction its centre stands for. Used where data moves
 /// between cells (flood fill, filtering), whose frames differ, most of all across charts.
+///
+/// The hot loop of building a capture's dependent pyramid: the element centres' directions
+/// come from a table, the two frames are one rotation, and elements whose four taps all fall
+/// outside the source's weighted elements (a capture's directions cover part of the disk) are
+/// zero without a gather.
 pub fn resample(src: &[[f32; 4]], from: &Frame, to: &Frame, n: u32, out: &mut [[f32; 4]]) {
+    let Some((lo, hi)) = support(src, n) else {
+        out.fill([0.0; 4]);
+        return;
+    };
+    let basis = |f: &Frame| Mat3::from_cols(f.tangent, f.normal, f.tangent.cross(f.normal));
+    // `to`-local → world → `from`-local.
+    let m = basis(from).transpose() * basis(to);
+    let scale = 0.5 * n as f32;
+    let last = (n - 1) as f32;
+    for (o, &d) in out.iter_mut().zip(centre_directions(n)) {
+        let p = to_disk(m * d);
+        // Continuous element coordinates of p, clamped (as `bilinear` computes them): its taps
+        // with weight lie less than one element from them.
+        let at = |x: f32| ((x + 1.0) * scale - 0.5).clamp(0.0, last);
+        let (fa, fb) = (at(p.x), at(p.y));
+        if fa <= lo.0 - 1.0 || fa >= hi.0 + 1.0 || fb <= lo.1 - 1.0 || fb >= hi.1 + 1.0 {
+            *o = [0.0; 4];
+            continue;
+        }
+        let mut v = [0.0f32; 4];
+        for (i, wt) in bilinear(n, p) {
+            for c in 0..4 {
+                v[c] += wt * src[i][c];
+            }
+        }
+        *o = v;
+    }
+}
+
+/// The bounding box, in element coordinates (a, b), of the elements of `src` that hold weight
+/// or colour; `None` where there are none.
+fn support(src: &[[f32; 4]], n: u32) -> Option<((f32, f32), (f32, f32))> {
+    let (mut lo, mut hi) = ((u32::MAX, u32::MAX), (0u32, 0u32));
     for a in 0..n {
         for b in 0..n {
-            let w = to.to_world(from_disk(element_centre(n, a, b)));
-            let p = to_disk(from.to_local(w));
-            let mut v = [0.0f32; 4];
-            for (i, wt) in bilinear(n, p) {
-                for c in 0..4 {
-                    v[c] += wt * src[i][c];
-                }
+            if src[(a * n + b) as usize] != [0.0; 4] {
+                lo = (lo.0.min(a), lo.1.min(b));
+                hi = (hi.0.max(a), hi.1.max(b));
             }
-            out[(a * n + b) as usize] = v;
         }
     }
+    (lo.0 != u32::MAX).then_some(((lo.0 as f32, lo.1 as f32), (hi.0 as f32, hi.1 as f32)))
+}
+
+/// The unit local directions of an n×n array's element centres (`from_disk`), made once per n.
+fn centre_directions(n: u32) -> &'static [Vec3] {
+    static TABLES: [OnceLock<Vec<Vec3>>; *SIZE_RANGE.end() as usize + 1] = [const { OnceLock::new() }; 33];
+    TABLES[n as usize]
+        .get_or_init(|| (0..n).flat_map(|a| (0..n).map(move |b| from_disk(element_centre(n, a, b)))).collect())
 }
 
 #[cfg(test)]
@@ -166,6 +208,40 @@ mod tests {
                 }
             }
         }
+    }
+
+    #[test]
+    fn skipping_elements_outside_the_support_changes_nothing() {
+        // A blob of weight near the horizon and one at an edge element, frames tilted against
+        // each other: the result equals looking every element up.
+        let n = 16;
+        let from = Frame { normal: Vec3::Y, tangent: Vec3::X };
+        let normal = Vec3::new(0.3, 1.0, -0.2).normalize();
+        let to = Frame { normal, tangent: Vec3::Z.cross(normal).normalize() };
+        let mut src = vec![[0.0f32; 4]; (n * n) as usize];
+        for (a, b) in [(12, 3), (13, 3), (12, 4), (0, 8), (15, 15)] {
+            src[(a * n + b) as usize] = [0.5, 0.25 * a as f32, 1.0, 1.0];
+        }
+        for (f, t) in [(&from, &to), (&to, &from), (&from, &from)] {
+            let mut out = vec![[9.0; 4]; (n * n) as usize];
+            resample(&src, f, t, n, &mut out);
+            for a in 0..n {
+                for b in 0..n {
+                    let p = to_disk(f.to_local(t.to_world(from_disk(element_centre(n, a, b)))));
+                    let mut want = [0.0f32; 4];
+                    for (j, wt) in bilinear(n, p) {
+                        for c in 0..4 {
+                            want[c] += wt * src[j][c];
+                        }
+                    }
+                    let got = out[(a * n + b) as usize];
+                    assert!((0..4).all(|c| (got[c] - want[c]).abs() < 1e-5), "({a}, {b}): {got:?} vs {want:?}");
+                }
+            }
+        }
+        let mut out = vec![[9.0; 4]; (n * n) as usize];
+        resample(&vec![[0.0; 4]; (n * n) as usize], &from, &to, n, &mut out);
+        assert!(out.iter().all(|e| *e == [0.0; 4]));
     }
 
     #[test]

@@ -16,6 +16,7 @@ pub mod fade;
 pub mod gpu;
 pub mod hemisphere;
 pub mod image;
+pub mod lod;
 pub mod memory;
 pub mod mesh;
 pub mod model;

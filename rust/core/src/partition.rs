@@ -53,6 +53,8 @@ pub struct Partition {
     tri: Triangulation,
     /// The views' convex hull, counter-clockwise (indices into `points`).
     hull: Vec<usize>,
+    /// Its edges as inward normals and offsets: q is inside where normal · q ≥ offset for all.
+    edges: Vec<(Vec2, f32)>,
     reach: f32,
     /// Triangle where the last lookup ended (lookups of neighbouring points walk from it).
     last: usize,
@@ -99,7 +101,19 @@ impl Partition {
         } else {
             Triangulation { triangles: Vec::new(), halfedges: Vec::new(), hull: Vec::new() }
         };
-        Partition { rule, points: views.to_vec(), tri, hull, reach: reach.max(1e-6), last: 0 }
+        let m = hull.len();
+        let edges = if m >= 3 {
+            (0..m)
+                .map(|e| {
+                    let (a, b) = (views[hull[e]], views[hull[(e + 1) % m]]);
+                    let normal = (b - a).perp(); // orient(a, b, q) = normal · (q − a)
+                    (normal, normal.dot(a))
+                })
+                .collect()
+        } else {
+            Vec::new()
+        };
+        Partition { rule, points: views.to_vec(), tri, hull, edges, reach: reach.max(1e-6), last: 0 }
     }
 
     /// Whether one view covers the whole hemisphere (there are not two distinct directions).
@@ -167,8 +181,7 @@ impl Partition {
 
     /// Whether `q` is inside the (counter-clockwise) hull.
     fn inside_hull(&self, q: Vec2) -> bool {
-        let m = self.hull.len();
-        m >= 3 && (0..m).all(|e| orient(self.points[self.hull[e]], self.points[self.hull[(e + 1) % m]], q) >= 0.0)
+        !self.edges.is_empty() && self.edges.iter().all(|&(normal, offset)| normal.dot(q) >= offset)
     }
 
     /// [`Rule::Nearest`]: the three nearest views with weights 1 − d/d₄ (d₄: the fourth nearest,

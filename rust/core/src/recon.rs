@@ -16,6 +16,7 @@ use crate::camera::Camera;
 use crate::cull::{self, Bound};
 use crate::error::{Error, Result};
 use crate::hemisphere::{self, Frame};
+use crate::lod::Lod;
 use crate::pyramid::{DependentLayer, Pyramid, cell_frame, upsample::independent_at_sorted};
 use crate::surface::Surface;
 use glam::Vec3;
@@ -452,10 +453,10 @@ pub fn texture(
     // (views fill their dependent layers without the bias: few views share a direction, so a
     // cell must hold whole pixels of each), at most the pyramid's highest dependent layer.
     // Cells finer than the atlas's texels would alias (a texel point-samples them): the biased
-    // layer stops at the atlas's own resolution, log2 of its texels per layer-0 cell, where
-    // filtering has averaged the finer cells — never below the depth itself.
-    let atlas_layer = (atlas.texels_per_cell() as f64).log2();
-    let indep_shares = bracket((depth + req.lod_bias as f64).min(atlas_layer.max(depth)), layers);
+    // layer stops at the atlas's own resolution, never below the depth itself — the layers the
+    // views fill ([`Lod`]).
+    let lod = Lod::new(req.lod_bias as f64, atlas.texels_per_cell());
+    let indep_shares = bracket(depth + lod.bias_at(depth), layers);
     let dep_shares = bracket(depth, pyramid.dependent_top.min(layers));
     let texel_indep: Vec<(f32, &[[f32; 3]])> = indep_shares
         .iter()

@@ -551,11 +551,21 @@ pub fn depth_of(samples: &[u64], pixel_bits: u32, layers: u32, supersample: u32)
     if keys.is_empty() {
         return 0.0;
     }
+    // One pass: two neighbouring keys that first differ at layer k (the highest differing bit
+    // says where) are in different cells at layer k and every finer one.
+    let mut first_differ = vec![0usize; layers as usize + 1];
+    for w in keys.windows(2) {
+        let x = (w[0] ^ w[1]) >> pixel_bits;
+        if x != 0 {
+            let msb = 63 - x.leading_zeros();
+            first_differ[(layers.saturating_sub(msb / 2)) as usize] += 1;
+        }
+    }
     let pixels = keys.len() as f64 / (supersample * supersample) as f64;
+    let mut visible = 1usize;
     let mut d = layers as f64;
     for k in 0..=layers {
-        let shift = 2 * (layers - k) + pixel_bits;
-        let visible = 1 + keys.windows(2).filter(|w| w[0] >> shift != w[1] >> shift).count();
+        visible += first_differ[k as usize];
         let n_k = pixels / visible as f64;
         if n_k < 1.0 || k == layers {
             d = k as f64 + n_k.log(4.0);

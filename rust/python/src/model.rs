@@ -19,7 +19,7 @@ use vdtex_core::recon::Mode;
 /// The layers a capture needs (`layers="auto"`): (layers, highest dependent layer, each camera's
 /// depth, why).
 #[pyfunction]
-#[pyo3(signature = (surface, cameras, supersample, lod_bias, hemisphere, dependent, dependent_layers=None, memory_limit=None))]
+#[pyo3(signature = (surface, cameras, supersample, lod_bias, hemisphere, dependent, dependent_layers=None, memory_limit=None, texels_per_cell=None))]
 #[allow(clippy::too_many_arguments)]
 pub fn auto_layers(
     py: Python<'_>,
@@ -31,6 +31,7 @@ pub fn auto_layers(
     dependent: bool,
     dependent_layers: Option<u32>,
     memory_limit: Option<u64>,
+    texels_per_cell: Option<u32>,
 ) -> PyResult<(u32, u32, Vec<f64>, String)> {
     let cams: Vec<vdtex_core::Camera> = cameras.iter().map(|c| c.inner).collect();
     let s = surface.inner.clone();
@@ -41,6 +42,7 @@ pub fn auto_layers(
                 &cams,
                 supersample,
                 lod_bias,
+                texels_per_cell,
                 hemisphere,
                 dependent,
                 dependent_layers,

@@ -41,7 +41,7 @@ impl Model {
     ) -> Result<(Estimate, u64), crate::Error> {
         let surface = &self.surface;
         let layers = surface.layers();
-        let bias = self.settings.lod_bias as f64;
+        let lod = self.lod();
         let top = self.dependent_top();
         let n = self.hemisphere()?;
         let mut e = Estimate::default();
@@ -73,7 +73,7 @@ impl Model {
                     c
                 };
                 let kind = v.kind();
-                let ind = if kind.independent() { count(fill::shares(&v, bias, u32::MAX)) } else { Vec::new() };
+                let ind = if kind.independent() { count(fill::independent_shares(&v, lod)) } else { Vec::new() };
                 let dep = if kind.dependent() { count(fill::shares(&v, 0.0, top)) } else { Vec::new() };
                 Ok(Counts { independent: ind, dependent: dep, base: v.base_cells(), is_dependent: kind.dependent() })
             })

@@ -1,10 +1,11 @@
 //! Layers from the data (`layers="auto"`): the highest layer any view of a capture reaches, from
 //! the cameras alone (before anything is rasterised), capped by memory.
 
-use crate::atlas::Atlas;
+use crate::atlas::{Atlas, default_texels_per_cell_at};
 use crate::camera::Camera;
 use crate::cells::MAX_LAYERS;
 use crate::error::{Error, Result};
+use crate::lod::Lod;
 use crate::memory::{available, human};
 use crate::pyramid::dependent_bytes_per_cell;
 use crate::recon::camera_depth_to;
@@ -44,7 +45,9 @@ pub fn auto_dependent_layers(depths: &[f64]) -> u32 {
 const SHARE_WORTH_A_LAYER: f64 = 0.25;
 
 /// The highest layer views of `cameras` reach: ⌈max depth + lod_bias − 0.25⌉ (views fill the
-/// independent pyramid that far, dependent data stays at the depth itself; a layer that would get
+/// independent pyramid that far, no finer than the atlas's texels — `texels_per_cell`, or the
+/// default atlas's — where that is shallower than the bias takes them, see [`crate::lod`];
+/// dependent data stays at the depth itself; a layer that would get
 /// less than a quarter of the deepest view is left out), at least 1, at most [`MAX_LAYERS`],
 /// lowered while the pyramids could take more than half the memory available (or than
 /// `memory_limit`) next to the views' caches: every cell of the layer-0 cells some camera faces
@@ -56,6 +59,7 @@ pub fn auto_layers(
     cameras: &[Camera],
     supersample: u32,
     lod_bias: f32,
+    texels_per_cell: Option<u32>,
     hemisphere: u32,
     dependent: bool,
     dependent_layers: Option<u32>,
@@ -72,7 +76,8 @@ pub fn auto_layers(
         .map(|c| camera_depth_to(&atlas, surface, &geometry, c, supersample, MAX_LAYERS).unwrap_or(0.0))
         .collect();
     let deepest = depths.iter().cloned().fold(0.0f64, f64::max);
-    let reach = deepest + lod_bias as f64;
+    let t = texels_per_cell.unwrap_or_else(|| default_texels_per_cell_at(surface.num_base_cells(), MAX_LAYERS));
+    let reach = deepest + Lod::new(lod_bias as f64, t).fill_bias_at(deepest);
     let want = ((reach - SHARE_WORTH_A_LAYER).ceil() as i64).clamp(1, MAX_LAYERS as i64) as u32;
     let s2 = (supersample * supersample) as u64;
     let id_pixels: u64 = cameras.iter().map(|c| c.size().0 as u64 * c.size().1 as u64 * s2).sum();
@@ -102,8 +107,8 @@ pub fn auto_layers(
         }
     }
     let mut reason = format!(
-        "layers 0..{layers}: the deepest view reaches depth {deepest:.2}; with lod_bias {lod_bias} views fill layers up \
-         to {reach:.2}, which needs L = {want}"
+        "layers 0..{layers}: the deepest view reaches depth {deepest:.2}; with lod_bias {lod_bias} (up to the atlas's \
+         {t} texels a cell) views fill layers up to {reach:.2}, which needs L = {want}"
     );
     if layers < want {
         reason.push_str(&format!(

@@ -8,6 +8,7 @@
 use crate::error::{Error, Result};
 use crate::fade::FadeCurve;
 use crate::hemisphere::{self, Frame};
+use crate::lod::Lod;
 use crate::partition::Rule;
 use crate::pyramid::fill::{self, BaseWeights, DependentPart, IndependentPart, Weighting};
 use crate::pyramid::splat::{self, SplatView, Strength, Validity};
@@ -62,8 +63,9 @@ pub struct Settings {
     pub texels_per_cell: Option<u32>,
     /// Level-of-detail bias of the independent pyramid: views fill, and cameras read, its layers
     /// bracketing their depth plus this many (cells finer than a pixel, each the average of many
-    /// views, keep the photos' detail through the resampling); 0 is the report's rule. Dependent
-    /// data stays at the layers of the depth itself.
+    /// views, keep the photos' detail through the resampling), no finer than the atlas's texels
+    /// ([`crate::lod`]); 0 is the report's rule. Dependent data stays at the layers of the depth
+    /// itself.
     pub lod_bias: f32,
     /// How strongly dependent views show (α of §6.1).
     pub strength: Strength,
@@ -385,6 +387,12 @@ impl Model {
         Ok(out)
     }
 
+    /// The level of detail views fill the independent pyramid at (and renders read it at).
+    pub fn lod(&self) -> Lod {
+        let t = self.settings.texels_per_cell.unwrap_or_else(|| crate::atlas::default_texels_per_cell(&self.surface));
+        Lod::new(self.settings.lod_bias as f64, t)
+    }
+
     /// The highest layer with hemisphere arrays.
     pub fn dependent_top(&self) -> u32 {
         let l = self.surface.layers();
@@ -393,13 +401,13 @@ impl Model {
 
     /// One view's contributions with this model's settings.
     fn parts_of(&self, v: &View) -> Result<Parts> {
-        let bias = self.settings.lod_bias as f64;
+        let lod = self.lod();
         // Dependent views fill the layers of their depth itself (see recon::texture).
         let dependent = |v: &View| fill::dependent_parts(&self.surface, v, 0.0, self.dependent_top());
         Ok(match v.kind() {
             ViewKind::Independent => {
                 let base = BaseWeights::new(&self.surface, v, self.settings.weighting);
-                Parts::Independent(fill::independent_parts(v, bias, &base)?)
+                Parts::Independent(fill::independent_parts(v, lod, &base)?)
             }
             ViewKind::Dependent => Parts::Dependent(dependent(v)?),
             // Made when a build needs them (see `build`).
@@ -438,13 +446,13 @@ impl Model {
         let missing: Vec<usize> = (0..self.views.len())
             .filter(|&i| matches!(self.cache.get(&self.views[i].id).map(|c| &c.parts), Some(Parts::Both(None, _))))
             .collect();
-        let bias = self.settings.lod_bias as f64;
+        let lod = self.lod();
         let made: Vec<(u64, Vec<IndependentPart>)> = missing
             .par_iter()
             .map(|&i| {
                 let v = read(&self.views[i].view)?;
                 let base = BaseWeights::new(&self.surface, &v, self.settings.weighting);
-                Ok((self.views[i].id, fill::independent_parts(&v, bias, &base)?))
+                Ok((self.views[i].id, fill::independent_parts(&v, lod, &base)?))
             })
             .collect::<Result<_>>()?;
         for (id, p) in made {
@@ -534,8 +542,7 @@ impl Model {
             let views: Vec<&View> = guards.iter().map(|g| &**g).collect();
             let base: Vec<BaseWeights> =
                 views.par_iter().map(|v| BaseWeights::new(&surface, v, self.settings.weighting)).collect();
-            let bias = self.settings.lod_bias as f64;
-            fill::accumulate_streamed(&views, &base, bias, layers, surface.num_base_cells())?
+            fill::accumulate_streamed(&views, &base, self.lod(), layers, surface.num_base_cells())?
         };
         for c in self.cache.values_mut() {
             if let Parts::Both(p, _) = &mut c.parts {
@@ -707,6 +714,7 @@ impl Model {
             self.refill = update::Refill::prepare(&self.surface, &independent);
         }
         let mut changed = vec![0usize; independent.len()];
+        let lod = self.lod();
         for &i in stale {
             let mv = &self.views[i];
             let v = read(&mv.view)?;
@@ -723,10 +731,9 @@ impl Model {
                     }
                 }
             };
-            let bias = self.settings.lod_bias as f64;
             match repaint::repaint(
                 &v,
-                bias,
+                lod,
                 &base,
                 part,
                 slots,

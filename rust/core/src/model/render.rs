@@ -158,7 +158,7 @@ impl Model {
                 let Some(mv) = self.views.iter().find(|v| v.id == *id) else { return Ok(Vec::new()) };
                 let v = read(&mv.view)?;
                 let base = fill::BaseWeights::new(&self.surface, &v, self.settings.weighting);
-                let parts = fill::independent_parts(&v, 0.0, &base)?;
+                let parts = fill::independent_parts(&v, crate::lod::Lod::new(0.0, 1), &base)?;
                 Ok(parts
                     .into_iter()
                     .map(|(k, entries)| {

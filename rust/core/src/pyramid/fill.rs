@@ -5,6 +5,7 @@
 
 use super::{Cursor, IndependentLayer, concat_owned, provenance};
 use crate::error::Result;
+use crate::lod::Lod;
 use crate::surface::Surface;
 use crate::view::View;
 use glam::Vec2;
@@ -130,6 +131,12 @@ pub fn shares(view: &View, bias: f64, cap: u32) -> Vec<(u32, f32)> {
     out
 }
 
+/// The layers a view's independent colours go to, with their depth shares: those of its depth
+/// at the level of detail `lod`.
+pub fn independent_shares(view: &View, lod: Lod) -> Vec<(u32, f32)> {
+    shares(view, lod.fill_bias_at(view.depth()), u32::MAX)
+}
+
 /// A view's entries at `shares` (layer, weight): per layer (ascending) each seen cell's colour
 /// and mask weighted by the layer's weight × the cell's base weight — from one pass over its
 /// cache in parallel chunks.
@@ -169,10 +176,10 @@ fn entries_at(view: &View, shares: &[(u32, f32)], base: &BaseWeights) -> Result<
         .collect())
 }
 
-/// Independent contributions of a view at its bracketing layers (with the level-of-detail
-/// `bias`; depth share 1 − f and f, times the base weights).
-pub fn independent_parts(view: &View, bias: f64, base: &BaseWeights) -> Result<Vec<IndependentPart>> {
-    let s = shares(view, bias, u32::MAX);
+/// Independent contributions of a view at its bracketing layers (of its depth at the level of
+/// detail `lod`; depth share 1 − f and f, times the base weights).
+pub fn independent_parts(view: &View, lod: Lod, base: &BaseWeights) -> Result<Vec<IndependentPart>> {
+    let s = independent_shares(view, lod);
     Ok(s.iter().map(|p| p.0).zip(entries_at(view, &s, base)?).collect())
 }
 
@@ -196,7 +203,7 @@ pub fn dependent_parts(surface: &Surface, view: &View, bias: f64, cap: u32) -> R
 pub fn accumulate_streamed(
     views: &[&View],
     base: &[BaseWeights],
-    bias: f64,
+    lod: Lod,
     layers: u32,
     num_base: usize,
 ) -> Result<Vec<IndependentLayer>> {
@@ -214,7 +221,7 @@ pub fn accumulate_streamed(
             seen.push(c as u32);
         }
     }
-    let shares: Vec<Vec<(u32, f32)>> = views.iter().map(|v| shares(v, bias, u32::MAX)).collect();
+    let shares: Vec<Vec<(u32, f32)>> = views.iter().map(|v| independent_shares(v, lod)).collect();
     // One dense buffer per layer some view fills, made when first needed.
     let mut bufs: Vec<Vec<[f32; 4]>> = (0..=layers).map(|_| Vec::new()).collect();
     for (i, v) in views.iter().enumerate() {

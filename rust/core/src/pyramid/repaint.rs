@@ -10,6 +10,7 @@ use super::fill::{BaseLookup, BaseWeights, IndependentPart, Sums, colour, entry}
 use super::update::split_at_cuts;
 use super::{Cursor, IndependentLayer, concat};
 use crate::error::Result;
+use crate::lod::Lod;
 use crate::view::View;
 use rayon::prelude::*;
 
@@ -102,7 +103,7 @@ impl Piece<'_> {
 }
 
 /// Re-images `view` (the same camera and geometry, a new image) in `part`, its cached
-/// contributions (made with level-of-detail `bias` and base weights `base`), whose entries sit
+/// contributions (made at the level of detail `lod` and base weights `base`), whose entries sit
 /// at `slots`: updates `sums`, the view cells' colours and
 /// weights in `layers`, and marks those cells in `marks` (one byte per cell of each layer).
 /// Returns the number of changed cells per layer, or `None` if the view's cells or masks differ
@@ -111,7 +112,7 @@ impl Piece<'_> {
 #[allow(clippy::too_many_arguments)]
 pub fn repaint(
     view: &View,
-    bias: f64,
+    lod: Lod,
     base: &BaseWeights,
     part: &mut [IndependentPart],
     slots: &Slots,
@@ -119,7 +120,7 @@ pub fn repaint(
     layers: &mut [IndependentLayer],
     marks: &mut [Vec<u8>],
 ) -> Result<Option<Vec<usize>>> {
-    let shares = super::fill::shares(view, bias, u32::MAX);
+    let shares = super::fill::independent_shares(view, lod);
     let ks: Vec<u32> = shares.iter().map(|s| s.0).collect();
     let in_range = |k: u32| (k as usize) < sums.len().min(layers.len()).min(marks.len());
     if part.len() != ks.len() || slots.layers.len() != ks.len() || part.iter().zip(&ks).any(|(p, &k)| p.0 != k) {

@@ -234,7 +234,8 @@ struct Scratch {
     acc: Vec<([f32; 3], f32, f32)>,
     arr: Vec<[f32; 4]>,
     disk: Vec<Vec2>,
-    members: Vec<usize>,
+    /// The partition's members: entry [m·rgb, m], colour weight and strength per unit of fade.
+    members: Vec<([f32; 4], f32, f32)>,
 }
 
 impl Scratch {
@@ -288,7 +289,7 @@ fn splat_cell(
     };
     scratch.disk.clear();
     scratch.members.clear();
-    for (j, &(v, i)) in cell.iter().enumerate() {
+    for &(v, i) in cell {
         let view = &views[v as usize];
         let e = lists[v as usize].expect("a view with an entry has a part").entries[i as usize].1;
         let (w, a) = weights(v, false);
@@ -306,7 +307,8 @@ fn splat_cell(
             }
             Validity::Partition => {
                 scratch.disk.push(disk_towards(&frame, p, view.eye));
-                scratch.members.push(j);
+                let (w, a) = weights(v, true);
+                scratch.members.push((e, w, a));
             }
         }
     }
@@ -335,9 +337,7 @@ fn splat_cell(
                 if owner == GHOST || f <= 0.0 {
                     continue;
                 }
-                let (v, i) = cell[scratch.members[owner as usize]];
-                let e = lists[v as usize].expect("a view with an entry has a part").entries[i as usize].1;
-                let (w, a) = weights(v, true);
+                let (e, w, a) = scratch.members[owner as usize];
                 add(acc, f, &e, w, a);
             }
         }
