@@ -248,3 +248,20 @@ def test_views_fill_one_layer_finer_than_the_atlas_and_no_finer(ball) -> None:
     # Atlas layer 5 (32 texels): the bias is not cut, the view's layers bracket its depth + 2.
     depth = vdtex.View(ball, img, cam).depth
     assert finest_view_layer(32) == int(np.ceil(depth + 2.0))
+
+
+def test_supersample_auto_gives_small_photos_finer_id_pixels() -> None:
+    """`supersample="auto"` (captures' default): 4 id pixels a side for 384² photos, 2 for DTU's
+    800 × 600 and anything larger, always within about 2.5 M id pixels a photo above the minimum."""
+    spot = vdtex.io.read_colmap(data_dir("spot_diffuse") / "sparse", data_dir("spot_diffuse") / "images")
+    dtu = vdtex.io.read_colmap(data_dir("dtu_scan24") / "sparse", data_dir("dtu_scan24") / "images")
+    assert vdtex.capture.auto_supersample(spot) == 4
+    assert vdtex.capture.auto_supersample(dtu) == 2
+    for records in (spot, dtu):
+        s = vdtex.capture.auto_supersample(records)
+        w, h = records[0].camera.size
+        assert s == 2 or w * h * s * s <= vdtex.capture.AUTO_ID_PIXELS
+    mesh = data_dir("spot") / "spot_triangulated.obj"
+    m = vdtex.capture_model(spot[:2], mesh, layers=2, build=False)
+    assert m.supersample == 4
+    assert vdtex.capture_model(spot[:2], mesh, layers=2, supersample=1, build=False).supersample == 1

@@ -19,6 +19,20 @@ if TYPE_CHECKING:
 ProgressCallback = Callable[[str, int, int], None]
 Layers = Union[int, Literal["auto"]]
 
+#: ``supersample="auto"`` gives a capture's largest photo about this many id pixels.
+AUTO_ID_PIXELS = 2_500_000
+
+
+def auto_supersample(records: Sequence[ViewRecord]) -> int:
+    """``supersample="auto"``: the most id pixels per photo pixel (2–4 along each axis) that keep
+    the capture's largest photo within :data:`AUTO_ID_PIXELS` id pixels (about 20 MB of cache).
+
+    A cell's colour from a photo averages the id pixels that land in it, so finer id pixels split
+    each photo pixel among the cells it covers more exactly; on small photos that is worth the
+    memory (held-out scores in benches/README.md, "Captures")."""
+    pixels = max((r.camera.size[0] * r.camera.size[1] for r in records), default=1)
+    return int(min(4, max(2, int((AUTO_ID_PIXELS / pixels) ** 0.5))))
+
 
 def capture_model(
     records: Sequence[ViewRecord],
@@ -28,7 +42,7 @@ def capture_model(
     dependent: Collection[int] = (),
     kind: Literal["both", "dependent"] = "both",
     hemisphere: int | Literal["auto"] = "auto",
-    supersample: int = 2,
+    supersample: int | Literal["auto"] = "auto",
     texels_per_cell: int | None = None,
     lod_bias: float | None = None,
     dependent_strength: Literal["normalised", "report"] = "normalised",
@@ -55,12 +69,16 @@ def capture_model(
     dependent_layers : int, "auto" or None
         As for :class:`vdtex.Model`; "auto": :data:`vdtex.layers.DEPENDENT_LAYERS_BELOW_DEPTH`
         layers below the shallowest view-dependent photo's depth (None: L).
-    hemisphere, supersample, texels_per_cell, lod_bias, dependent_strength, weighting, memory_limit, partition
+    supersample : int or "auto"
+        As for :class:`vdtex.Model`; "auto": :func:`auto_supersample` from the photos' size.
+    hemisphere, texels_per_cell, lod_bias, dependent_strength, weighting, memory_limit, partition
         As for :class:`vdtex.Model`.
     build : bool
         Build before returning.
     """
     dep = set(dependent)
+    if supersample == "auto":
+        supersample = auto_supersample(records)
     fixed_top = None if dependent_layers is None or dependent_layers == "auto" else int(dependent_layers)
     auto_top = dependent_layers == "auto" and bool(dep)
     note = None
@@ -111,4 +129,4 @@ def capture_model(
     return model
 
 
-__all__ = ["capture_model"]
+__all__ = ["AUTO_ID_PIXELS", "auto_supersample", "capture_model"]

@@ -229,10 +229,11 @@ def _add_model_args(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument(
         "--supersample",
-        type=_int_at_least(1, 4),
-        default=2,
-        metavar="S",
-        help="id pixels per image pixel along each axis, 1-4 (default 2)",
+        type=_auto_or_int(1, 4),
+        default="auto",
+        metavar="S|auto",
+        help="id pixels per image pixel along each axis, 1-4 (default auto: 2-4, as many as keep the "
+        "largest photo within about 2.5 M id pixels)",
     )
     p.add_argument(
         "--texels-per-cell",

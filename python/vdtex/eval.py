@@ -433,7 +433,7 @@ def evaluate(
     *,
     heldout: Sequence[ViewRecord] | None = None,
     hemisphere: int | Literal["auto"] = "auto",
-    supersample: int = 2,
+    supersample: int | Literal["auto"] = "auto",
     texels_per_cell: int | None = None,
     lod_bias: float | None = None,
     dependent_strength: Literal["normalised", "report"] = "normalised",
