@@ -255,7 +255,7 @@ def _add_model_args(p: argparse.ArgumentParser) -> None:
         default=None,
         metavar="B",
         help="layers finer than their depth that views fill and renders read in the independent pyramid "
-        "(default 1.5; 0: the report's rule)",
+        "(default 1.75; 0: the report's rule)",
     )
     p.add_argument(
         "--dependent-layers",

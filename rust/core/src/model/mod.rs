@@ -105,7 +105,7 @@ impl Default for Settings {
 pub const AUTO_HEMISPHERE: u32 = 0;
 
 /// The default level-of-detail bias (see `benches/README.md`, "Held-out scores").
-pub const DEFAULT_LOD_BIAS: f32 = 1.5;
+pub const DEFAULT_LOD_BIAS: f32 = 1.75;
 
 impl Settings {
     /// The report's rules throughout: no level-of-detail bias, α = Σ depth share × mask × fade,
@@ -549,7 +549,7 @@ impl Model {
                 *p = None;
             }
         }
-        let independent = fill_gaps(&surface, summed);
+        let independent = fill_gaps(&surface, summed, !repaintable);
         self.refill = if repaintable { update::Refill::prepare(&surface, &independent) } else { Default::default() };
         progress("dependent", 0, 1);
         let dependent = match kept_dependent.filter(|_| signature == self.built_dependent) {
@@ -795,12 +795,26 @@ pub(super) fn spacing(eyes: &[DVec3], centre: DVec3) -> f32 {
 
 /// Top-down gap filling of the independent pyramid: per layer, flood fill, then filtering of what
 /// is still missing from the layer above (DESIGN.md §4 order).
-pub(crate) fn fill_gaps(surface: &Surface, mut independent: Vec<IndependentLayer>) -> Vec<IndependentLayer> {
+///
+/// With `agree` (a capture's photos, which no in-place repaint updates), a cell whose four
+/// children hold takes their mean first, whatever views it has of its own: views fill different
+/// layers (each its depth's), so with view-dependent photos each layer would average another
+/// subset of them, and the dependent offsets (made against the coarse layers' colour) would not
+/// fit the fine layers a render reads. Held out on spot_glossy: +0.06 dB at the default bias, and
+/// no more swings of up to 3 dB between neighbouring biases (benches/README.md, "Captures").
+pub(crate) fn fill_gaps(
+    surface: &Surface,
+    mut independent: Vec<IndependentLayer>,
+    agree: bool,
+) -> Vec<IndependentLayer> {
     let layers = surface.layers();
     for k in (0..=layers).rev() {
         let rings = flood::flood_rings(k, layers);
         if k < layers {
             let (lo, hi) = independent.split_at_mut(k as usize + 1);
+            if agree {
+                filter::agree_independent(surface, &hi[0], &mut lo[k as usize], k);
+            }
             flood::flood_independent(surface, &mut lo[k as usize], k, rings);
             filter::filter_independent(surface, &hi[0], &mut lo[k as usize], k);
         } else {

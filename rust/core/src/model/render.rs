@@ -171,7 +171,7 @@ impl Model {
             .collect::<Result<_>>()?;
         let refs: Vec<&[IndependentPart]> = recoloured.iter().map(|p| p.as_slice()).collect();
         let sums = fill::accumulate_independent(&refs, self.surface.layers());
-        let independent = super::fill_gaps(&self.surface, sums.iter().map(fill::Sums::to_layer).collect());
+        let independent = super::fill_gaps(&self.surface, sums.iter().map(fill::Sums::to_layer).collect(), false);
         let p = Arc::new(Pyramid {
             hemisphere: pyramid.hemisphere,
             unseen_color: pyramid.unseen_color,

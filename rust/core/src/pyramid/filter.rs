@@ -47,6 +47,24 @@ pub fn filtered_at(
     (rgb.map(|v| v / area_data.max(f32::MIN_POSITIVE)), w / area_all.max(f32::MIN_POSITIVE))
 }
 
+/// Replaces the colour of each cell of `coarse` (layer k) whose four children `fine` (layer
+/// k + 1) all hold by their area-weighted mean, so the layers agree where both are seen.
+pub fn agree_independent(surface: &Surface, fine: &IndependentLayer, coarse: &mut IndependentLayer, k: u32) {
+    let vals: Vec<Option<[f32; 3]>> = coarse
+        .keys
+        .par_iter()
+        .map(|&p| {
+            let children = [0, 1, 2, 3].map(|q| fine.find((p << 2) | q));
+            children.iter().all(Option::is_some).then(|| filtered_at(surface, fine, p, k, children).0)
+        })
+        .collect();
+    for (rgb, v) in coarse.rgb.iter_mut().zip(vals) {
+        if let Some(v) = v {
+            *rgb = v;
+        }
+    }
+}
+
 /// Fills cells of `coarse` (layer k) that are missing from the children in `fine` (layer k + 1).
 pub fn filter_independent(surface: &Surface, fine: &IndependentLayer, coarse: &mut IndependentLayer, k: u32) {
     let parents = missing_parents(&fine.keys, |p| coarse.find(p).is_some());
@@ -158,6 +176,47 @@ mod tests {
             }
             assert!(coarse.provenance.iter().all(|&p| p == provenance::FILTERED));
         }
+    }
+
+    #[test]
+    fn agreeing_takes_the_childrens_mean_only_where_all_four_hold() {
+        let s = cube();
+        let (k, p) = (1u32, crate::cells::key(2, 1, 1, 1));
+        let other = crate::cells::key(2, 0, 0, 1);
+        let mut fine = IndependentLayer::default();
+        for q in 0..4u64 {
+            fine.keys.push((p << 2) | q);
+            fine.rgb.push([0.25 * q as f32, 1.0, 0.0]);
+            fine.weight.push(1.0);
+            fine.provenance.push(provenance::VIEW);
+        }
+        // `other` has one child only.
+        fine.keys.push(other << 2);
+        fine.rgb.push([1.0, 1.0, 1.0]);
+        fine.weight.push(1.0);
+        fine.provenance.push(provenance::VIEW);
+        let mut keys = vec![p, other];
+        keys.sort_unstable();
+        let mut order: Vec<usize> = (0..fine.keys.len()).collect();
+        order.sort_by_key(|&i| fine.keys[i]);
+        fine = IndependentLayer {
+            keys: order.iter().map(|&i| fine.keys[i]).collect(),
+            rgb: order.iter().map(|&i| fine.rgb[i]).collect(),
+            weight: order.iter().map(|&i| fine.weight[i]).collect(),
+            provenance: order.iter().map(|&i| fine.provenance[i]).collect(),
+        };
+        let mut coarse = IndependentLayer {
+            rgb: vec![[0.0, 0.0, 1.0]; 2],
+            weight: vec![1.0; 2],
+            provenance: vec![provenance::VIEW; 2],
+            keys,
+        };
+        agree_independent(&s, &fine, &mut coarse, k);
+        let at = |key| coarse.rgb[coarse.find(key).unwrap()];
+        // Cube cells are equal in area: the plain mean of 0, 0.25, 0.5, 0.75.
+        let m = at(p);
+        assert!((m[0] - 0.375).abs() < 1e-5 && (m[1] - 1.0).abs() < 1e-5 && m[2].abs() < 1e-6, "{m:?}");
+        assert_eq!(at(other), [0.0, 0.0, 1.0]);
     }
 
     #[test]
