@@ -1,9 +1,10 @@
 //! The level of detail of the independent colour: which layers a view fills and a render reads.
 //!
-//! Both follow one rule, so no view fills cells that no render reads: the depth plus the model's
-//! level-of-detail bias (cells finer than a pixel hold the average of many views), but no finer
-//! than the atlas's texels (log2 of its texels per layer-0 cell; finer cells would alias, as a
-//! texel point-samples them) — and never coarser than the depth itself.
+//! Renders read the depth plus the model's level-of-detail bias (cells finer than a pixel hold the
+//! average of many views), but no finer than the atlas's texels (log2 of its texels per layer-0
+//! cell; finer cells would alias, as a texel point-samples them) — and never coarser than the
+//! depth itself. Views fill by the same rule [`FILL_FINER`] layers finer, so what renders read
+//! is filtered from finer cells, and no view fills cells that no render needs.
 
 /// Layers finer than renders read that views fill.
 pub const FILL_FINER: f64 = 1.0;
@@ -32,7 +33,7 @@ impl Lod {
     /// renders read are filtered from finer cells (an area average, as a texel's footprint is)
     /// rather than binned at their own size.
     pub fn fill_bias_at(&self, depth: f64) -> f64 {
-        self.bias.min((self.atlas_layer + FILL_FINER - depth).max(0.0))
+        Lod { atlas_layer: self.atlas_layer + FILL_FINER, ..*self }.bias_at(depth)
     }
 }
 
