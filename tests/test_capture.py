@@ -7,6 +7,7 @@ from __future__ import annotations
 import time
 
 import numpy as np
+import numpy.typing as npt
 import pytest
 from conftest import around, data_dir, field_image, sphere_mesh
 
@@ -86,23 +87,33 @@ def test_a_dependent_view_between_two_layers_shows_its_own_image_at_full_strengt
     assert covered_psnr(m.render(cam), img) >= 40.0
 
 
+def two_auto_views(partition: str, apart: int, hemisphere: int = 8) -> tuple[vdtex.Model, list[vdtex.Camera]]:
+    """A grey base coat on the spot cow and two dependent views `apart` degrees apart with "auto"
+    extreme points: red, then blue."""
+    surface = vdtex.Surface.from_obj(data_dir("spot") / "spot_triangulated.obj", layers=4)
+    target = (0.0, 0.1, 0.2)
+    m = vdtex.Model(surface, partition=partition, hemisphere=hemisphere)
+    for cam in around(radius=2.5, size=SIZE):
+        m.add_view(np.full((SIZE[1], SIZE[0], 3), GREY, np.float32), cam)
+    cams = [vdtex.camera.orbit(1, target, 2.2, elevation_deg=20, start_deg=a, size=SIZE)[0] for a in (40, 40 + apart)]
+    for cam, rgb in zip(cams, (RED, BLUE)):
+        m.add_view(np.broadcast_to(rgb, (SIZE[1], SIZE[0], 3)).copy(), cam, kind="dependent", extreme_points="auto")
+    m.build()
+    return m, cams
+
+
+RED, BLUE = np.array([1.0, 0.1, 0.1], np.float32), np.array([0.1, 0.1, 1.0], np.float32)
+
+
 @pytest.mark.parametrize("apart", [30, 60])
 @pytest.mark.parametrize("partition", ["nearest", "delaunay"])
 def test_two_auto_views_each_win_from_their_own_camera(apart: int, partition: str) -> None:
     """Two dependent views `apart` degrees apart on the spot cow, "auto" extreme points, grey base:
-    from its own camera each shows its colour on ≥ 95 % of the covered pixels, and on ≥ 95 % of
-    those that see the surface at a grazing angle."""
-    surface = vdtex.Surface.from_obj(data_dir("spot") / "spot_triangulated.obj", layers=4)
-    target = (0.0, 0.1, 0.2)
-    m = vdtex.Model(surface, partition=partition)
-    for cam in around(radius=2.5, size=SIZE):
-        m.add_view(np.full((SIZE[1], SIZE[0], 3), GREY, np.float32), cam)
-    red, blue = np.array([1.0, 0.1, 0.1], np.float32), np.array([0.1, 0.1, 1.0], np.float32)
-    cams = [vdtex.camera.orbit(1, target, 2.2, elevation_deg=20, start_deg=a, size=SIZE)[0] for a in (40, 40 + apart)]
-    for cam, rgb in zip(cams, (red, blue)):
-        m.add_view(np.broadcast_to(rgb, (SIZE[1], SIZE[0], 3)).copy(), cam, kind="dependent", extreme_points="auto")
-    m.build()
-    for cam, own, other in [(cams[0], red, blue), (cams[1], blue, red)]:
+    from its own camera each shows its colour on ≥ 95 % of the covered pixels, and (60° apart) on
+    ≥ 95 % of those that see the surface at a grazing angle."""
+    m, cams = two_auto_views(partition, apart)
+    surface = m.surface
+    for cam, own, other in [(cams[0], RED, BLUE), (cams[1], BLUE, RED)]:
         img = m.render(cam)
         covered = img[..., 3] > 0.999
         r = vdtex.rasterize(surface, cam, supersample=1)
@@ -116,9 +127,34 @@ def test_two_auto_views_each_win_from_their_own_camera(apart: int, partition: st
         grazing = covered & (cos < 0.3)
         assert covered.sum() > 1000 and grazing.sum() > 50
         assert wins[covered].mean() >= 0.95, (apart, partition, wins[covered].mean())
-        # Grazing pixels alone: 66 % (30°, nearest) to 90 % (60°, delaunay) win in this run, below the
-        # 95 % of all covered pixels (a regression guard; see benches/README.md, "Captures").
-        assert wins[grazing].mean() >= 0.6, (apart, partition, wins[grazing].mean())
+        # Grazing pixels alone: 97.8-100 % at 60°; at 30° 99.7 % (red) and 89-90 % (blue, whose
+        # grazing flank is mixed where n = 8 elements cannot separate the two directions), a
+        # regression guard there (benches/README.md, "Captures").
+        floor = 0.95 if apart >= 60 else 0.85
+        assert wins[grazing].mean() >= floor, (apart, partition, wins[grazing].mean())
+
+
+def own_share(m: vdtex.Model, cam: vdtex.Camera, own: npt.NDArray[np.float32]) -> float:
+    """Median over the covered pixels of how much of `own` over the grey base the render shows."""
+    img = m.render(cam)
+    px = img[..., :3][img[..., 3] > 0.999]
+    g = np.full(3, GREY, np.float32)
+    return float(np.median((px - g) @ (own - g) / ((own - g) @ (own - g))))
+
+
+def test_epipole_consistent_weights_let_each_view_own_its_direction() -> None:
+    """partition="nearest" divides ULR's weights by the distance, so a view owns the directions
+    near its own: from its camera each of two views 30° apart shows ≥ 80 % of its colour (82 and
+    91 % in this run, n = 16); ULR's weights as published ("ulr") leave it 52 and 63 %."""
+    shares = {}
+    for partition in ("nearest", "ulr"):
+        m, cams = two_auto_views(partition, 30, hemisphere=16)
+        shares[partition] = [own_share(m, cams[0], RED), own_share(m, cams[1], BLUE)]
+    assert min(shares["nearest"]) >= 0.8, shares
+    assert max(shares["ulr"]) <= 0.7, shares
+    assert all(a - b >= 0.2 for a, b in zip(shares["nearest"], shares["ulr"])), shares
+    with pytest.raises(ValueError, match='partition must be "nearest", "ulr" or "delaunay"'):
+        vdtex.Model(m.surface, partition="closest")  # type: ignore[arg-type]
 
 
 def test_a_photo_feeds_both_pyramids(ball) -> None:

@@ -49,7 +49,7 @@ def capture_model(
     weighting: Literal["footprint", "uniform"] = "footprint",
     dependent_layers: Layers | None = "auto",
     memory_limit: int | None = None,
-    partition: Literal["nearest", "delaunay"] = "nearest",
+    partition: Literal["nearest", "ulr", "delaunay"] = "nearest",
     progress: ProgressCallback | None = None,
     build: bool = True,
 ) -> Model:

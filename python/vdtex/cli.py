@@ -280,10 +280,11 @@ def _add_model_args(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument(
         "--partition",
-        choices=("nearest", "delaunay"),
+        choices=("nearest", "ulr", "delaunay"),
         default="nearest",
-        help="how view-dependent photos share each direction: nearest (default; the three nearest, ULR's "
-        "weights) or delaunay (hat functions of their directions' triangulation)",
+        help="how view-dependent photos share each direction: nearest (default; the three nearest with "
+        "ULR's weights, made epipole consistent so a photo owns its own direction), ulr (ULR's weights as "
+        "published) or delaunay (hat functions of their directions' triangulation)",
     )
     p.add_argument(
         "--memory-limit",

@@ -440,7 +440,7 @@ def evaluate(
     weighting: Literal["footprint", "uniform"] = "footprint",
     dependent_layers: int | Literal["auto"] | None = "auto",
     memory_limit: int | None = None,
-    partition: Literal["nearest", "delaunay"] = "nearest",
+    partition: Literal["nearest", "ulr", "delaunay"] = "nearest",
     dependent: DependentSpec = "none",
     kind: Literal["both", "dependent"] = "both",
     mode: Mode = "full",

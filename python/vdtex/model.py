@@ -151,12 +151,15 @@ class Model:
         Largest peak memory in bytes a build may take; a build that would need more raises
         :class:`MemoryLimitError` (a :class:`VdtexError`) before allocating, saying which setting
         lowers it. None: the memory the system has available.
-    partition : {"nearest", "delaunay"}
+    partition : {"nearest", "ulr", "delaunay"}
         How the views with ``extreme_points="auto"`` share each direction of a cell's hemisphere
-        (both a partition of unity within their directions' hull, fading out one view spacing
-        beyond): "nearest" (default, the best held-out scores) the three nearest views with
-        Unstructured Lumigraph Rendering's weights 1 − d/d₄; "delaunay" the hat functions of the
-        directions' Delaunay triangulation, exact at each view.
+        (each a partition of unity within their directions' hull, fading out one view spacing
+        beyond; a cell only one of several views sees holds it within half a spacing): "nearest"
+        (default, the best held-out scores) the three nearest views with Unstructured Lumigraph
+        Rendering's weights 1 − d/d₄ made epipole consistent (divided by d + 0.01·d₄, so a view
+        owns its own direction); "ulr" those weights as Buehler et al. give them (a view keeps
+        only 40–60 % of its own direction between two others); "delaunay" the hat functions of
+        the directions' Delaunay triangulation, exact at each view.
     """
 
     def __init__(
@@ -172,7 +175,7 @@ class Model:
         weighting: Literal["footprint", "uniform"] = "footprint",
         dependent_layers: int | None = None,
         memory_limit: int | None = None,
-        partition: Literal["nearest", "delaunay"] = "nearest",
+        partition: Literal["nearest", "ulr", "delaunay"] = "nearest",
     ) -> None:
         c = tuple(float(x) for x in unseen_color)
         if len(c) != 3:

@@ -5,11 +5,15 @@
 //! the hemisphere disk. Within the views' convex hull, every direction's weights sum to exactly 1,
 //! shared by the views around it ([`Rule`]):
 //!
-//! * [`Rule::Nearest`] (the default): the three views nearest to the direction, weighted as
-//!   Unstructured Lumigraph Rendering does (Buehler et al. 2001): 1 − d/d₄ with d₄ the distance
-//!   to the fourth nearest, normalised. Smooth, and held-out scores are the best of the rules
-//!   (benches/README.md); a view dominates its own direction (weight 1 against its neighbours'
-//!   1 − d/d₄).
+//! * [`Rule::Nearest`] (the default): the three nearest views with Unstructured Lumigraph
+//!   Rendering's weights (Buehler et al. 2001), 1 − d/d₄ with d₄ the distance to the fourth
+//!   nearest, divided by d + ε·d₄ ([`EPIPOLE`]) and normalised. The division makes the weights
+//!   epipole consistent, one of Buehler's goals that their formula only approaches: at its own
+//!   direction a view has all but ≈ 1 % of the weight, where the plain formula leaves its
+//!   neighbours 1 − d/d₄ each (a photo at 40–50 % strength from its own camera between two
+//!   others). Smooth elsewhere, and the best held-out scores of the rules (benches/README.md).
+//! * [`Rule::Ulr`]: Buehler's weights 1 − d/d₄ as they are (the default before epipole
+//!   consistency; the weights of `benches/ulr.py`).
 //! * [`Rule::Delaunay`]: the hat function of each view's star in the views' Delaunay
 //!   triangulation (the stereographic map keeps circles, so it is the triangulation on the sphere
 //!   of directions): 1 at its own direction, 0 at its neighbours' — in the report's terms, extreme
@@ -17,8 +21,11 @@
 //!
 //! Outside the hull the weights (of the nearest hull point, for Delaunay) hold for `reach` (about
 //! one view spacing) and then run out linearly over another, so the data fades into the
-//! independent colour instead of stopping at the hull or stretching to the horizon. One view alone covers the whole hemisphere
-//! with weight 1.
+//! independent colour instead of stopping at the hull or stretching to the horizon. A cell that
+//! one view alone sees holds it for half of `reach` and runs out by `reach`: the other views'
+//! directions there are ones from which the cell was not seen (it lies past their silhouette),
+//! and a lone view's colour stretched over them bleeds into their renders at silhouettes. With
+//! an infinite `reach` (a model of one view) the lone view covers the whole hemisphere.
 
 use delaunator::{EMPTY, Point, Triangulation, triangulate};
 use glam::Vec2;
@@ -26,11 +33,20 @@ use glam::Vec2;
 /// A weight slot that holds no view.
 pub const GHOST: u32 = u32::MAX;
 
+/// How far from the nearest views ε·d₄ of [`Rule::Nearest`] keeps the weights finite: small,
+/// so a view nearly owns its direction (held-out scores rose as ε fell to 0.01 and stayed).
+pub const EPIPOLE: f32 = 0.01;
+
+/// The share of `reach` a lone view holds in full (it runs out by `reach`).
+const LONE: f32 = 0.5;
+
 /// How the views around a direction share it.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Rule {
-    /// The three nearest views with ULR's weights.
+    /// The three nearest views with ULR's weights, made epipole consistent.
     Nearest,
+    /// The three nearest views with ULR's weights as Buehler et al. give them.
+    Ulr,
     /// The hat functions of the Delaunay triangulation.
     Delaunay,
 }
@@ -40,8 +56,11 @@ impl std::str::FromStr for Rule {
     fn from_str(s: &str) -> crate::error::Result<Rule> {
         match s {
             "nearest" => Ok(Rule::Nearest),
+            "ulr" => Ok(Rule::Ulr),
             "delaunay" => Ok(Rule::Delaunay),
-            _ => Err(crate::error::Error::Value(format!("partition must be \"nearest\" or \"delaunay\", got {s:?}"))),
+            _ => Err(crate::error::Error::Value(format!(
+                "partition must be \"nearest\", \"ulr\" or \"delaunay\", got {s:?}"
+            ))),
         }
     }
 }
@@ -127,10 +146,10 @@ impl Partition {
         let none = [(GHOST, 0.0); 3];
         match self.hull.len() {
             0 => return none,
-            1 => return [(self.hull[0] as u32, 1.0), (GHOST, 0.0), (GHOST, 0.0)],
+            1 => return [(self.hull[0] as u32, self.lone(q)), (GHOST, 0.0), (GHOST, 0.0)],
             _ => {}
         }
-        if self.rule == Rule::Nearest {
+        if self.rule != Rule::Delaunay {
             return self.nearest(q);
         }
         if let Some(t) = self.locate(q) {
@@ -173,6 +192,16 @@ impl Partition {
         (best.sqrt(), at)
     }
 
+    /// A lone view's weight at `q`: all of it within half of `reach` of its direction, none
+    /// beyond `reach` (everywhere for an infinite `reach`).
+    fn lone(&self, q: Vec2) -> f32 {
+        if self.reach.is_infinite() {
+            return 1.0;
+        }
+        let d = q.distance(self.points[self.hull[0]]);
+        (2.0 - d / (LONE * self.reach)).clamp(0.0, 1.0)
+    }
+
     /// The weight left at distance `d` outside the hull: all of it within `reach` (the data
     /// holds about a view spacing beyond the views), then running out over the next `reach`.
     fn fade(&self, d: f32) -> f32 {
@@ -184,8 +213,9 @@ impl Partition {
         !self.edges.is_empty() && self.edges.iter().all(|&(normal, offset)| normal.dot(q) >= offset)
     }
 
-    /// [`Rule::Nearest`]: the three nearest views with weights 1 − d/d₄ (d₄: the fourth nearest,
-    /// or the farthest plus `reach` when there are fewer), normalised, faded outside the hull.
+    /// [`Rule::Nearest`] and [`Rule::Ulr`]: the three nearest views with weights 1 − d/d₄ (d₄:
+    /// the fourth nearest, or the farthest plus `reach` when there are fewer), for `Nearest`
+    /// divided by d + ε·d₄, normalised, faded outside the hull.
     fn nearest(&self, q: Vec2) -> [(u32, f32); 3] {
         // The four nearest, by squared distance, ascending.
         let mut best = [(f32::INFINITY, usize::MAX); 4];
@@ -205,8 +235,12 @@ impl Partition {
         let threshold = if found >= 4 { dist(3) } else { dist(found - 1) + self.reach };
         let mut w = [(GHOST, 0.0f32); 3];
         let mut total = 0.0;
+        let t = threshold.max(1e-12);
         for k in 0..found.min(3) {
-            let x = (1.0 - dist(k) / threshold.max(1e-12)).max(0.0);
+            let mut x = (1.0 - dist(k) / t).max(0.0);
+            if self.rule == Rule::Nearest {
+                x /= dist(k) + EPIPOLE * t;
+            }
             w[k] = (best[k].1 as u32, x);
             total += x;
         }
@@ -292,9 +326,18 @@ mod tests {
     }
 
     #[test]
-    fn one_view_covers_everything_and_two_views_share_the_segment() {
-        let mut one = Partition::new(&[Vec2::new(0.3, 0.1)], 0.2, Rule::Delaunay);
+    fn a_lone_view_holds_half_a_reach_and_two_views_share_the_segment() {
+        // A model of one view: it covers everything.
+        let mut one = Partition::new(&[Vec2::new(0.3, 0.1)], f32::INFINITY, Rule::Delaunay);
         assert_eq!(one.weights(Vec2::new(-0.9, 0.0))[0], (0, 1.0));
+        // A cell one of several views sees: all within reach / 2, half at 3/4 reach, none beyond.
+        for rule in [Rule::Nearest, Rule::Ulr, Rule::Delaunay] {
+            let mut lone = Partition::new(&[Vec2::new(0.3, 0.1)], 0.2, rule);
+            assert_eq!(lone.weights(Vec2::new(0.3, 0.1))[0], (0, 1.0));
+            assert_eq!(lone.weights(Vec2::new(0.39, 0.1))[0], (0, 1.0));
+            assert!((lone.weights(Vec2::new(0.45, 0.1))[0].1 - 0.5).abs() < 1e-4);
+            assert_eq!(total(&lone.weights(Vec2::new(0.51, 0.1))), 0.0);
+        }
         let two = [Vec2::new(-0.3, 0.0), Vec2::new(0.3, 0.0)];
         let mut p = Partition::new(&two, 0.2, Rule::Delaunay);
         let w = p.weights(Vec2::new(0.0, 0.0));
@@ -318,38 +361,52 @@ mod tests {
         let mut p = Partition::new(&line, 0.1, Rule::Delaunay);
         let w = p.weights(Vec2::new(0.25, 0.0));
         assert!((total(&w) - 1.0).abs() < 1e-5, "{w:?}");
+        // Coincident views act as one (a lone view).
         let mut q = Partition::new(&[Vec2::ZERO, Vec2::ZERO], 0.1, Rule::Delaunay);
+        assert!((total(&q.weights(Vec2::new(0.03, 0.03))) - 1.0).abs() < 1e-6);
+        let mut q = Partition::new(&[Vec2::ZERO, Vec2::ZERO], f32::INFINITY, Rule::Delaunay);
         assert!((total(&q.weights(Vec2::new(0.5, 0.5))) - 1.0).abs() < 1e-6);
     }
 
     #[test]
     fn nearest_views_share_each_direction_as_ulr_weighs_them() {
         let views = [Vec2::new(-0.4, -0.3), Vec2::new(0.5, -0.2), Vec2::new(0.1, 0.6), Vec2::new(0.0, 0.0)];
-        let mut p = Partition::new(&views, 0.2, Rule::Nearest);
-        for q in [Vec2::new(0.05, 0.1), Vec2::new(-0.2, -0.1), Vec2::new(0.3, 0.0), views[1]] {
-            let w = p.weights(q);
-            assert!((total(&w) - 1.0).abs() < 1e-5, "{q}: {w:?}");
-            // Buehler's weights: 1 − d/d₄ over the three nearest, normalised.
-            let mut d: Vec<(f32, usize)> = views.iter().enumerate().map(|(i, v)| (v.distance(q), i)).collect();
-            d.sort_by(|a, b| a.0.total_cmp(&b.0));
-            let raw: Vec<f32> = d[..3].iter().map(|x| 1.0 - x.0 / d[3].0).collect();
-            let sum: f32 = raw.iter().sum();
-            for (k, x) in d[..3].iter().enumerate() {
-                let got = w.iter().find(|o| o.0 == x.1 as u32).map_or(0.0, |o| o.1);
-                assert!((got - raw[k] / sum).abs() < 1e-5, "{q}: {w:?}");
+        for rule in [Rule::Ulr, Rule::Nearest] {
+            let mut p = Partition::new(&views, 0.2, rule);
+            for q in [Vec2::new(0.05, 0.1), Vec2::new(-0.2, -0.1), Vec2::new(0.3, 0.0), views[1]] {
+                let w = p.weights(q);
+                assert!((total(&w) - 1.0).abs() < 1e-5, "{q}: {w:?}");
+                // Buehler's weights: 1 − d/d₄ over the three nearest (for Nearest divided by
+                // d + ε·d₄), normalised.
+                let mut d: Vec<(f32, usize)> = views.iter().enumerate().map(|(i, v)| (v.distance(q), i)).collect();
+                d.sort_by(|a, b| a.0.total_cmp(&b.0));
+                let d4 = d[3].0;
+                let raw: Vec<f32> = d[..3]
+                    .iter()
+                    .map(|x| (1.0 - x.0 / d4) / if rule == Rule::Nearest { x.0 + EPIPOLE * d4 } else { 1.0 })
+                    .collect();
+                let sum: f32 = raw.iter().sum();
+                for (k, x) in d[..3].iter().enumerate() {
+                    let got = w.iter().find(|o| o.0 == x.1 as u32).map_or(0.0, |o| o.1);
+                    assert!((got - raw[k] / sum).abs() < 1e-5, "{rule:?} {q}: {w:?}");
+                }
             }
+            // A view dominates its own direction; made epipole consistent, it all but owns it
+            // (ULR's own weights leave the neighbours of view 3, at the centre, over a fifth).
+            for (i, &v) in views.iter().enumerate() {
+                let w = p.weights(v);
+                let own = w.iter().find(|o| o.0 == i as u32).map_or(0.0, |o| o.1);
+                assert!(w.iter().all(|o| o.0 == i as u32 || o.1 < own), "view {i}: {w:?}");
+                match rule {
+                    Rule::Nearest => assert!(own > 0.97, "view {i}: {w:?}"),
+                    _ if i == 3 => assert!(own < 0.8, "view {i}: {w:?}"),
+                    _ => {}
+                }
+            }
+            // Outside the hull it holds for `reach`, fades over the next and ends.
+            assert!((total(&p.weights(Vec2::new(0.6, -0.2))) - 1.0).abs() < 1e-4);
+            assert!((total(&p.weights(Vec2::new(0.8, -0.2))) - 0.5).abs() < 1e-4);
+            assert_eq!(total(&p.weights(Vec2::new(0.95, -0.2))), 0.0);
         }
-        // A view dominates its own direction.
-        for (i, &v) in views.iter().enumerate() {
-            let w = p.weights(v);
-            let own = w.iter().find(|o| o.0 == i as u32).map_or(0.0, |o| o.1);
-            assert!(w.iter().all(|o| o.0 == i as u32 || o.1 < own), "view {i}: {w:?}");
-        }
-        // Outside the hull it holds for `reach`, fades over the next and ends.
-        assert!((total(&p.weights(Vec2::new(0.6, -0.2))) - 1.0).abs() < 1e-4);
-        assert!((total(&p.weights(Vec2::new(0.8, -0.2))) - 0.5).abs() < 1e-4);
-        assert_eq!(total(&p.weights(Vec2::new(0.95, -0.2))), 0.0);
-        let mut one = Partition::new(&[Vec2::new(0.3, 0.1)], 0.2, Rule::Nearest);
-        assert_eq!(one.weights(Vec2::new(-0.9, 0.0))[0], (0, 1.0));
     }
 }

@@ -303,35 +303,42 @@ pub fn camera_depth_to(
     let (w, h) = camera.size();
     let ffxy = camera.fx() * camera.fy();
     let s2 = (supersample * supersample) as f64;
-    let zero = || (0.0f64, [0.0f64; crate::cells::MAX_LAYERS as usize + 1], 0usize);
-    let (sum, visible, count) = (0..atlas.num_texels())
+    // Partial sums over fixed runs of samples, added in order: the same result whatever the
+    // threads (a fold/reduce splits where work stealing happens to, changing the last bits).
+    const RUN: usize = 1024;
+    let samples = atlas.num_texels().div_ceil(stride);
+    let partial: Vec<(f64, [f64; crate::cells::MAX_LAYERS as usize + 1], usize)> = (0..samples.div_ceil(RUN))
         .into_par_iter()
-        .step_by(stride)
-        .fold(zero, |(mut sum, mut vis, mut n), t| {
-            let p = geometry.point[t].as_dvec3();
-            let to_cam = c - p;
-            let r = to_cam.length();
-            let cos = geometry.normal[t].as_dvec3().dot(to_cam) / r;
-            let (px, z) = camera.project(p);
-            let inside = z > 0.0 && px.x >= 0.0 && px.y >= 0.0 && px.x <= w as f64 && px.y <= h as f64;
-            if cos > 0.0 && inside {
-                let a0 = surface.cell_area(atlas.sites()[t].cell, 0, 0, 0) as f64;
-                let pixels = a0 * ffxy * cos * r / (z * z * z);
-                sum += pixels;
-                for (k, v) in vis.iter_mut().enumerate().take(layers as usize + 1) {
-                    *v += (4f64.powi(k as i32)).min(s2 * pixels);
+        .map(|r| {
+            let (mut sum, mut vis, mut n) = (0.0f64, [0.0f64; crate::cells::MAX_LAYERS as usize + 1], 0usize);
+            for t in (r * RUN..((r + 1) * RUN).min(samples)).map(|i| i * stride) {
+                let p = geometry.point[t].as_dvec3();
+                let to_cam = c - p;
+                let r = to_cam.length();
+                let cos = geometry.normal[t].as_dvec3().dot(to_cam) / r;
+                let (px, z) = camera.project(p);
+                let inside = z > 0.0 && px.x >= 0.0 && px.y >= 0.0 && px.x <= w as f64 && px.y <= h as f64;
+                if cos > 0.0 && inside {
+                    let a0 = surface.cell_area(atlas.sites()[t].cell, 0, 0, 0) as f64;
+                    let pixels = a0 * ffxy * cos * r / (z * z * z);
+                    sum += pixels;
+                    for (k, v) in vis.iter_mut().enumerate().take(layers as usize + 1) {
+                        *v += (4f64.powi(k as i32)).min(s2 * pixels);
+                    }
+                    n += 1;
                 }
-                n += 1;
             }
             (sum, vis, n)
         })
-        .reduce(zero, |a, b| {
-            let mut v = a.1;
-            for (x, y) in v.iter_mut().zip(b.1) {
-                *x += y;
-            }
-            (a.0 + b.0, v, a.2 + b.2)
-        });
+        .collect();
+    let (mut sum, mut visible, mut count) = (0.0f64, [0.0f64; crate::cells::MAX_LAYERS as usize + 1], 0usize);
+    for (s, v, n) in partial {
+        sum += s;
+        for (x, y) in visible.iter_mut().zip(v) {
+            *x += y;
+        }
+        count += n;
+    }
     if count == 0 || sum <= 0.0 {
         return None;
     }

@@ -66,6 +66,7 @@ pub fn saved_info<'py>(py: Python<'py>, model: &PyModel) -> PyResult<Bound<'py, 
         "partition",
         match s.partition {
             vdtex_core::partition::Rule::Nearest => "nearest",
+            vdtex_core::partition::Rule::Ulr => "ulr",
             vdtex_core::partition::Rule::Delaunay => "delaunay",
         },
     )?;

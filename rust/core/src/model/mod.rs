@@ -580,9 +580,11 @@ impl Model {
         Ok(views)
     }
 
-    /// The splat's rules: strength, the partition's reach, its rule.
+    /// The splat's rules: strength, the partition's reach (infinite for a model of one such
+    /// view, which then covers the hemisphere), its rule.
     fn splat_rules(&self) -> Result<(Strength, f32, Rule)> {
-        let reach = spacing(&self.partition_eyes()?, self.render.centre().as_dvec3());
+        let eyes = self.partition_eyes()?;
+        let reach = if eyes.len() < 2 { f32::INFINITY } else { spacing(&eyes, self.render.centre().as_dvec3()) };
         Ok((self.settings.strength, reach, self.settings.partition))
     }
 

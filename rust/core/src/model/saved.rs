@@ -5,7 +5,7 @@
 //! * `SETT` settings: hemisphere n (u32), supersample (u32), unseen colour (3 f32), texels per
 //!   cell (u32, 0 = the default), level-of-detail bias (f32), dependent strength (u8: 0
 //!   normalised, 1 report), weighting (u8: 0 uniform, 1 footprint), highest dependent layer (u32,
-//!   u32::MAX = L), partition rule (u8: 0 nearest, 1 delaunay), why the surface has its layers (u8
+//!   u32::MAX = L), partition rule (u8: 0 nearest, 1 delaunay, 2 ulr), why the surface has its layers (u8
 //!   flag, then count + UTF-8 bytes).
 //! * `MESH` the cleaned input mesh and layers: layers (u32), the cleaning report (zero-area faces,
 //!   non-manifold edges: u64 each), positions (count, 3 f32 each), CSR face offsets and indices
@@ -218,6 +218,7 @@ fn write_settings(e: &mut Encoder<'_>, s: &Settings) -> io::Result<()> {
     e.u8(match s.partition {
         Rule::Nearest => 0,
         Rule::Delaunay => 1,
+        Rule::Ulr => 2,
     })
 }
 
@@ -241,7 +242,8 @@ fn read_settings(d: &mut Decoder<'_>) -> Result<Settings> {
     let partition = match d.u8("partition")? {
         0 => Rule::Nearest,
         1 => Rule::Delaunay,
-        x => return Err(d.corrupt(format!("settings: partition {x}, expected 0 or 1"))),
+        2 => Rule::Ulr,
+        x => return Err(d.corrupt(format!("settings: partition {x}, expected 0, 1 or 2"))),
     };
     let s = Settings {
         hemisphere,
