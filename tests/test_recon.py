@@ -394,3 +394,34 @@ def _bilinear(img: np.ndarray, u: np.ndarray, v: np.ndarray) -> np.ndarray:
     return (at(y0, x0) * (1 - fx) + at(y0, x0 + 1) * fx) * (1 - fy) + (
         at(y0 + 1, x0) * (1 - fx) + at(y0 + 1, x0 + 1) * fx
     ) * fy
+
+
+def test_the_direction_to_a_close_camera_is_taken_per_texel() -> None:
+    """One flat cell with hemisphere arrays (dependent_layers=0), red seen from the left at 45°,
+    blue from the right. A camera 0.6 above its centre sees each texel from another direction:
+    the texels on the left look up the direction towards the right (blue), those on the right the
+    left (red), from +0.58 to −0.58 in blue − red across the cell in this run. One direction per
+    cell (its centre's, straight up) would give one colour everywhere."""
+    s = (128, 128)
+    v = np.array([[-1, 0, -1], [-1, 0, 1], [1, 0, 1], [1, 0, -1]], np.float32)
+    surface = vdtex.Surface(v, [[0, 1, 2, 3]], layers=3)
+    m = vdtex.Model(surface, hemisphere=8, dependent_layers=0)
+    for eye in [(0, 4, 0.01), (0.5, 4, 0.5), (-0.5, 4, -0.5)]:
+        cam = vdtex.Camera.look_at(eye, (0, 0, 0), up=(0, 0, 1), size=s)
+        m.add_view(np.full((s[1], s[0], 3), 0.5, np.float32), cam)
+    red, blue = np.array([1, 0.1, 0.1], np.float32), np.array([0.1, 0.1, 1], np.float32)
+    for eye, c in [((-3, 3, 0), red), ((3, 3, 0), blue)]:
+        cam = vdtex.Camera.look_at(eye, (0, 0, 0), size=s)
+        m.add_view(np.broadcast_to(c, (s[1], s[0], 3)).copy(), cam, kind="dependent", extreme_points="auto")
+    m.build()
+    cam = vdtex.Camera.look_at((0, 0.6, 0), (0, 0, 0), up=(0, 0, 1), fov_y_deg=120, size=s)
+    img = m.render(cam)
+    covered = img[..., 3] > 0.999
+    r = vdtex.rasterize(surface, cam, supersample=1)
+    hit = r.cell >= 0
+    x = np.full(r.cell.shape, np.nan)
+    x[hit] = surface.evaluate(r.cell[hit], r.uv[hit])[0][:, 0]
+    blue_minus_red = img[..., 2] - img[..., 0]
+    bands = [blue_minus_red[covered & (x >= lo) & (x < lo + 0.5)].mean() for lo in (-1.0, -0.5, 0.0, 0.5)]
+    assert bands[0] > 0.4 and bands[3] < -0.4, bands
+    assert bands[0] > bands[1] > bands[2] > bands[3], bands

@@ -70,6 +70,9 @@ pub struct LayerValues {
     /// Frames and centres of `dep_cells` on the undeformed surface.
     rest_frames: Vec<Frame>,
     rest_centres: Vec<Vec3>,
+    /// Side of each of `dep_cells` (√ of its area at rest): how far the direction to a camera
+    /// turns across it ([`FINE`]).
+    rest_side: Vec<f32>,
     /// Per `dep_cells`, the element range [a0, a1] × [b0, b1] holding any weight: a camera
     /// direction whose bilinear taps all fall outside sees the independent colour, and the array
     /// is not read at all (a view's extreme points usually leave most of the disk empty).
@@ -78,6 +81,9 @@ pub struct LayerValues {
     /// contiguous range: keys sort by their ancestors) and their cull bound on the undeformed
     /// surface.
     groups: Vec<(std::ops::Range<usize>, Option<Bound>)>,
+    /// Per group, the largest side of its cells: a camera farther from its bound's sphere than
+    /// [`FINE`]·n such sides sees none of them per texel.
+    group_side: Vec<f32>,
     /// Per tile (layer-0 cell), the groups whose cells its texels tap (CSR: `tile_groups[
     /// tile_group_start[c]..tile_group_start[c + 1]]`): where none is reachable from a camera,
     /// the tile shows its camera-independent colours.
@@ -179,6 +185,10 @@ impl Resolved {
             }
             let (rest_frames, rest_centres): (Vec<Frame>, Vec<Vec3>) =
                 dep_cells.par_iter().map(|&(_, key)| frame_and_centre(surface, key, k)).unzip();
+            let rest_side: Vec<f32> = dep_cells
+                .par_iter()
+                .map(|&(_, key)| crate::pyramid::cell_area(surface, key, k).max(0.0).sqrt())
+                .collect();
             let taps = atlas.taps(surface, k);
             let base_cells = surface.num_base_cells();
             let g_layer = group_layer(k);
@@ -199,6 +209,10 @@ impl Resolved {
                     let reference = cell_frame(surface, c as u64, g_layer);
                     (range, Bound::of(n, reference, cells))
                 })
+                .collect();
+            let group_side = (0..num_groups)
+                .into_par_iter()
+                .map(|c| rest_side[start[c]..start[c + 1]].iter().copied().fold(0.0f32, f32::max))
                 .collect();
             let per = (atlas.tile() * atlas.tile()) as usize;
             let tile_lists: Vec<Vec<u32>> = (0..base_cells)
@@ -259,8 +273,10 @@ impl Resolved {
                 dep_cells_tap,
                 rest_frames,
                 rest_centres,
+                rest_side,
                 extent,
                 groups,
+                group_side,
                 tile_group_start,
                 tile_groups,
             }
@@ -353,6 +369,24 @@ pub fn camera_depth_to(
     Some(d.clamp(0.0, layers as f64))
 }
 
+/// Where the direction to the camera is taken per texel, not per cell. From a cell's centre to
+/// its edge the direction turns by about side / (2·distance); per texel once that exceeds a
+/// quarter of the smallest element angle (2/n, at the rim), i.e. where the camera is closer than
+/// `FINE`·n cell sides. The camera depth picks layers whose cells cover about one image pixel,
+/// so this holds only where the depth is clamped (at L, or at the highest dependent layer) for a
+/// camera close to the surface: a highlight then moves across the cell instead of the whole cell
+/// showing the colour of its centre's direction.
+const FINE: f32 = 1.0;
+
+/// A cell looked up per texel this frame: its index in the dependent layer, frame (on the
+/// surface the texels lie on), weighted extent and independent colour.
+struct FineCell {
+    cell: usize,
+    frame: Frame,
+    extent: [u8; 4],
+    indep: [f32; 3],
+}
+
 /// One dependent layer's part of a frame: its share and taps, and per tap cell with an array
 /// the offset that array gives the independent colour for this camera.
 struct Plan<'a> {
@@ -364,6 +398,31 @@ struct Plan<'a> {
     dep_off: Vec<[f32; 3]>,
     /// Per tile: does it tap a cell whose array was looked up this frame?
     tile_live: Vec<bool>,
+    /// The layer's arrays, and per entry of `dep_off` the index into `fine` of a cell looked up
+    /// per texel (`NO_DEPENDENT` for per cell; empty when no cell is).
+    layer: Option<&'a DependentLayer>,
+    fine_of: Vec<u32>,
+    fine: Vec<FineCell>,
+    /// n, and 1 − b of the blend.
+    n: u32,
+    keep: f32,
+}
+
+impl Plan<'_> {
+    /// What tap cell `d` (an index into `dep_off`) adds at a texel at `p`, where some cell of
+    /// the layer is looked up per texel. Not inlined: the texel pass of every other frame
+    /// stays as tight as it was without it (measured 7–17 % slower inlined).
+    #[inline(never)]
+    fn offset(&self, d: usize, p: Vec3, cam: Vec3) -> Vec3 {
+        match self.fine_of[d] {
+            f if f != NO_DEPENDENT => {
+                let (fc, Some(layer)) = (&self.fine[f as usize], self.layer) else { return Vec3::ZERO };
+                lookup(self.n, fc.extent, &fc.frame, p, cam)
+                    .map_or(Vec3::ZERO, |taps| self.keep * offset_at(layer, fc.cell, &taps, fc.indep))
+            }
+            _ => Vec3::from(self.dep_off[d]),
+        }
+    }
 }
 
 /// The two layers bracketing depth `d` (clamped to [0, `top`]) and their shares: ⌊d⌋ with
@@ -382,13 +441,11 @@ fn bracket(d: f64, top: u32) -> Vec<(u32, f32)> {
 /// Where a cell with a hemisphere array looks its array up for a camera at `cam`: the bilinear
 /// taps of the direction from the cell centre to the camera, in the cell's own frame; `None`
 /// when the cell faces away (by more than [`crate::cull::LOOKUP_BELOW`]) or every tap lies outside the weighted extent (it then shows its
-/// independent colour). The direction is taken per cell, not per texel: the camera depth picks
-/// layers whose cells cover about one image pixel, so across a cell the direction changes by
-/// about one pixel's angle (more only when the depth is clamped at L), far below the
-/// resolution of an n×n hemisphere array.
+/// independent colour). `from` is the cell centre, or a texel's point where the direction is
+/// taken per texel ([`FINE`]).
 #[inline]
-fn lookup(n: u32, extent: [u8; 4], frame: &Frame, centre: Vec3, cam: Vec3) -> Option<[(usize, f32); 4]> {
-    let to_cam = cam - centre;
+fn lookup(n: u32, extent: [u8; 4], frame: &Frame, from: Vec3, cam: Vec3) -> Option<[(usize, f32); 4]> {
+    let to_cam = cam - from;
     if frame.normal.dot(to_cam) <= -crate::cull::LOOKUP_BELOW * to_cam.length() {
         return None;
     }
@@ -484,7 +541,15 @@ pub fn texture(
             .map(|&(k, share)| {
                 let values = resolved.layer(atlas, rest, pyramid, k);
                 let mut dep_off = resolved.take_scratch(values.dep_cells.len());
-                let tile_live = dependent_offsets(values, pyramid, k, surface, req.deformed, cam, b, &mut dep_off);
+                let (tile_live, fine) =
+                    dependent_offsets(values, pyramid, k, surface, req.deformed, cam, b, &mut dep_off);
+                let mut fine_of = Vec::new();
+                if !fine.is_empty() {
+                    fine_of = vec![NO_DEPENDENT; values.dep_cells.len()];
+                    for (f, (d, _)) in fine.iter().enumerate() {
+                        fine_of[*d] = f as u32;
+                    }
+                }
                 Plan {
                     share,
                     taps: atlas.taps(rest, k),
@@ -492,6 +557,11 @@ pub fn texture(
                     dep: &values.dep,
                     dep_off,
                     tile_live,
+                    layer: pyramid.dependent.get(k as usize),
+                    fine_of,
+                    fine: fine.into_iter().map(|(_, c)| c).collect(),
+                    n: pyramid.hemisphere,
+                    keep: 1.0 - b,
                 }
             })
             .collect(),
@@ -504,10 +574,19 @@ pub fn texture(
         for plan in &plans {
             if plan.tile_live[c] && plan.texel_dep[t / 64] & (1 << (t % 64)) != 0 {
                 let (idx, w) = (plan.taps.idx[t], plan.taps.w[t]);
-                for q in 0..4 {
-                    let d = plan.dep[idx[q] as usize];
-                    if d != NO_DEPENDENT {
-                        col += (plan.share * w[q]) * Vec3::from(plan.dep_off[d as usize]);
+                if plan.fine.is_empty() {
+                    for q in 0..4 {
+                        let d = plan.dep[idx[q] as usize];
+                        if d != NO_DEPENDENT {
+                            col += (plan.share * w[q]) * Vec3::from(plan.dep_off[d as usize]);
+                        }
+                    }
+                } else {
+                    for q in 0..4 {
+                        let d = plan.dep[idx[q] as usize];
+                        if d != NO_DEPENDENT {
+                            col += (plan.share * w[q]) * plan.offset(d as usize, geometry.point[t], cam);
+                        }
                     }
                 }
             }
@@ -546,7 +625,8 @@ pub fn texture(
 /// `dep_off`; and per tile whether any cell it taps adds anything. Only groups the cull bound
 /// cannot rule out are looked up; the others add nothing, and are zeroed only where a live tile
 /// reads them. On a deformed surface the bounds (made at rest) do not hold, and every group is
-/// looked up.
+/// looked up. Cells the camera is close to ([`FINE`]) are looked up per texel instead: they are
+/// returned (index into `dep_off`, cell), their `dep_off` left 0, and make their tiles live.
 #[allow(clippy::too_many_arguments)]
 fn dependent_offsets(
     values: &LayerValues,
@@ -557,7 +637,7 @@ fn dependent_offsets(
     cam: Vec3,
     b: f32,
     dep_off: &mut Vec<[f32; 3]>,
-) -> Vec<bool> {
+) -> (Vec<bool>, Vec<(usize, FineCell)>) {
     let n = pyramid.hemisphere;
     let empty = DependentLayer::new(n);
     let layer = pyramid.dependent.get(k as usize).unwrap_or(&empty);
@@ -577,20 +657,44 @@ fn dependent_offsets(
     // Reachable groups, in two passes per group: first every cell's taps, then the array reads,
     // independent of each other so that many cache misses into the (large) dependent layer are
     // in flight at once. A group changes when any cell's lookup runs.
+    // Groups with a cell close enough to be looked up per texel (deformed: their bounds do not
+    // hold, every cell is checked); usually none, and then the pass below is the per-cell one.
+    let near: Vec<bool> = (0..groups)
+        .into_par_iter()
+        .map(|g| {
+            reach[g]
+                && match &values.groups[g].1 {
+                    Some(bound) if !deformed => {
+                        values.group_side[g] * n as f32 > FINE * ((cam - bound.centre).length() - bound.radius)
+                    }
+                    _ => true,
+                }
+        })
+        .collect();
+    let fine_at = |d: usize, centre: Vec3| values.rest_side[d] * n as f32 > FINE * (cam - centre).length();
+    let frame_centre = |d: usize| {
+        if deformed {
+            frame_and_centre(surface, values.dep_cells[d].1, k)
+        } else {
+            (values.rest_frames[d], values.rest_centres[d])
+        }
+    };
+    // Reachable groups, in two passes per group: first every cell's taps, then the array reads,
+    // independent of each other so that many cache misses into the (large) dependent layer are
+    // in flight at once. A group changes when any cell's lookup runs, or a cell is per texel.
     let changed: Vec<bool> = slices
         .par_iter_mut()
         .enumerate()
         .map_init(Vec::new, |looked, (g, slice)| {
             let Some(slice) = slice.as_deref_mut().filter(|_| reach[g]) else { return false };
             looked.clear();
+            let mut any_fine = false;
             for (j, d) in values.groups[g].0.clone().enumerate() {
-                let (frame, centre) = if deformed {
-                    frame_and_centre(surface, values.dep_cells[d].1, k)
-                } else {
-                    (values.rest_frames[d], values.rest_centres[d])
-                };
+                let (frame, centre) = frame_centre(d);
                 slice[j] = [0.0; 3];
-                if let Some(taps) = lookup(n, values.extent[d], &frame, centre, cam) {
+                if near[g] && fine_at(d, centre) {
+                    any_fine = true;
+                } else if let Some(taps) = lookup(n, values.extent[d], &frame, centre, cam) {
                     looked.push((j, d, taps));
                 }
             }
@@ -599,7 +703,20 @@ fn dependent_offsets(
                 let off = offset_at(layer, values.dep_cells[*d].0, taps, indep);
                 slice[*j] = ((1.0 - b) * off).to_array();
             }
-            !looked.is_empty()
+            !looked.is_empty() || any_fine
+        })
+        .collect();
+    let fine: Vec<(usize, FineCell)> = (0..groups)
+        .into_par_iter()
+        .filter(|&g| near[g])
+        .flat_map_iter(|g| {
+            values.groups[g].0.clone().filter_map(move |d| {
+                let (frame, centre) = frame_centre(d);
+                fine_at(d, centre).then(|| {
+                    let (cell, extent) = (values.dep_cells[d].0, values.extent[d]);
+                    (d, FineCell { cell, frame, extent, indep: values.indep[values.dep_cells_tap[d]] })
+                })
+            })
         })
         .collect();
     let tile_live: Vec<bool> =
@@ -616,5 +733,5 @@ fn dependent_offsets(
             *o = [0.0; 3];
         }
     });
-    tile_live
+    (tile_live, fine)
 }
