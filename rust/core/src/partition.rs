@@ -34,7 +34,8 @@ use glam::Vec2;
 pub const GHOST: u32 = u32::MAX;
 
 /// How far from the nearest views ε·d₄ of [`Rule::Nearest`] keeps the weights finite: small,
-/// so a view nearly owns its direction (held-out scores rose as ε fell to 0.01 and stayed).
+/// so a view nearly owns its direction (held-out scores rose as ε fell from 0.2 to 0.01, the
+/// smallest tried; benches/README.md).
 pub const EPIPOLE: f32 = 0.01;
 
 /// The share of `reach` a lone view holds in full (it runs out by `reach`).
