@@ -109,8 +109,8 @@ RED, BLUE = np.array([1.0, 0.1, 0.1], np.float32), np.array([0.1, 0.1, 1.0], np.
 @pytest.mark.parametrize("partition", ["nearest", "delaunay"])
 def test_two_auto_views_each_win_from_their_own_camera(apart: int, partition: str) -> None:
     """Two dependent views `apart` degrees apart on the spot cow, "auto" extreme points, grey base:
-    from its own camera each shows its colour on ≥ 95 % of the covered pixels, and (60° apart) on
-    ≥ 95 % of those that see the surface at a grazing angle."""
+    from its own camera each shows its colour on ≥ 95 % of the covered pixels, and on ≥ 95 % of
+    those that see the surface at a grazing angle."""
     m, cams = two_auto_views(partition, apart)
     surface = m.surface
     for cam, own, other in [(cams[0], RED, BLUE), (cams[1], BLUE, RED)]:
@@ -127,11 +127,9 @@ def test_two_auto_views_each_win_from_their_own_camera(apart: int, partition: st
         grazing = covered & (cos < 0.3)
         assert covered.sum() > 1000 and grazing.sum() > 50
         assert wins[covered].mean() >= 0.95, (apart, partition, wins[covered].mean())
-        # Grazing pixels alone: 97.8-100 % at 60°; at 30° 99.7 % (red) and 89-90 % (blue, whose
-        # grazing flank is mixed where n = 8 elements cannot separate the two directions), a
-        # regression guard there (benches/README.md, "Captures").
-        floor = 0.95 if apart >= 60 else 0.85
-        assert wins[grazing].mean() >= floor, (apart, partition, wins[grazing].mean())
+        # Grazing pixels alone: 99.3-100 % at 60°, 97.4-99.9 % at 30° (89 % for blue before
+        # views took the cells their id pixels missed at grazing angles: pyramid/missed.rs).
+        assert wins[grazing].mean() >= 0.95, (apart, partition, wins[grazing].mean())
 
 
 def own_share(m: vdtex.Model, cam: vdtex.Camera, own: npt.NDArray[np.float32]) -> float:

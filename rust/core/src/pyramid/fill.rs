@@ -189,9 +189,14 @@ pub fn dependent_parts(surface: &Surface, view: &View, bias: f64, cap: u32) -> R
     let s = shares(view, bias, cap);
     let unit: Vec<(u32, f32)> = s.iter().map(|p| (p.0, 1.0)).collect();
     let base = BaseWeights::new(surface, view, Weighting::Uniform);
+    let eye = view.camera().position();
     Ok(s.iter()
         .zip(entries_at(view, &unit, &base)?)
-        .map(|(&(layer, share), entries)| DependentPart { layer, share, entries })
+        .map(|(&(layer, share), entries)| DependentPart {
+            layer,
+            share,
+            entries: super::missed::add_missed(surface, eye, layer, entries),
+        })
         .collect())
 }
 

@@ -12,6 +12,7 @@ pub mod dependent;
 pub mod fill;
 pub mod filter;
 pub mod flood;
+pub mod missed;
 pub mod repaint;
 pub mod resplat;
 pub mod splat;
