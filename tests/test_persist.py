@@ -214,8 +214,10 @@ def test_saving_into_a_missing_folder_is_a_clear_error(model, tmp_path) -> None:
 
 
 def test_a_failed_save_leaves_no_partial_file(model, tmp_path) -> None:
-    (tmp_path / "m.vdt").mkdir()  # the rename onto it fails after the whole file was written
-    with pytest.raises(OSError, match="m.vdt"):
+    # A folder at the path is refused before anything is written (a write that fails half-way
+    # leaves the old file and no temporary: rust/core/src/safe_write.rs tests it).
+    (tmp_path / "m.vdt").mkdir()
+    with pytest.raises(OSError, match="m.vdt: is a folder"):
         model.save(tmp_path / "m.vdt")
     assert [p.name for p in tmp_path.iterdir()] == ["m.vdt"] and (tmp_path / "m.vdt").is_dir()
 
@@ -232,3 +234,58 @@ def test_an_existing_file_is_replaced_whole(model, surface, saved, tmp_path) -> 
     back = vdtex.Model.load(path)
     assert back.hemisphere == 2 and len(back.saved_views) == 1
     assert np.array_equal(back.render(cam(80), "full"), other.render(cam(80), "full"))
+
+
+def test_a_path_that_is_not_a_regular_file_is_refused(model, tmp_path) -> None:
+    """Saving onto a device replaces nothing: the device node stays as it is."""
+    full = Path("/dev/full")
+    if not full.is_char_device():
+        pytest.skip("no /dev/full here")
+    with pytest.raises(OSError, match=r"/dev/full: is a character device, not a regular file"):
+        model.save(full)
+    assert full.is_char_device()
+    with pytest.raises(OSError, match="a folder, not a regular file"):
+        model.save(tmp_path)
+
+
+def test_a_symlink_is_written_through(model, tmp_path) -> None:
+    target = tmp_path / "real.vdt"
+    target.write_bytes(b"old")
+    link = tmp_path / "link.vdt"
+    link.symlink_to(target)
+    model.save(link)
+    model.save(tmp_path / "plain.vdt")
+    assert link.is_symlink() and target.read_bytes() == (tmp_path / "plain.vdt").read_bytes()
+    (tmp_path / "dangling.vdt").symlink_to(tmp_path / "missing.vdt")
+    with pytest.raises(OSError, match="a symlink to nothing"):
+        model.save(tmp_path / "dangling.vdt")
+
+
+def test_a_symlink_planted_where_the_temporary_went_is_not_followed(model, tmp_path) -> None:
+    """The temporary used to be `.NAME.tmp-PID`: a symlink planted there (by another local user)
+    made the save overwrite its target. Temporaries are now created exclusively under a random
+    name."""
+    import os
+
+    victim = tmp_path / "victim.txt"
+    victim.write_text("keep")
+    (tmp_path / f".m.vdt.tmp-{os.getpid()}").symlink_to(victim)
+    model.save(tmp_path / "m.vdt")
+    assert victim.read_text() == "keep"
+    assert vdtex.Model.load(tmp_path / "m.vdt").hemisphere == model.hemisphere
+
+
+def test_temporaries_of_crashed_saves_are_removed_at_the_next_save(model, tmp_path) -> None:
+    """A save killed half-way leaves its temporary; the next save into the folder removes those
+    whose process is gone (Linux caps process ids below 4,000,000,000) and keeps a live one's."""
+    import sys
+
+    if not sys.platform.startswith("linux"):
+        pytest.skip("process liveness is checked through /proc")
+    dead = tmp_path / ".m.vdt.vdtex-tmp-4000000000-00112233445566ff"
+    old = tmp_path / ".m.vdt.tmp-4000000000"
+    live = tmp_path / ".m.vdt.vdtex-tmp-1-00112233445566ff"
+    for p in (dead, old, live):
+        p.write_bytes(b"x" * 1000)
+    model.save(tmp_path / "m.vdt")
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted(["m.vdt", live.name])

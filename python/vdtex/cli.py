@@ -10,6 +10,7 @@ traceback of an unexpected error instead.
 from __future__ import annotations
 
 import argparse
+import io
 import math
 import os
 import sys
@@ -22,6 +23,7 @@ from typing import IO, TYPE_CHECKING, Any, NoReturn, TextIO
 import numpy as np
 import numpy.typing as npt
 
+from . import _vdtex
 from .errors import VdtexError
 
 if TYPE_CHECKING:
@@ -515,9 +517,9 @@ def _write_gif(path: Path, frames: list[npt.NDArray[np.float32]], fps: float) ->
         rgb = f[..., :3] * f[..., 3:4] + (1.0 - f[..., 3:4])
         u8 = (np.clip(rgb, 0.0, 1.0) * 255.0 + 0.5).astype(np.uint8)
         images.append(Image.fromarray(u8).convert("P", palette=Image.Palette.ADAPTIVE))
-    tmp = path.with_name(path.name + ".tmp")
-    images[0].save(tmp, format="GIF", save_all=True, append_images=images[1:], duration=round(1000 / fps), loop=0)
-    os.replace(tmp, path)
+    buf = io.BytesIO()
+    images[0].save(buf, format="GIF", save_all=True, append_images=images[1:], duration=round(1000 / fps), loop=0)
+    _vdtex.write_bytes(path, buf.getvalue())  # whole or not at all, like every vdtex writer
     return True
 
 
@@ -679,10 +681,9 @@ def _eval(args: argparse.Namespace) -> None:
     mean_ssim = float(np.mean([s.ssim for s in finite])) if finite else math.nan
     lines.append(f"{'':>4}  {'mean':<{width}}  {_fmt_db(mean_psnr):>8}  {_fmt_ssim(mean_ssim):>6}")
     print("\n".join(lines))
-    with open(out / "scores.csv", "w", encoding="utf-8") as f:
-        f.write("index,name,psnr_db,ssim,covered_pixels,pixels,seconds\n")
-        for s in scores:
-            f.write(f"{s.index},{s.name},{s.psnr:.4f},{s.ssim:.6f},{s.covered},{s.pixels},{s.seconds:.3f}\n")
+    csv = ["index,name,psnr_db,ssim,covered_pixels,pixels,seconds"]
+    csv += [f"{s.index},{s.name},{s.psnr:.4f},{s.ssim:.6f},{s.covered},{s.pixels},{s.seconds:.3f}" for s in scores]
+    _vdtex.write_bytes(out / "scores.csv", ("\n".join(csv) + "\n").encode("utf-8"))
     built = len(records) if heldout is not None else len(records) - len(scores)
     say(
         f"{built} views built, {len(scores)} held out and scored in "

@@ -21,6 +21,7 @@ stripes, near and far), ``front.png`` (90° away: no stripes), ``coverage.png``,
 from __future__ import annotations
 
 import importlib
+import io
 import math
 import time
 from collections.abc import Callable
@@ -30,6 +31,7 @@ from pathlib import Path
 import numpy as np
 import numpy.typing as npt
 
+from . import _vdtex
 from .camera import Camera, orbit
 from .gpu import gpu_info
 from .image import read_image, save_image
@@ -215,7 +217,9 @@ def _write_gif(path: Path, frames: list[F32], ms: int) -> bool:
     for f in frames:
         rgb = f[..., :3] * f[..., 3:4] + (1.0 - f[..., 3:4])
         images.append(pil.fromarray((np.clip(rgb, 0, 1) * 255 + 0.5).astype(np.uint8)))
-    images[0].save(path, save_all=True, append_images=images[1:], duration=ms, loop=0)
+    buf = io.BytesIO()
+    images[0].save(buf, format="GIF", save_all=True, append_images=images[1:], duration=ms, loop=0)
+    _vdtex.write_bytes(path, buf.getvalue())  # whole or not at all, like every vdtex writer
     return True
 
 

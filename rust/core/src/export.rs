@@ -4,7 +4,8 @@
 //! [`write_atomically`], so a failed export leaves no half-written file.
 
 use crate::error::{Error, Result};
-use crate::image::{to_rgba8, write_atomically};
+use crate::image::to_rgba8;
+use crate::safe_write::write_atomically;
 use glam::{Vec2, Vec3};
 use rayon::prelude::*;
 use std::cell::Cell;
@@ -138,11 +139,11 @@ pub fn write_obj(folder: &Path, name: &str, mesh: &TexturedMesh, atlas: &AtlasIm
     );
     // Nested so that all three are written before the first rename (PNG, then MTL, then OBJ).
     let (png_done, mtl_done) = (Cell::new(false), Cell::new(false));
-    let out = write_atomically(&obj, |tmp_obj| {
-        write_obj_file(tmp_obj, &obj, name, mesh)?;
-        write_atomically(&mtl, |tmp_mtl| {
-            std::fs::write(tmp_mtl, &mtl_text).map_err(io_err(&mtl))?;
-            write_atomically(&png, |tmp_png| std::fs::write(tmp_png, &png_bytes).map_err(io_err(&png)))?;
+    let out = write_atomically(&obj, |obj_file| {
+        write_obj_file(obj_file, &obj, name, mesh)?;
+        write_atomically(&mtl, |mtl_file| {
+            mtl_file.write_all(mtl_text.as_bytes()).map_err(io_err(&mtl))?;
+            write_atomically(&png, |png_file| png_file.write_all(&png_bytes).map_err(io_err(&png)))?;
             png_done.set(true);
             Ok(())
         })?;
@@ -159,10 +160,9 @@ pub fn write_obj(folder: &Path, name: &str, mesh: &TexturedMesh, atlas: &AtlasIm
     out.map(|()| vec![obj, mtl, png])
 }
 
-fn write_obj_file(tmp: &Path, obj: &Path, name: &str, mesh: &TexturedMesh) -> Result<()> {
-    let file = std::fs::File::create(tmp).map_err(io_err(obj))?;
+fn write_obj_file(file: &mut std::fs::File, obj: &Path, name: &str, mesh: &TexturedMesh) -> Result<()> {
     let mut w = std::io::BufWriter::with_capacity(1 << 20, file);
-    let write = |w: &mut std::io::BufWriter<std::fs::File>| -> std::io::Result<()> {
+    let write = |w: &mut std::io::BufWriter<&mut std::fs::File>| -> std::io::Result<()> {
         writeln!(w, "# vdtex {}", env!("CARGO_PKG_VERSION"))?;
         writeln!(w, "# {} vertices, {} triangles", mesh.positions.len(), 2 * mesh.quads.len())?;
         writeln!(w, "mtllib {name}.mtl")?;
@@ -299,8 +299,7 @@ pub fn write_glb(path: &Path, mesh: &TexturedMesh, atlas: &AtlasImage) -> Result
             u32::MAX
         )));
     };
-    write_atomically(path, |tmp| {
-        let file = std::fs::File::create(tmp).map_err(io_err(path))?;
+    write_atomically(path, |file| {
         let mut w = std::io::BufWriter::with_capacity(1 << 20, file);
         let mut write = || -> std::io::Result<()> {
             for word in [GLB_MAGIC, 2, total, json.len() as u32, CHUNK_JSON] {

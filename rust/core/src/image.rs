@@ -2,6 +2,7 @@
 //! OpenEXR files through the `exr` crate.
 
 use crate::error::{Error, Result};
+use crate::safe_write::write_atomically;
 use std::path::Path;
 
 /// A decoded image: 8- or 16-bit samples, 1–4 channels, row-major, top row first.
@@ -70,9 +71,16 @@ pub fn write_png(path: &Path, width: u32, height: u32, channels: u32, pixels: &P
             bytes.len()
         )));
     }
-    write_atomically(path, |tmp| {
-        image::save_buffer_with_format(tmp, &bytes, width, height, color, image::ImageFormat::Png)
-            .map_err(|e| Error::Format(format!("{}: could not write PNG ({e})", path.display())))
+    write_atomically(path, |file| {
+        use image::ImageEncoder;
+        let mut out = std::io::BufWriter::new(file);
+        image::codecs::png::PngEncoder::new(&mut out).write_image(&bytes, width, height, color).map_err(
+            |e| match e {
+                image::ImageError::IoError(source) => Error::Io { path: path.to_path_buf(), source },
+                e => Error::Format(format!("{}: could not write PNG ({e})", path.display())),
+            },
+        )?;
+        std::io::Write::flush(&mut out).map_err(|source| Error::Io { path: path.to_path_buf(), source })
     })
 }
 
@@ -106,8 +114,8 @@ pub fn write_exr(path: &Path, width: u32, height: u32, rgba: &[[f32; 4]]) -> Res
         .write()
         .to_buffered(&mut bytes)
         .map_err(|e| Error::Format(format!("{}: could not encode EXR ({e})", path.display())))?;
-    write_atomically(path, |tmp| {
-        std::fs::write(tmp, bytes.get_ref()).map_err(|e| Error::Io { path: path.to_path_buf(), source: e })
+    write_atomically(path, |file| {
+        std::io::Write::write_all(file, bytes.get_ref()).map_err(|e| Error::Io { path: path.to_path_buf(), source: e })
     })
 }
 
@@ -150,18 +158,6 @@ pub fn to_rgba8(rgba: &[[f32; 4]]) -> Vec<u8> {
             }
         }
     });
-    out
-}
-
-/// Runs `write` on a temporary path in the target's folder and renames it over `path`.
-pub fn write_atomically(path: &Path, write: impl FnOnce(&Path) -> Result<()>) -> Result<()> {
-    let name = path.file_name().ok_or_else(|| Error::Value(format!("{}: not a file path", path.display())))?;
-    let tmp = path.with_file_name(format!(".{}.tmp-{}", name.to_string_lossy(), std::process::id()));
-    let out = write(&tmp)
-        .and_then(|()| std::fs::rename(&tmp, path).map_err(|e| Error::Io { path: path.to_path_buf(), source: e }));
-    if out.is_err() {
-        let _ = std::fs::remove_file(&tmp);
-    }
     out
 }
 

@@ -24,6 +24,7 @@ pub mod partition;
 pub mod persist;
 pub mod pyramid;
 pub mod recon;
+pub mod safe_write;
 pub mod surface;
 pub mod threads;
 pub mod view;

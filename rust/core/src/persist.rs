@@ -17,7 +17,7 @@
 //! lie in memory (no per-element framing), their lengths before them.
 //!
 //! Writing streams through a 1 MiB buffer into a temporary file that is synced and renamed over
-//! the target ([`crate::image::write_atomically`]): the payload is never held twice. Reading first
+//! the target ([`crate::safe_write::write_atomically`]): the payload is never held twice. Reading first
 //! checks the header, the length and the checksum in one streamed pass, then decodes; every length
 //! read from the file is checked against the bytes that remain before anything is allocated.
 
@@ -268,17 +268,16 @@ pub fn write_file(path: &Path, payload: impl Fn(&mut Encoder<'_>) -> io::Result<
     }
     let io_err = |e: io::Error| Error::Io { path: path.to_path_buf(), source: e };
     let len = measure(&payload).map_err(io_err)?;
-    crate::image::write_atomically(path, |tmp| {
+    crate::safe_write::write_atomically(path, |file| {
         let write = || -> io::Result<()> {
-            let mut buf = BufWriter::with_capacity(BUFFER, File::create(tmp)?);
+            let mut buf = BufWriter::with_capacity(BUFFER, file);
             buf.write_all(&header(VERSION, len))?;
             let mut tally = Tally { inner: &mut buf, bytes: 0, crc: Some(crc32fast::Hasher::new()) };
             payload(&mut Encoder::new(&mut tally))?;
             check_measured(tally.bytes, len)?;
             let crc = tally.crc.take().map_or(0, |c| c.finalize());
             buf.write_all(&crc.to_le_bytes())?;
-            let file = buf.into_inner().map_err(|e| e.into_error())?;
-            file.sync_all()
+            buf.flush()
         };
         write().map_err(io_err)
     })

@@ -45,6 +45,18 @@ pub fn write_png(py: Python<'_>, path: std::path::PathBuf, array: &Bound<'_, PyA
     py.detach(move || vdtex_core::image::write_png(&path, dims.0, dims.1, dims.2, &pixels)).py_err()
 }
 
+/// Writes `data` to `path` as every vdtex writer does (`vdtex_core::safe_write`): the whole file
+/// or nothing, through an exclusively created temporary, refusing anything but a regular file.
+#[pyfunction]
+pub fn write_bytes(py: Python<'_>, path: std::path::PathBuf, data: Vec<u8>) -> PyResult<()> {
+    py.detach(move || {
+        vdtex_core::safe_write::write_atomically(&path, |f| {
+            std::io::Write::write_all(f, &data).map_err(|source| vdtex_core::Error::Io { path: path.clone(), source })
+        })
+    })
+    .py_err()
+}
+
 /// Writes a (H, W, 4) or (H, W, 3) float32 C-contiguous array as a float32 RGBA OpenEXR file,
 /// atomically; a missing alpha channel is written as 1.
 #[pyfunction]

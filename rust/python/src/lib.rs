@@ -32,6 +32,7 @@ fn _vdtex(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(image::write_png, m)?)?;
     m.add_function(wrap_pyfunction!(image::read_exr, m)?)?;
     m.add_function(wrap_pyfunction!(image::write_exr, m)?)?;
+    m.add_function(wrap_pyfunction!(image::write_bytes, m)?)?;
     m.add_function(wrap_pyfunction!(persist::save_model, m)?)?;
     m.add_function(wrap_pyfunction!(persist::load_model, m)?)?;
     m.add_function(wrap_pyfunction!(persist::saved_info, m)?)?;
