@@ -114,3 +114,23 @@ def test_native_exr_writer_checks_its_array(tmp_path) -> None:
     _vdtex.write_exr(str(tmp_path / "x.exr"), np.full((2, 3, 3), 0.5, np.float32))
     b = _vdtex.read_exr(str(tmp_path / "x.exr"))
     assert b.shape == (2, 3, 4) and (b[..., :3] == 0.5).all() and (b[..., 3] == 1.0).all()
+
+
+@pytest.mark.parametrize("name", ["00001.jpg", "cut.png"])
+def test_a_truncated_image_is_a_format_error(tmp_path, name) -> None:
+    """A photo cut to a third used to decode with its missing rows grey: it must be refused,
+    naming the file (PNG and JPEG alike), wherever images are read."""
+    if name.endswith(".jpg"):
+        whole = (data_dir("castle") / "images" / name).read_bytes()
+    else:
+        rng = np.random.default_rng(1)
+        vdtex.save_image(tmp_path / "whole.png", rng.integers(0, 255, (64, 64, 3), dtype=np.uint8))
+        whole = (tmp_path / "whole.png").read_bytes()
+    cut = tmp_path / name
+    cut.write_bytes(whole[: len(whole) // 3])
+    with pytest.raises(vdtex.FormatError, match=name):
+        vdtex.read_image(cut)
+    # Zero padding after the end marker is not truncation.
+    if name.endswith(".jpg"):
+        (tmp_path / "padded.jpg").write_bytes(whole + b"\x00" * 16)
+        assert vdtex.read_image(tmp_path / "padded.jpg").shape[2] == 3

@@ -289,3 +289,35 @@ def test_temporaries_of_crashed_saves_are_removed_at_the_next_save(model, tmp_pa
         p.write_bytes(b"x" * 1000)
     model.save(tmp_path / "m.vdt")
     assert sorted(p.name for p in tmp_path.iterdir()) == sorted(["m.vdt", live.name])
+
+
+def with_checksum(payload: bytes, header: bytes) -> bytes:
+    """A model file from a header and a payload, with the payload's checksum recomputed (so a
+    change to the payload passes the checksum and must be caught by what it means)."""
+    return header + payload + struct.pack("<I", zlib.crc32(payload))
+
+
+def test_non_finite_values_are_format_errors_even_with_a_valid_checksum(saved, tmp_path) -> None:
+    """A NaN written over any float of the payload — settings, colours, weights, cameras, the f16
+    hemisphere elements — with the checksum made to match: the load is a FormatError, or the
+    model loads and renders finite colours (where the NaN bits fell on integers that stay valid)."""
+    good = saved.read_bytes()
+    header, payload = good[:HEADER], good[HEADER:-4]
+    unseen = struct.pack("<3f", 0.1, 0.2, 0.3)
+    at = payload.index(unseen) + 4  # the settings' unseen colour, green
+    bad = damaged(saved, tmp_path, with_checksum(payload[:at] + struct.pack("<f", np.nan) + payload[at + 4 :], header))
+    with pytest.raises(vdtex.FormatError, match=r"corrupt: unseen colour: item 1 of 3 is not finite \(NaN\)"):
+        vdtex.Model.load(bad)
+    rng = np.random.default_rng(7)
+    refused = 0
+    for at in sorted(rng.choice(len(payload) // 4, 150, replace=False) * 4):
+        data = with_checksum(payload[:at] + struct.pack("<f", np.nan) + payload[at + 4 :], header)
+        p = damaged(saved, tmp_path, data)
+        try:
+            m = vdtex.Model.load(p)
+        except vdtex.FormatError:
+            refused += 1
+            continue
+        img = m.render(cam(10, size=(32, 24)))
+        assert np.isfinite(img).all(), at
+    assert refused >= 100, refused

@@ -22,9 +22,17 @@ pub struct Decoded {
 /// PNGs stay 16-bit; float formats are converted to 16-bit.
 pub fn read_image(path: &Path) -> Result<Decoded> {
     let bytes = std::fs::read(path).map_err(|e| Error::Io { path: path.to_path_buf(), source: e })?;
-    let img = image::ImageReader::new(std::io::Cursor::new(bytes))
+    let reader = image::ImageReader::new(std::io::Cursor::new(&bytes))
         .with_guessed_format()
-        .map_err(|e| Error::Format(format!("{}: {e}", path.display())))?
+        .map_err(|e| Error::Format(format!("{}: {e}", path.display())))?;
+    if reader.format() == Some(image::ImageFormat::Jpeg) && !jpeg_is_complete(&bytes) {
+        return Err(Error::Format(format!(
+            "{}: truncated JPEG: the file ends ({} bytes) before the image's end marker",
+            path.display(),
+            bytes.len()
+        )));
+    }
+    let img = reader
         .decode()
         .map_err(|e| Error::Format(format!("{}: not a readable PNG or JPEG image ({e})", path.display())))?;
     let (width, height) = (img.width(), img.height());
@@ -41,6 +49,15 @@ pub fn read_image(path: &Path) -> Result<Decoded> {
         other => (3, Pixels::U16(other.into_rgb16().into_raw())),
     };
     Ok(Decoded { width, height, channels, pixels })
+}
+
+/// Whether a JPEG file ends with its end-of-image marker (FF D9), past any zero padding. The
+/// decoder fills the rows of a cut file with grey and reports nothing, so a third of a photo
+/// would pass as a whole one; a cut file ends in the entropy-coded data, where FF is always
+/// followed by 00 or a restart marker, never by D9.
+fn jpeg_is_complete(bytes: &[u8]) -> bool {
+    let end = bytes.iter().rposition(|&b| b != 0).map_or(0, |i| i + 1);
+    bytes[..end].ends_with(&[0xff, 0xd9])
 }
 
 /// Writes an 8- or 16-bit image (1–4 channels) as PNG, atomically: to a temporary file beside

@@ -37,6 +37,11 @@ const BUFFER: usize = 1 << 20;
 pub trait Scalar: bytemuck::Pod {
     /// The value with its bytes in little-endian order (a no-op on little-endian machines).
     fn to_le(self) -> Self;
+    /// Whether the value is finite (integers always are): a model holds no NaN or infinity, so
+    /// a file that does is corrupt, whatever its checksum says.
+    fn is_finite(&self) -> bool {
+        true
+    }
 }
 
 macro_rules! scalar_int {
@@ -47,10 +52,16 @@ impl Scalar for f32 {
     fn to_le(self) -> Self {
         f32::from_bits(self.to_bits().to_le())
     }
+    fn is_finite(&self) -> bool {
+        f32::is_finite(*self)
+    }
 }
 impl Scalar for f64 {
     fn to_le(self) -> Self {
         f64::from_bits(self.to_bits().to_le())
+    }
+    fn is_finite(&self) -> bool {
+        f64::is_finite(*self)
     }
 }
 impl<const N: usize> Scalar for [f32; N]
@@ -59,6 +70,9 @@ where
 {
     fn to_le(self) -> Self {
         self.map(Scalar::to_le)
+    }
+    fn is_finite(&self) -> bool {
+        self.iter().all(|x| x.is_finite())
     }
 }
 impl<const N: usize> Scalar for [u16; N]
@@ -335,10 +349,25 @@ impl<'a> Decoder<'a> {
         Ok(u64::from_le_bytes(self.array(what)?))
     }
     pub fn f32(&mut self, what: &str) -> Result<f32> {
-        Ok(f32::from_le_bytes(self.array(what)?))
+        let v = f32::from_le_bytes(self.array(what)?);
+        if !v.is_finite() {
+            return Err(self.corrupt(format!("{what} is not finite ({v})")));
+        }
+        Ok(v)
     }
     pub fn f64(&mut self, what: &str) -> Result<f64> {
-        Ok(f64::from_le_bytes(self.array(what)?))
+        let v = f64::from_le_bytes(self.array(what)?);
+        if !v.is_finite() {
+            return Err(self.corrupt(format!("{what} is not finite ({v})")));
+        }
+        Ok(v)
+    }
+    /// A `Format` error naming the first value of `v` that is not finite.
+    fn finite<T: Scalar + std::fmt::Debug>(&self, v: &[T], what: &str) -> Result<()> {
+        match v.iter().position(|x| !x.is_finite()) {
+            None => Ok(()),
+            Some(i) => Err(self.corrupt(format!("{what}: item {i} of {} is not finite ({:?})", v.len(), v[i]))),
+        }
     }
     /// A count of items of `item_bytes` bytes each, checked against the bytes that remain.
     pub fn len(&mut self, what: &str, item_bytes: u64) -> Result<usize> {
@@ -354,7 +383,7 @@ impl<'a> Decoder<'a> {
         }
     }
     /// `n` elements (their count known from elsewhere).
-    pub fn slice<T: Scalar>(&mut self, n: usize, what: &str) -> Result<Vec<T>> {
+    pub fn slice<T: Scalar + std::fmt::Debug>(&mut self, n: usize, what: &str) -> Result<Vec<T>> {
         let size = std::mem::size_of::<T>() as u64;
         self.check_fits(n as u64, size, what)?;
         self.take(n as u64 * size, what)?;
@@ -365,10 +394,11 @@ impl<'a> Decoder<'a> {
                 *x = x.to_le();
             }
         }
+        self.finite(&v, what)?;
         Ok(v)
     }
     /// A count and the elements.
-    pub fn vec<T: Scalar>(&mut self, what: &str) -> Result<Vec<T>> {
+    pub fn vec<T: Scalar + std::fmt::Debug>(&mut self, what: &str) -> Result<Vec<T>> {
         let n = self.len(what, std::mem::size_of::<T>() as u64)?;
         self.slice(n, what)
     }
@@ -482,7 +512,7 @@ mod tests {
         })?;
         e.section(*b"TWO_", |e| {
             e.vec(&[1u64, 2, u64::MAX])?;
-            e.vec::<f32>(&[0.5, f32::INFINITY])?;
+            e.vec::<f32>(&[0.5, 1e30])?;
             e.vec::<u8>(&[])
         })
     }
@@ -520,20 +550,28 @@ mod tests {
         let got = read_file(&path, read_sample).unwrap();
         assert_eq!(
             got,
-            (
-                7,
-                0xdead_beef,
-                -1.5,
-                Some(0.25),
-                None,
-                "grün".into(),
-                vec![1, 2, u64::MAX],
-                vec![0.5, f32::INFINITY],
-                vec![]
-            )
+            (7, 0xdead_beef, -1.5, Some(0.25), None, "grün".into(), vec![1, 2, u64::MAX], vec![0.5, 1e30], vec![])
         );
         // Only the file: no temporary left beside it.
         assert_eq!(std::fs::read_dir(&dir).unwrap().count(), 1);
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn non_finite_values_are_corrupt_whatever_the_checksum() {
+        let dir = scratch("finite");
+        let path = dir.join("a.vdt");
+        for (bad, want) in [
+            (vec![0.5, f32::NAN], "corrupt: f: item 1 of 2 is not finite (NaN)"),
+            (vec![f32::NEG_INFINITY], "corrupt: f: item 0 of 1 is not finite (-inf)"),
+        ] {
+            write_file(&path, |e| e.section(*b"TWO_", |e| e.vec::<f32>(&bad))).unwrap();
+            let m = format_error(read_file(&path, |d| d.section(*b"TWO_", |d| d.vec::<f32>("f"))));
+            assert!(m.contains(want), "{m}");
+        }
+        write_file(&path, |e| e.f64(f64::INFINITY)).unwrap();
+        let m = format_error(read_file(&path, |d| d.f64("depth")));
+        assert!(m.contains("corrupt: depth is not finite (inf)"), "{m}");
         std::fs::remove_dir_all(&dir).unwrap();
     }
 

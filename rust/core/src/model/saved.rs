@@ -389,6 +389,10 @@ fn read_pyramid(d: &mut Decoder<'_>, surface: &Surface, n: Option<u32>, what: &s
         let mask: Vec<u64> = d.slice(m * words, &w)?;
         let start: Vec<u64> = d.slice(m + 1, &w)?;
         let elements: Vec<[u16; 4]> = d.vec(&w)?;
+        // f16 bits: an all-ones exponent is an infinity or a NaN.
+        if let Some(i) = elements.iter().position(|e| e.iter().any(|&x| x & 0x7c00 == 0x7c00)) {
+            return Err(d.corrupt(format!("{w}: element {i} of {} is not finite", elements.len())));
+        }
         check_cells(d, &w, &keys, &provenance, surface.num_cells(k))?;
         let layer = DependentLayer { keys, provenance, mask, start, elements, n };
         if let Some(e) = layer.inconsistency() {
