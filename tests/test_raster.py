@@ -125,7 +125,7 @@ def test_coverage_and_background(sphere: vdtex.Surface) -> None:
 def test_bad_supersample(sphere: vdtex.Surface) -> None:
     cam = vdtex.Camera.look_at((0, 0, 4), (0, 0, 0), size=(16, 16))
     for s in (0, 5):
-        with pytest.raises(ValueError, match="supersample must be in 1..4"):
+        with pytest.raises(ValueError, match="supersample must be in 1..=4"):
             vdtex.rasterize(sphere, cam, supersample=s)
 
 

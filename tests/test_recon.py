@@ -326,7 +326,7 @@ def test_render_size_and_atlas_settings(sphere) -> None:
         vdtex.Model(sphere, texels_per_cell=0)
     with pytest.raises(ValueError, match="at most 16384"):
         vdtex.Model(sphere, texels_per_cell=10_000)
-    with pytest.raises(vdtex.CameraError, match="size"):
+    with pytest.raises(vdtex.InputError, match=r"size \(width\) must be in 1..="):
         m.render(cam, size=(0, 10))
 
 

@@ -177,7 +177,7 @@ def test_bad_arrays_raise_clear_errors() -> None:
         vdtex.Surface(v[:, :2], f)
     with pytest.raises(TypeError, match="integer"):
         vdtex.Surface(v, f.astype(float))
-    with pytest.raises(ValueError, match="layers must be in 0..12"):
+    with pytest.raises(ValueError, match="layers must be in 0..=12"):
         vdtex.Surface(v, f, layers=13)
     with pytest.raises(ValueError, match="layer must be in 0..=3"):
         vdtex.Surface(v, f, layers=3).cell_centers(4)

@@ -12,7 +12,16 @@ from ._vdtex import __version__
 from .blend import BlendFunction, BlendPoint
 from .camera import Camera
 from .capture import capture_model
-from .errors import CameraError, FormatError, GpuError, MemoryLimitError, MeshError, MeshWarning, VdtexError
+from .errors import (
+    CameraError,
+    FormatError,
+    GpuError,
+    InputError,
+    MemoryLimitError,
+    MeshError,
+    MeshWarning,
+    VdtexError,
+)
 from .gpu import gpu_info
 from .image import read_image, save_image
 from .layers import LayerChoice, auto_layers
@@ -32,6 +41,7 @@ __all__ = [
     "CameraError",
     "FormatError",
     "GpuError",
+    "InputError",
     "Layer",
     "LayerChoice",
     "MemoryLimitError",

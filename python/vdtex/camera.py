@@ -18,12 +18,16 @@ from . import _vdtex
 ArrayF = npt.NDArray[np.float64]
 
 
+# The largest image side: 2²⁰ pixels (the core's pixel indices and tiles stay well within range).
+MAX_SIZE = 1 << 20
+
+
 def _size(size: Sequence[int]) -> tuple[int, int]:
     if len(size) != 2:
         raise ValueError(f"size must be (width, height), got {size!r}")
     w, h = (int(s) for s in size)
-    if w <= 0 or h <= 0 or w != size[0] or h != size[1]:
-        raise _vdtex.CameraError(f"size must be two positive integers (width, height), got {tuple(size)!r}")
+    if not (0 < w <= MAX_SIZE and 0 < h <= MAX_SIZE) or w != size[0] or h != size[1]:
+        raise _vdtex.CameraError(f"size must be two integers in 1..={MAX_SIZE} (width, height), got {tuple(size)!r}")
     return w, h
 
 

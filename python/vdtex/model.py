@@ -34,7 +34,8 @@ import numpy as np
 import numpy.typing as npt
 
 from . import _vdtex
-from .camera import Camera
+from .camera import MAX_SIZE, Camera
+from .errors import InputError, integer
 from .gpu import ensure_runtime_dir
 from .surface import Surface
 from .view import Kind, View
@@ -180,13 +181,16 @@ class Model:
         c = tuple(float(x) for x in unseen_color)
         if len(c) != 3:
             raise ValueError(f"unseen_color must be (r, g, b), got {unseen_color!r}")
-        if texels_per_cell is not None and int(texels_per_cell) < 1:
-            raise ValueError(f"texels_per_cell must be at least 1 or None, got {texels_per_cell!r}")
         if isinstance(hemisphere, str) and hemisphere != "auto":
             raise ValueError(f'hemisphere must be an integer in 2..=32 or "auto", got {hemisphere!r}')
-        n = 0 if hemisphere == "auto" else int(hemisphere)
-        if n == 0 and hemisphere != "auto":
-            raise ValueError('hemisphere must be in 2..=32 (or "auto"), got 0')
+        n = 0 if hemisphere == "auto" else integer(hemisphere, "hemisphere", 2, 32)
+        supersample = integer(supersample, "supersample", 1, 4)
+        if texels_per_cell is not None:
+            texels_per_cell = integer(texels_per_cell, "texels_per_cell", 1, 1 << 16)
+        if dependent_layers is not None:
+            dependent_layers = integer(dependent_layers, "dependent_layers", 0, surface.layers)
+        if memory_limit is not None:
+            memory_limit = integer(memory_limit, "memory_limit (bytes)", 1, (1 << 64) - 1)
         self.surface = surface
         self._inner = _vdtex.Model(
             surface._inner,
@@ -377,13 +381,14 @@ class Model:
 
     def layer(self, k: int) -> Layer:
         """Layer k of the built model (materialised: dense arrays over all num_cells(k) cells)."""
+        k = integer(k, "k (layer)", 0, self.surface.layers)
         rgb, weight, prov = self._inner.layer(k)
         keys, dep, dprov = self._inner.dependent(k)
         return Layer(k, rgb, weight, prov, keys, dep, dprov)
 
     def provenance_counts(self, k: int) -> dict[str, int]:
         """Cells of layer k by provenance, without materialising the layer."""
-        counts = self._inner.provenance_counts(k)
+        counts = self._inner.provenance_counts(integer(k, "k (layer)", 0, self.surface.layers))
         return {p.name.lower(): int(counts[p.value]) for p in Provenance}
 
     @property
@@ -505,7 +510,7 @@ class Model:
         self._ensure_built()
         if out is not None:
             _check_out(out, self.atlas_size)
-        rgba, _, _ = self._inner.texture(camera._inner, _mode(mode), _vertices(vertices), threads, out)
+        rgba, _, _ = self._inner.texture(camera._inner, _mode(mode), _vertices(vertices), _threads(threads), out)
         return rgba
 
     def render(
@@ -534,8 +539,10 @@ class Model:
         self._ensure_built()
         ensure_runtime_dir()  # the GPU may not have been used yet (a loaded model)
         if size is not None:
-            size = (int(size[0]), int(size[1]))
-        return self._inner.render(camera._inner, _mode(mode), _vertices(vertices), size, threads)
+            if len(size) != 2:
+                raise InputError(f"size must be (width, height), got {size!r}")
+            size = (integer(size[0], "size (width)", 1, MAX_SIZE), integer(size[1], "size (height)", 1, MAX_SIZE))
+        return self._inner.render(camera._inner, _mode(mode), _vertices(vertices), size, _threads(threads))
 
     def export_obj(
         self,
@@ -726,9 +733,14 @@ def _blend_point(p: tuple[npt.ArrayLike, npt.ArrayLike, float]) -> BlendPoint:
     return BlendPoint(_vec3(position, "blend point position"), (dx, dy, dz), v)
 
 
+def _threads(threads: int | None) -> int | None:
+    """The thread count for the core: None (its default) or 1..=4096 (a pool per count is kept)."""
+    return None if threads is None else integer(threads, "threads", 1, 4096)
+
+
 def _mode(mode: str) -> str:
     if mode not in _MODES:
-        raise ValueError(f"mode must be one of {', '.join(map(repr, _MODES))}, got {mode!r}")
+        raise InputError(f"mode must be one of {', '.join(map(repr, _MODES))}, got {mode!r}")
     return mode
 
 

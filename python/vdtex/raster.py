@@ -9,6 +9,7 @@ import numpy.typing as npt
 
 from . import _vdtex
 from .camera import Camera
+from .errors import integer
 from .gpu import ensure_runtime_dir
 from .surface import Surface
 
@@ -63,10 +64,10 @@ def rasterize(surface: Surface, camera: Camera, *, supersample: int = 2, max_til
         Largest tile side; id buffers wider or taller (or beyond the adapter's texture limit) are
         drawn in tiles and stitched, never refused.
     """
-    if not 1 <= supersample <= 4:
-        raise ValueError(f"supersample must be in 1..4, got {supersample}")
+    supersample = integer(supersample, "supersample", 1, 4)
+    max_tile = integer(max_tile, "max_tile", 1, 1 << 16)
     ensure_runtime_dir()
-    cell, uv, depth = _vdtex.rasterize(surface._inner, camera._inner, int(supersample), int(max_tile))
+    cell, uv, depth = _vdtex.rasterize(surface._inner, camera._inner, supersample, max_tile)
     return Raster(cell, uv, depth, int(supersample))
 
 

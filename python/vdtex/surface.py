@@ -16,7 +16,7 @@ import numpy as np
 import numpy.typing as npt
 
 from . import _vdtex
-from .errors import MeshError, MeshWarning
+from .errors import MeshError, MeshWarning, integer
 
 F32 = npt.NDArray[np.float32]
 I64 = npt.NDArray[np.int64]
@@ -211,9 +211,7 @@ class Surface:
 def _layers(layers: int) -> int:
     if isinstance(layers, bool) or not isinstance(layers, (int, np.integer)):
         raise TypeError(f"layers must be an int, got {type(layers).__name__}")
-    if not 0 <= layers <= 12:
-        raise ValueError(f"layers must be in 0..12, got {layers}")
-    return int(layers)
+    return integer(layers, "layers", 0, 12)
 
 
 __all__ = ["Surface"]

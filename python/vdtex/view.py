@@ -16,6 +16,7 @@ import numpy.typing as npt
 
 from . import _vdtex
 from .camera import Camera
+from .errors import integer
 from .gpu import ensure_runtime_dir
 from .image import to_view_rgba
 from .surface import Surface
@@ -55,8 +56,7 @@ class View:
         if kind not in ("independent", "dependent", "both"):
             raise ValueError(f'kind must be "independent", "dependent" or "both", got {kind!r}')
         rgba = self._checked(image, mask, camera)
-        if not 1 <= supersample <= 4:
-            raise ValueError(f"supersample must be in 1..4, got {supersample}")
+        supersample = integer(supersample, "supersample", 1, 4)
         self.surface = surface
         self.camera = camera
         ensure_runtime_dir()
@@ -122,7 +122,7 @@ class View:
         mask : (m,) float32
             Mean α of the cell's id pixels: how much of the cell the view sees inside its mask.
         """
-        return self._inner.cell_colors(k)
+        return self._inner.cell_colors(integer(k, "k (layer)", 0, 64))
 
     def __repr__(self) -> str:
         w, h = self.camera.size

@@ -7,6 +7,8 @@
 use pyo3::create_exception;
 use pyo3::exceptions::{PyException, PyFileNotFoundError, PyOSError, PyValueError};
 use pyo3::prelude::*;
+use pyo3::sync::PyOnceLock;
+use pyo3::types::{PyDict, PyTuple, PyType};
 use vdtex_core::Error;
 
 create_exception!(_vdtex, VdtexError, PyException, "Base class of every vdtex error.");
@@ -21,13 +23,33 @@ create_exception!(
     "A build or view would need more memory than is available or allowed (memory_limit)."
 );
 
+/// `InputError(VdtexError, ValueError)`: an argument has the wrong shape, size or value. Two
+/// bases, so both `except ValueError` and `except VdtexError` catch it; `create_exception!`
+/// takes one, so the class is made by `type()` once.
+static INPUT_ERROR: PyOnceLock<Py<PyType>> = PyOnceLock::new();
+
+pub fn input_error(py: Python<'_>) -> PyResult<&Bound<'_, PyType>> {
+    let ty = INPUT_ERROR.get_or_try_init(py, || -> PyResult<Py<PyType>> {
+        let bases = PyTuple::new(py, [py.get_type::<VdtexError>(), py.get_type::<PyValueError>()])?;
+        let dict = PyDict::new(py);
+        dict.set_item("__module__", "vdtex.errors")?;
+        dict.set_item("__doc__", "An argument has the wrong shape, size or value (a ValueError).")?;
+        let t = py.get_type::<PyType>().call1(("InputError", bases, dict))?;
+        Ok(t.cast_into::<PyType>()?.unbind())
+    })?;
+    Ok(ty.bind(py))
+}
+
 pub fn to_py(e: Error) -> PyErr {
     let msg = e.to_string();
     match e {
+        Error::Value(_) => Python::attach(|py| match input_error(py) {
+            Ok(t) => PyErr::from_type(t.clone(), msg),
+            Err(e) => e,
+        }),
         Error::Mesh(_) => MeshError::new_err(msg),
         Error::Camera(_) => CameraError::new_err(msg),
         Error::Gpu(_) => GpuError::new_err(msg),
-        Error::Value(_) => PyValueError::new_err(msg),
         Error::Format(_) => FormatError::new_err(msg),
         Error::Memory(_) => MemoryLimitError::new_err(msg),
         Error::Io { source, .. } if source.kind() == std::io::ErrorKind::NotFound => PyFileNotFoundError::new_err(msg),
@@ -54,5 +76,6 @@ pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("GpuError", py.get_type::<GpuError>())?;
     m.add("FormatError", py.get_type::<FormatError>())?;
     m.add("MemoryLimitError", py.get_type::<MemoryLimitError>())?;
+    m.add("InputError", input_error(py)?)?;
     Ok(())
 }

@@ -1,0 +1,70 @@
+"""Numbers out of range name their parameter and its range (issue 14): an InputError, which is both
+a ValueError and a VdtexError — not PyO3's "out of range integral type conversion attempted"."""
+
+from __future__ import annotations
+
+import pickle
+
+import numpy as np
+import pytest
+from conftest import sphere_mesh
+
+import vdtex
+from vdtex.errors import InputError
+
+
+@pytest.fixture(scope="module")
+def built():
+    s = vdtex.Surface(*sphere_mesh(8, 8), layers=2)
+    cam = vdtex.Camera.look_at((0, 0, 3), (0, 0, 0), fov_y_deg=45, size=(32, 24))
+    m = vdtex.Model(s)
+    m.add_view(np.full((24, 32, 3), 0.5, np.float32), cam)
+    return s, cam, m.build()
+
+
+CASES = {
+    "hemisphere 2**40": (lambda s, c, m: vdtex.Model(s, hemisphere=2**40), r"hemisphere must be in 2..=32, got 10995"),
+    "hemisphere -1": (lambda s, c, m: vdtex.Model(s, hemisphere=-1), r"hemisphere must be in 2..=32, got -1"),
+    "supersample": (lambda s, c, m: vdtex.Model(s, supersample=-1), r"supersample must be in 1..=4"),
+    "texels_per_cell": (lambda s, c, m: vdtex.Model(s, texels_per_cell=2**40), r"texels_per_cell must be in 1..="),
+    "memory_limit": (lambda s, c, m: vdtex.Model(s, memory_limit=-1), r"memory_limit \(bytes\) must be in 1..="),
+    "dependent_layers": (lambda s, c, m: vdtex.Model(s, dependent_layers=-1), r"dependent_layers must be in 0..=2"),
+    "threads -1": (lambda s, c, m: m.render(c, threads=-1), r"threads must be in 1..=4096, got -1"),
+    "threads 2**70": (lambda s, c, m: m.texture(c, threads=2**70), r"threads must be in 1..=4096"),
+    "size": (lambda s, c, m: m.render(c, size=(2**33, 4)), r"size \(width\) must be in 1..=1048576, got 8589934592"),
+    "layer": (lambda s, c, m: m.layer(-1), r"k \(layer\) must be in 0..=2, got -1"),
+    "layer 2**70": (lambda s, c, m: m.provenance_counts(2**70), r"k \(layer\) must be in 0..=2"),
+    "max_tile": (lambda s, c, m: vdtex.rasterize(s, c, max_tile=-5), r"max_tile must be in 1..=65536, got -5"),
+    "rasterize supersample": (lambda s, c, m: vdtex.rasterize(s, c, supersample=2**40), r"supersample must be in"),
+    "surface layers": (lambda s, c, m: vdtex.Surface(*sphere_mesh(8, 8), layers=-1), r"layers must be in 0..=12"),
+    "cell_colors": (lambda s, c, m: m.views[0].cell_colors(-1), r"k \(layer\) must be in 0..="),
+}
+
+
+@pytest.mark.parametrize("case", list(CASES))
+def test_out_of_range_numbers_name_their_parameter(built, case) -> None:
+    call, match = CASES[case]
+    with pytest.raises(InputError, match=match) as info:
+        call(*built)
+    assert isinstance(info.value, ValueError) and isinstance(info.value, vdtex.VdtexError)
+
+
+def test_input_errors_from_the_core_are_the_same_class_and_pickle(built) -> None:
+    s, cam, m = built
+    with pytest.raises(InputError, match="mode must be one of"):
+        m.render(cam, "everything")  # type: ignore[arg-type]
+    with pytest.raises(InputError, match='partition must be "nearest", "ulr" or "delaunay"') as info:
+        vdtex.Model(s, partition="closest")  # type: ignore[arg-type]  # checked by the core
+    e = info.value
+    assert type(e) is vdtex.InputError and e.__module__ == "vdtex.errors"
+    back = pickle.loads(pickle.dumps(e))
+    assert type(back) is InputError and str(back) == str(e)
+
+
+def test_integers_must_be_integers(built) -> None:
+    s, cam, m = built
+    with pytest.raises(TypeError, match="threads must be an integer, got 1.5"):
+        m.render(cam, threads=1.5)  # type: ignore[arg-type]
+    with pytest.raises(TypeError, match="supersample must be an integer, got True"):
+        vdtex.Model(s, supersample=True)
+    assert vdtex.Model(s, hemisphere=np.int64(4)).hemisphere == 4
