@@ -217,3 +217,26 @@ def test_bad_obj_files_name_the_line(tmp_path) -> None:
         assert str(p) in str(e.value)
     with pytest.raises(FileNotFoundError, match="nowhere.obj"):
         vdtex.Surface.from_obj(tmp_path / "nowhere.obj")
+
+
+def test_obj_files_are_read_as_they_are_written(tmp_path) -> None:
+    """Faithful to the file (issue 14): a face of fewer than 3 vertices is an error naming its line
+    (it used to be dropped), unknown statements give one warning naming the first, and a stray
+    non-UTF-8 byte in a comment is no read error."""
+    quad = "v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\n"
+    p = tmp_path / "two.obj"
+    p.write_text(quad + "f 1 2 3 4\nf 1 3\n")
+    with pytest.raises(vdtex.MeshError, match=r"two.obj line 6: a face needs at least 3 vertices, found 2 \(`f 1 3`\)"):
+        vdtex.Surface.from_obj(p)
+    p = tmp_path / "odd.obj"
+    p.write_text(quad + "frobnicate 1 2\nf 1 2 3 4\nwat\n")
+    warning = r"ignored 2 unknown OBJ statement\(s\); the first, `frobnicate`, at line 5"
+    with pytest.warns(vdtex.MeshWarning, match=warning):
+        s = vdtex.Surface.from_obj(p)
+    assert s.num_base_cells == 1
+    p = tmp_path / "latin1.obj"
+    p.write_bytes(b"# mod\xe8le de test\ng caf\xe9\n" + quad.encode() + b"f 1 2 3 4\n")
+    assert vdtex.Surface.from_obj(p).num_base_cells == 1
+    p.write_bytes(quad.encode().replace(b"v 1 1 0", b"v 1 \xe9 0") + b"f 1 2 3 4\n")
+    with pytest.raises(vdtex.MeshError, match=r"line 3: expected a vertex"):
+        vdtex.Surface.from_obj(p)

@@ -24,6 +24,9 @@ pub struct MeshReport {
     pub zero_area_faces: usize,
     /// Edges shared by more than two faces; they become boundaries.
     pub non_manifold_edges: usize,
+    /// OBJ statements vdtex does not know (and ignores): how many, and the first one's line
+    /// number and keyword. Not saved with a model (it describes the file read).
+    pub unknown_statements: Option<(usize, usize, String)>,
 }
 
 impl MeshReport {
@@ -37,6 +40,11 @@ impl MeshReport {
             w.push(format!(
                 "{source}: {} edge(s) are shared by more than two faces (non-manifold); they are treated as boundaries",
                 self.non_manifold_edges
+            ));
+        }
+        if let Some((count, line, keyword)) = &self.unknown_statements {
+            w.push(format!(
+                "{source}: ignored {count} unknown OBJ statement(s); the first, `{keyword}`, at line {line}"
             ));
         }
         w
@@ -128,9 +136,14 @@ impl Mesh {
     pub fn from_obj(path: &Path) -> Result<(Mesh, MeshReport)> {
         let source = path.display().to_string();
         let bytes = std::fs::read(path).map_err(|e| Error::Io { path: path.to_path_buf(), source: e })?;
+        // tobj reads lines as UTF-8 and fails on any other byte, naming no line; a Latin-1 byte
+        // in a comment or a group name is no reason to refuse a mesh (one in a number still fails
+        // to parse, with its line).
+        let text = String::from_utf8_lossy(&bytes);
+        let unknown = scan_obj(&source, &text)?;
         let opts =
             tobj::LoadOptions { triangulate: false, single_index: false, ignore_points: true, ignore_lines: true };
-        let mut reader = std::io::BufReader::new(bytes.as_slice());
+        let mut reader = std::io::BufReader::new(text.as_bytes());
         let (models, _) = tobj::load_obj_buf(&mut reader, &opts, |_| Err(tobj::LoadError::OpenFileFailed))
             .map_err(|e| Error::Mesh(locate_obj_error(&source, &bytes, e)))?;
         // tobj re-indexes vertices per model (group / object / material); weld what models share.
@@ -174,7 +187,9 @@ impl Mesh {
         if indices.is_empty() {
             return Err(Error::Mesh(format!("{source}: the file has no faces (`f` lines)")));
         }
-        Mesh::new(positions, &offsets, &indices, &source)
+        let (mesh, mut report) = Mesh::new(positions, &offsets, &indices, &source)?;
+        report.unknown_statements = unknown;
+        Ok((mesh, report))
     }
 
     /// Counts undirected edges used by more than two faces.
@@ -201,6 +216,78 @@ pub fn newell_normal(positions: &[Vec3], poly: &[u32]) -> Vec3 {
         n += a.cross(b);
     }
     n
+}
+
+/// The statements of the OBJ format (geometry, grouping, display and free-form ones); others are
+/// counted and reported once.
+const OBJ_STATEMENTS: &[&str] = &[
+    "v",
+    "vt",
+    "vn",
+    "vp",
+    "f",
+    "l",
+    "p",
+    "o",
+    "g",
+    "s",
+    "mg",
+    "mtllib",
+    "usemtl",
+    "maplib",
+    "usemap",
+    "cstype",
+    "deg",
+    "bmat",
+    "step",
+    "curv",
+    "curv2",
+    "surf",
+    "parm",
+    "trim",
+    "hole",
+    "scrv",
+    "sp",
+    "end",
+    "con",
+    "bevel",
+    "c_interp",
+    "d_interp",
+    "lod",
+    "shadow_obj",
+    "trace_obj",
+    "call",
+    "csh",
+];
+
+/// What tobj passes over silently: a face with fewer than 3 corners is an error naming its line
+/// (tobj would drop it, and the mesh would lose a face without a word); unknown statements are
+/// returned as (count, first line, its keyword) for one warning.
+fn scan_obj(source: &str, text: &str) -> Result<Option<(usize, usize, String)>> {
+    let mut unknown: Option<(usize, usize, String)> = None;
+    for (n, line) in text.lines().enumerate() {
+        let mut words = line.split_whitespace();
+        let Some(keyword) = words.next() else { continue };
+        if keyword.starts_with('#') {
+            continue;
+        }
+        if keyword == "f" {
+            let corners = words.count();
+            if corners < 3 {
+                return Err(Error::Mesh(format!(
+                    "{source} line {}: a face needs at least 3 vertices, found {corners} (`{}`)",
+                    n + 1,
+                    line.trim()
+                )));
+            }
+        } else if !OBJ_STATEMENTS.contains(&keyword) {
+            match &mut unknown {
+                Some((count, _, _)) => *count += 1,
+                None => unknown = Some((1, n + 1, keyword.chars().take(40).collect())),
+            }
+        }
+    }
+    Ok(unknown)
 }
 
 /// tobj reports what failed but not where: find the first line that fails the same check.
@@ -277,7 +364,7 @@ mod tests {
         // Face 1 is collinear (zero area); faces 0, 2, 3 share edge (0, 1).
         let (m, r) = tri_mesh(&pos, &[&[0, 1, 3], &[0, 1, 2], &[1, 0, 4], &[0, 1, 5]]).unwrap();
         assert_eq!(m.num_faces(), 3);
-        assert_eq!(r, MeshReport { zero_area_faces: 1, non_manifold_edges: 1 });
+        assert_eq!(r, MeshReport { zero_area_faces: 1, non_manifold_edges: 1, unknown_statements: None });
         assert_eq!(r.warnings("m").len(), 2);
     }
 

@@ -284,7 +284,7 @@ fn read_mesh(d: &mut Decoder<'_>) -> Result<Surface> {
     if mesh.face_indices.len() != indices.len() {
         return Err(d.corrupt("saved mesh: it has faces that cleaning drops"));
     }
-    let report = MeshReport { zero_area_faces, non_manifold_edges };
+    let report = MeshReport { zero_area_faces, non_manifold_edges, unknown_statements: None };
     Surface::new(&mesh, report, layers).map_err(|e| d.corrupt(format!("saved mesh: {e}")))
 }
 
