@@ -85,6 +85,7 @@ def test_argument_errors_are_one_line(capsys: pytest.CaptureFixture[str], scene:
         (["render", "m.vdt", "--orbit", "4", "--mode", "shiny", "-o", "x"], "render", "--mode"),
         (["render", "m.vdt", "-o", "x"], "render", "--colmap"),
         (["render", "m.vdt", "--orbit", "zero", "-o", "x"], "render", "--orbit"),
+        (["render", "m.vdt", "--orbit", "4", "--up", "0,0,0", "-o", "x"], "render", "non-zero direction"),
         (["build", *capture_args(scene), "-o", "m.vdt", "--layers", "x"], "build", "--layers"),
         (["build", *capture_args(scene), "-o", "m.vdt", "--supersample", "9"], "build", "--supersample"),
         (["build", "--images", "i", "--mesh", "m.obj", "-o", "m.vdt"], "build", "--colmap"),

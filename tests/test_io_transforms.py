@@ -400,3 +400,9 @@ def test_image_size_differs_from_w_h(tmp_path: Path) -> None:
     (view,) = read_transforms(write(tmp_path, doc_with(w=20), {"a.png": rgb()}))
     with pytest.raises(FormatError, match=r"a\.png: image is 16x12 pixels but its camera in the model is 20x12"):
         _ = view.image
+
+
+def test_a_deeply_nested_file_is_a_format_error_naming_it(tmp_path: Path) -> None:
+    path = write(tmp_path, "[" * 100_000 + "]" * 100_000)
+    with pytest.raises(FormatError, match=r"transforms.json: nested too deeply"):
+        read_transforms(path)

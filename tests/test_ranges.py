@@ -68,3 +68,9 @@ def test_integers_must_be_integers(built) -> None:
     with pytest.raises(TypeError, match="supersample must be an integer, got True"):
         vdtex.Model(s, supersample=True)
     assert vdtex.Model(s, hemisphere=np.int64(4)).hemisphere == 4
+
+
+def test_string_vertices_say_vertices(built) -> None:
+    _, cam, m = built
+    with pytest.raises(InputError, match=r"vertices must be an array of numbers .*could not convert string"):
+        m.render(cam, vertices=[["a", "b", "c"]])

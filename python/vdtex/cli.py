@@ -152,6 +152,14 @@ def _vec3_arg(text: str) -> tuple[float, float, float]:
         raise argparse.ArgumentTypeError(str(e)) from None
 
 
+def _direction_arg(text: str) -> tuple[float, float, float]:
+    """A direction X,Y,Z: finite and not zero (an up axis of 0,0,0 has no direction)."""
+    v = _vec3_arg(text)
+    if not all(math.isfinite(x) for x in v) or math.hypot(*v) == 0.0:
+        raise argparse.ArgumentTypeError(f"expected a non-zero direction X,Y,Z, got {text!r}")
+    return v
+
+
 # ----- shared helpers ------------------------------------------------------------------------
 
 
@@ -823,7 +831,7 @@ def parser() -> argparse.ArgumentParser:
     )
     r.add_argument(
         "--up",
-        type=_vec3_arg,
+        type=_direction_arg,
         metavar="X,Y,Z",
         help="orbit up axis (default: the mean up direction of the cameras the model was built from, else 0,1,0)",
     )

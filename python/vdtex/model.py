@@ -758,7 +758,10 @@ def _check_out(out: object, size: int) -> None:
 def _vertices(vertices: npt.ArrayLike | None) -> npt.NDArray[np.float32] | None:
     if vertices is None:
         return None
-    v = np.ascontiguousarray(vertices, dtype=np.float32)
+    try:
+        v = np.ascontiguousarray(vertices, dtype=np.float32)
+    except (TypeError, ValueError) as e:
+        raise InputError(f"vertices must be an array of numbers of shape (num_input_vertices, 3) ({e})") from None
     if v.ndim != 2 or v.shape[1] != 3:
         raise ValueError(f"vertices must have shape (num_input_vertices, 3), got {v.shape}")
     return v

@@ -170,6 +170,8 @@ def _load(path: Path) -> dict[str, Any]:
         top = json.loads(text)
     except json.JSONDecodeError as err:
         raise FormatError(f"{path}:{err.lineno}:{err.colno}: not valid JSON: {err.msg}") from None
+    except RecursionError:
+        raise FormatError(f"{path}: nested too deeply to be a transforms.json (its arrays and objects)") from None
     if not isinstance(top, dict):
         raise FormatError(f"{path}: expected a JSON object with a 'frames' list, got a {type(top).__name__}")
     return top
