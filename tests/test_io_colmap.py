@@ -921,3 +921,17 @@ def test_real_model_converted_to_binary_reads_the_same(tmp_path: Path, name: str
     binary = read_colmap(tmp_path / "sparse", root / "images")
     assert len(text) == len(binary) > 0
     assert_same_views(text, binary)
+
+
+@pytest.mark.parametrize("name", ["../secret.png", "sub/../../secret.png", "/tmp/secret.png"])
+def test_an_image_name_that_leaves_the_images_folder_is_refused(tmp_path: Path, name: str) -> None:
+    """NAME is relative to --images: `../` or an absolute path would read files from elsewhere."""
+    root = make_model(tmp_path, images=f"7 1 0 0 0 0 0 5 2 {name}\n\n")
+    write_png(tmp_path / "secret.png", rgb())
+    with pytest.raises(FormatError, match=r"images.txt:\d+: image name .* leaves the images folder"):
+        read(root)
+    # Inside the folder, through a subfolder and back, is fine.
+    (tmp_path / "ok").mkdir()
+    root2 = make_model(tmp_path / "ok", images="7 1 0 0 0 0 0 5 2 sub/../b.png\n\n")
+    (root2 / "images" / "sub").mkdir()
+    assert [v.name for v in read(root2)] == ["sub/../b.png"]

@@ -74,3 +74,22 @@ def test_string_vertices_say_vertices(built) -> None:
     _, cam, m = built
     with pytest.raises(InputError, match=r"vertices must be an array of numbers .*could not convert string"):
         m.render(cam, vertices=[["a", "b", "c"]])
+
+
+def test_nan_uv_is_refused_where_it_cannot_be_clamped(built) -> None:
+    s, _, _ = built
+    with pytest.raises(InputError, match=r"uv must be finite .* at row 1"):
+        s.evaluate([0, 0], [[0.5, 0.5], [np.nan, 0.5]])
+    with pytest.raises(InputError, match=r"uv must be finite"):
+        s.cell_keys(1, [0], [[0.5, np.inf]])
+    p, _, _ = s.evaluate([0], [[2.0, -1.0]])  # finite values outside [0, 1]² are clamped
+    assert np.isfinite(p).all()
+
+
+def test_a_camera_that_sees_nothing_warns(built) -> None:
+    s, _, _ = built
+    away = vdtex.Camera.look_at((0, 0, 3), (0, 0, 6), fov_y_deg=45, size=(32, 24))
+    m = vdtex.Model(s)
+    with pytest.warns(vdtex.ViewWarning, match=r"the camera at \(0, 0, 3\) sees none of the surface"):
+        v = m.add_view(np.full((24, 32, 3), 0.5, np.float32), away)
+    assert v.num_samples == 0

@@ -21,6 +21,7 @@ from .errors import (
     MeshError,
     MeshWarning,
     VdtexError,
+    ViewWarning,
 )
 from .gpu import gpu_info
 from .image import read_image, save_image
@@ -53,6 +54,7 @@ __all__ = [
     "Surface",
     "VdtexError",
     "View",
+    "ViewWarning",
     "__version__",
     "auto_layers",
     "capture_model",

@@ -35,4 +35,8 @@ class MeshWarning(UserWarning):
     non-manifold edges treated as boundaries)."""
 
 
-__all__ += ["MeshWarning"]
+class ViewWarning(UserWarning):
+    """A view was added but adds nothing (its camera sees none of the surface)."""
+
+
+__all__ += ["MeshWarning", "ViewWarning"]

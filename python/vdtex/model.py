@@ -24,6 +24,7 @@ from __future__ import annotations
 import os
 import sys
 import time
+import warnings
 from collections.abc import Callable, Collection, Sequence
 from dataclasses import dataclass
 from enum import IntEnum
@@ -35,7 +36,7 @@ import numpy.typing as npt
 
 from . import _vdtex
 from .camera import MAX_SIZE, Camera
-from .errors import InputError, integer
+from .errors import InputError, ViewWarning, integer
 from .gpu import ensure_runtime_dir
 from .surface import Surface
 from .view import Kind, View
@@ -266,6 +267,13 @@ class Model:
         if not isinstance(fade, str):
             fade = np.ascontiguousarray(fade, np.float32)
         view = View(self.surface, image, camera, kind=kind, mask=mask, supersample=self.supersample)
+        if view.num_samples == 0:
+            pos = ", ".join(f"{x + 0.0:.4g}" for x in camera.position)  # + 0.0: no "-0"
+            warnings.warn(
+                f"the camera at ({pos}) sees none of the surface: this view adds nothing to the model",
+                ViewWarning,
+                stacklevel=2,
+            )
         vid = self._inner.add_view(view._inner, extreme_points, fade)
         self._views[vid] = view
         self._extremes[vid] = extreme_points  # type: ignore[assignment]

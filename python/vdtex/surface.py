@@ -16,7 +16,7 @@ import numpy as np
 import numpy.typing as npt
 
 from . import _vdtex
-from .errors import MeshError, MeshWarning, integer
+from .errors import InputError, MeshError, MeshWarning, integer
 
 F32 = npt.NDArray[np.float32]
 I64 = npt.NDArray[np.int64]
@@ -194,18 +194,27 @@ class Surface:
             Tangent is ∂P/∂u made orthogonal to the normal.
         """
         c = np.ascontiguousarray(cells, np.int64).reshape(-1)
-        q = np.ascontiguousarray(uv, np.float32).reshape(-1, 2) if np.size(uv) else np.zeros((0, 2), np.float32)
+        q = _uv(uv)
         out = self._inner.evaluate(c, q)
         return out[:, 0], out[:, 1], out[:, 2]
 
     def cell_keys(self, k: int, cells: npt.ArrayLike, uv: npt.ArrayLike) -> I64:
         """(n,) int64 layer-k keys of the points (cell, u, v); u = 1 and v = 1 belong to the last cell."""
         c = np.ascontiguousarray(cells, np.int64).reshape(-1)
-        q = np.ascontiguousarray(uv, np.float32).reshape(-1, 2) if np.size(uv) else np.zeros((0, 2), np.float32)
-        return self._inner.cell_keys(k, c, q)
+        return self._inner.cell_keys(k, c, _uv(uv))
 
     def __repr__(self) -> str:
         return f"Surface({self.num_base_cells} base cells, layers 0..{self.layers}, from {self.source})"
+
+
+def _uv(uv: npt.ArrayLike) -> npt.NDArray[np.float32]:
+    """(n, 2) float32 parameters; finite, since a NaN cannot be clamped into [0, 1]²."""
+    q = np.ascontiguousarray(uv, np.float32).reshape(-1, 2) if np.size(uv) else np.zeros((0, 2), np.float32)
+    bad = ~np.isfinite(q).all(axis=1)
+    if bad.any():
+        i = int(np.argmax(bad))
+        raise InputError(f"uv must be finite (it is clamped to [0, 1]²), got {q[i].tolist()} at row {i}")
+    return q
 
 
 def _layers(layers: int) -> int:

@@ -121,6 +121,13 @@ def read_colmap(
             raise FormatError(
                 f"{where}: invalid camera for image {entry.name!r} (CAMERA_ID {entry.camera_id}, {intr.where}): {err}"
             ) from err
+        # NAME is relative to the images folder: one that leaves it (`../`, an absolute path)
+        # would read any file the user can (symlinks inside the folder are the user's own).
+        inside = os.path.normpath(entry.name)
+        if os.path.isabs(inside) or inside == ".." or inside.startswith(".." + os.sep):
+            raise FormatError(
+                f"{where}: image name {entry.name!r} leaves the images folder {images}; COLMAP names are relative to it"
+            )
         image_path = images / entry.name
         if not image_path.is_file():
             raise FileNotFoundError(f"{where}: image {entry.name!r} not found: {image_path}")
