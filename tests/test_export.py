@@ -69,3 +69,36 @@ def test_bad_exports_leave_nothing_behind(model, tmp_path) -> None:
     with pytest.raises(ValueError, match="mode"):
         model.export_glb(tmp_path / "x.glb", cam(), mode="shiny")  # type: ignore[arg-type]
     assert not (tmp_path / "x.glb").exists()
+
+
+EXPORT_UNDER_A_SIZE_LIMIT = """
+import resource, signal, sys
+import vdtex
+signal.signal(signal.SIGXFSZ, signal.SIG_IGN)  # a write past the limit fails with EFBIG, as on a full disk
+resource.setrlimit(resource.RLIMIT_FSIZE, (4096, 4096))
+m = vdtex.Model.load(sys.argv[1])
+cam = vdtex.camera.orbit(1, radius=4.0, elevation_deg=10, size=(96, 96))[0]
+try:
+    m.export_obj(sys.argv[2], cam)
+    print("wrote")
+except OSError as e:
+    print("failed:", e)
+"""
+
+
+def test_an_export_that_runs_out_of_space_leaves_no_folder(model, tmp_path) -> None:
+    """Files may not grow past 4 KiB (RLIMIT_FSIZE, the way a full disk fails a write): the export
+    fails, and the folders it made for it are gone again; one that was there stays."""
+    import subprocess
+    import sys
+
+    saved = model.save(tmp_path / "m.vdt")
+    target = tmp_path / "new" / "deeper"
+    run = [sys.executable, "-c", EXPORT_UNDER_A_SIZE_LIMIT, str(saved), str(target)]
+    out = subprocess.run(run, capture_output=True, text=True, timeout=120).stdout
+    assert out.startswith("failed:") and "model.obj" in out, out
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["m.vdt"]
+    (tmp_path / "kept").mkdir()
+    run[-1] = str(tmp_path / "kept")
+    assert subprocess.run(run, capture_output=True, text=True, timeout=120).stdout.startswith("failed:")
+    assert (tmp_path / "kept").is_dir() and list((tmp_path / "kept").iterdir()) == []

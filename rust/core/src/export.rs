@@ -128,7 +128,25 @@ pub fn write_obj(folder: &Path, name: &str, mesh: &TexturedMesh, atlas: &AtlasIm
     check_name(name)?;
     check_mesh(mesh)?;
     check_atlas(atlas)?;
+    // The folders this creates, removed again if the export fails (a full disk left an empty
+    // folder behind).
+    let created =
+        folder.ancestors().take_while(|a| !a.as_os_str().is_empty() && !a.exists()).last().map(Path::to_path_buf);
     std::fs::create_dir_all(folder).map_err(io_err(folder))?;
+    let out = write_obj_set(folder, name, mesh, atlas);
+    if let (Err(_), Some(top)) = (&out, created) {
+        for dir in folder.ancestors() {
+            // Stops at the first folder that is not empty (or not ours).
+            if std::fs::remove_dir(dir).is_err() || dir == top {
+                break;
+            }
+        }
+    }
+    out
+}
+
+/// [`write_obj`]'s files, into an existing `folder`.
+fn write_obj_set(folder: &Path, name: &str, mesh: &TexturedMesh, atlas: &AtlasImage) -> Result<Vec<PathBuf>> {
     let obj = folder.join(format!("{name}.obj"));
     let mtl = folder.join(format!("{name}.mtl"));
     let png = folder.join(format!("{name}.png"));
