@@ -199,8 +199,22 @@ fn benches(c: &mut Criterion) {
         pyr.dependent_top,
         pyr.bytes() as f64 / (1 << 20) as f64
     );
+    // Held, the pyramid would be copied by the first re-image (it updates the model's in place).
+    drop(pyr);
     let photo = cap.views()[VIEWS + 3].view.clone();
     let photos = [image(97, SIZE), image(96, SIZE)];
+    // The first re-image of the view also records its terms (pyramid/terms.rs); the bench times
+    // the ones after it.
+    let cached = cap.cache_bytes();
+    let t0 = std::time::Instant::now();
+    photo.write().expect("lock").set_image(image(95, SIZE)).expect("image");
+    cap.build(&mut |_, _, _| {}).expect("build");
+    eprintln!(
+        "first re-image of the view {:.2} s; its terms {:.1} MiB (the views' cached lists {:.1} MiB)",
+        t0.elapsed().as_secs_f64(),
+        (cap.cache_bytes() - cached) as f64 / (1 << 20) as f64,
+        cached as f64 / (1 << 20) as f64
+    );
     g.bench_function("re-image one 1 MP dependent view of a capture and rebuild", |b| {
         b.iter_batched(
             || {

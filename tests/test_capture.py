@@ -176,9 +176,10 @@ def test_a_photo_feeds_both_pyramids(ball) -> None:
 @pytest.mark.parametrize("dependent_layers", [2, None])
 def test_re_imaging_a_dependent_view_equals_a_build_from_scratch(ball, dependent_layers) -> None:
     """Re-imaging dependent views (with and without a mask) re-splats their cells from the cached
-    lists and redoes what depends on them (with arrays up to layer 2; up to L, whose flood reaches
-    many rings, the dependent pyramid is splatted again whole); the result equals a model built
-    from scratch with the new images."""
+    lists, or replays the terms of a view re-imaged again, and redoes what depends on them (with
+    arrays up to layer 2; up to L, whose flood reaches many rings, the dependent pyramid is
+    splatted again whole); the result equals a model built from scratch with the new images, bit
+    for bit."""
     rng = np.random.default_rng(3)
     cams = [vdtex.camera.orbit(1, radius=3.0, elevation_deg=15, start_deg=a, size=SIZE)[0] for a in (0, 35, 70)]
     images = [field_image(ball, c, smooth) for c in cams]
@@ -189,7 +190,10 @@ def test_re_imaging_a_dependent_view_equals_a_build_from_scratch(ball, dependent
 
     m, views = model(images)
     m.build()
-    for step, (i, masked) in enumerate([(1, False), (1, True), (2, False)]):
+    # A view re-imaged again replays the terms recorded at its first re-image; a new mask, or
+    # another view, records them again.
+    steps = [(1, False), (1, False), (1, False), (1, True), (1, True), (2, False), (2, False), (1, False)]
+    for step, (i, masked) in enumerate(steps):
         img = rng.random((SIZE[1], SIZE[0], 4)).astype(np.float32)
         img[..., 3] = 1.0
         if masked:

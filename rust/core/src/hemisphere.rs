@@ -73,19 +73,53 @@ pub fn element_centre(n: u32, a: u32, b: u32) -> Vec2 {
 /// Bilinear weights of (s, t) in an n×n array, clamped at the borders: four (index, weight).
 #[inline]
 pub fn bilinear(n: u32, p: Vec2) -> [(usize, f32); 4] {
-    let f = |x: f32| ((x + 1.0) * 0.5 * n as f32 - 0.5).clamp(0.0, (n - 1) as f32);
-    let (fa, fb) = (f(p.x), f(p.y));
-    // fa, fb ≥ 0: truncation is the floor, without a libm call on baseline x86-64.
-    let (a0, b0) = (fa as u32, fb as u32);
-    let (a1, b1) = ((a0 + 1).min(n - 1), (b0 + 1).min(n - 1));
-    let (wa, wb) = (fa - a0 as f32, fb - b0 as f32);
-    let idx = |a: u32, b: u32| (a * n + b) as usize;
-    [
-        (idx(a0, b0), (1.0 - wa) * (1.0 - wb)),
-        (idx(a1, b0), wa * (1.0 - wb)),
-        (idx(a0, b1), (1.0 - wa) * wb),
-        (idx(a1, b1), wa * wb),
-    ]
+    Taps::new(n, p).weights(n)
+}
+
+/// The four taps of a bilinear lookup, kept compactly: the first tap's element, the step to
+/// the next row and column (0 at a border) and the fractions, from which [`bilinear`]'s
+/// weights follow with the same arithmetic.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Taps {
+    pub first: u16,
+    pub da: u8,
+    pub db: u8,
+    pub wa: f32,
+    pub wb: f32,
+}
+
+impl Taps {
+    /// No lookup (the element adds nothing).
+    pub const NONE: Taps = Taps { first: 0, da: u8::MAX, db: 0, wa: 0.0, wb: 0.0 };
+
+    #[inline]
+    pub fn is_none(&self) -> bool {
+        self.da == u8::MAX
+    }
+
+    #[inline]
+    pub fn new(n: u32, p: Vec2) -> Taps {
+        let f = |x: f32| ((x + 1.0) * 0.5 * n as f32 - 0.5).clamp(0.0, (n - 1) as f32);
+        let (fa, fb) = (f(p.x), f(p.y));
+        // fa, fb ≥ 0: truncation is the floor, without a libm call on baseline x86-64.
+        let (a0, b0) = (fa as u32, fb as u32);
+        let (a1, b1) = ((a0 + 1).min(n - 1), (b0 + 1).min(n - 1));
+        Taps {
+            first: (a0 * n + b0) as u16,
+            da: (a1 - a0) as u8,
+            db: (b1 - b0) as u8,
+            wa: fa - a0 as f32,
+            wb: fb - b0 as f32,
+        }
+    }
+
+    /// (element, weight) of the four taps, in the order (a0, b0), (a1, b0), (a0, b1), (a1, b1).
+    #[inline]
+    pub fn weights(self, n: u32) -> [(usize, f32); 4] {
+        let (i, da, db) = (self.first as usize, self.da as usize * n as usize, self.db as usize);
+        let (wa, wb) = (self.wa, self.wb);
+        [(i, (1.0 - wa) * (1.0 - wb)), (i + da, wa * (1.0 - wb)), (i + db, (1.0 - wa) * wb), (i + da + db, wa * wb)]
+    }
 }
 
 /// An n×n array expressed in `from`'s frame, resampled into `to`'s frame: each element of the
@@ -97,33 +131,51 @@ pub fn bilinear(n: u32, p: Vec2) -> [(usize, f32); 4] {
 /// outside the source's weighted elements (a capture's directions cover part of the disk) are
 /// zero without a gather.
 pub fn resample(src: &[[f32; 4]], from: &Frame, to: &Frame, n: u32, out: &mut [[f32; 4]]) {
-    let Some((lo, hi)) = support(src, n) else {
-        out.fill([0.0; 4]);
-        return;
-    };
+    for (o, p) in out.iter_mut().zip(lookups(src, from, to, n)) {
+        *o = match p {
+            Some(p) => lookup(src, n, p),
+            None => [0.0; 4],
+        };
+    }
+}
+
+/// The bilinear lookup of disk point `p` in `src` (n×n), taps summed in [`bilinear`]'s order.
+#[inline]
+pub fn lookup(src: &[[f32; 4]], n: u32, p: Vec2) -> [f32; 4] {
+    let mut v = [0.0f32; 4];
+    for (i, wt) in bilinear(n, p) {
+        for c in 0..4 {
+            v[c] += wt * src[i][c];
+        }
+    }
+    v
+}
+
+/// Per element of an array in `to`'s frame, the disk point of `src` (in `from`'s frame) that
+/// [`resample`] looks up; `None` where all four taps fall outside `src`'s support (the
+/// element is zero).
+pub fn lookups<'a>(
+    src: &[[f32; 4]],
+    from: &Frame,
+    to: &Frame,
+    n: u32,
+) -> impl ExactSizeIterator<Item = Option<Vec2>> + 'a {
+    let support = support(src, n);
     let basis = |f: &Frame| Mat3::from_cols(f.tangent, f.normal, f.tangent.cross(f.normal));
     // `to`-local → world → `from`-local.
     let m = basis(from).transpose() * basis(to);
     let scale = 0.5 * n as f32;
     let last = (n - 1) as f32;
-    for (o, &d) in out.iter_mut().zip(centre_directions(n)) {
+    centre_directions(n).iter().map(move |&d| {
+        let (lo, hi) = support?;
         let p = to_disk(m * d);
         // Continuous element coordinates of p, clamped (as `bilinear` computes them): its taps
         // with weight lie less than one element from them.
         let at = |x: f32| ((x + 1.0) * scale - 0.5).clamp(0.0, last);
         let (fa, fb) = (at(p.x), at(p.y));
-        if fa <= lo.0 - 1.0 || fa >= hi.0 + 1.0 || fb <= lo.1 - 1.0 || fb >= hi.1 + 1.0 {
-            *o = [0.0; 4];
-            continue;
-        }
-        let mut v = [0.0f32; 4];
-        for (i, wt) in bilinear(n, p) {
-            for c in 0..4 {
-                v[c] += wt * src[i][c];
-            }
-        }
-        *o = v;
-    }
+        let outside = fa <= lo.0 - 1.0 || fa >= hi.0 + 1.0 || fb <= lo.1 - 1.0 || fb >= hi.1 + 1.0;
+        (!outside).then_some(p)
+    })
 }
 
 /// The bounding box, in element coordinates (a, b), of the elements of `src` that hold weight

@@ -12,6 +12,7 @@ use crate::lod::Lod;
 use crate::partition::Rule;
 use crate::pyramid::fill::{self, BaseWeights, DependentPart, IndependentPart, Weighting};
 use crate::pyramid::splat::{self, SplatView, Strength, Validity};
+use crate::pyramid::terms::ViewTerms;
 use crate::pyramid::{DependentLayer, IndependentLayer, Pyramid, filter, flood, repaint, resplat, update};
 use crate::surface::Surface;
 use crate::view::{View, ViewKind};
@@ -198,6 +199,9 @@ pub struct Model {
     /// Where re-imaged views' part entries sit in the sums and layers (found on a view's first
     /// re-image, dropped at every full build, which may change both key sets).
     slots: HashMap<u64, repaint::Slots>,
+    /// The terms of the dependent view re-imaged last (its id), recorded at its first re-image
+    /// and replayed at the next ones; dropped at any other build.
+    terms: Option<(u64, ViewTerms)>,
     /// Render-time state: atlas, resolved tap values, coverage pyramid, blend function.
     render: render::RenderState,
     /// Set for a model loaded from a `.vdt` file: render-only, no source views.
@@ -234,6 +238,7 @@ impl Model {
             built_dependent: Vec::new(),
             refill: Default::default(),
             slots: HashMap::new(),
+            terms: None,
             loaded: None,
             estimate: Default::default(),
             layers_note: None,
@@ -463,9 +468,9 @@ impl Model {
         Ok(())
     }
 
-    /// Bytes of the views' cached contributions.
+    /// Bytes of the views' cached contributions (and of the re-imaged view's terms).
     pub fn cache_bytes(&self) -> usize {
-        self.cache.values().map(|c| c.parts.bytes()).sum()
+        self.cache.values().map(|c| c.parts.bytes()).sum::<usize>() + self.terms.as_ref().map_or(0, |t| t.1.bytes())
     }
 
     /// Builds (or updates) the pyramids.
@@ -473,6 +478,8 @@ impl Model {
         if let Some(p) = self.loaded_pyramid() {
             return Ok(p); // a loaded model is built and has nothing to rebuild from
         }
+        // Valid only for a re-image of its view alone (put back where nothing changed).
+        let terms = self.terms.take();
         let surface = self.surface.clone();
         let (n, layers) = (self.hemisphere()?, surface.layers());
         let extremes = self.resolve_extremes()?;
@@ -486,6 +493,7 @@ impl Model {
             .as_ref()
             .filter(|_| ids == self.built_views && stale.is_empty() && signature == self.built_dependent)
         {
+            self.terms = terms;
             progress("done", 1, 1);
             return Ok(p.clone()); // nothing changed since the last build
         }
@@ -497,7 +505,7 @@ impl Model {
             }
         }
         if self.pyramid.is_some() && ids == self.built_views {
-            if let Some(p) = self.resplat(&stale, &extremes, &signature)? {
+            if let Some(p) = self.resplat(&stale, &extremes, &signature, terms)? {
                 progress("views", total, total);
                 progress("done", 1, 1);
                 return Ok(p);
@@ -597,21 +605,59 @@ impl Model {
 
     /// Re-splats the cells of the views `stale` (ids) in `layers`, the last build's dependent
     /// pyramid, and what depends on them ([`resplat::resplat`]); `false` where that cannot be
-    /// done (the caller builds them again).
+    /// done (the caller builds them again). One view re-imaged replays `terms` (its terms,
+    /// recorded against `layers`) or, without them, records its terms where memory allows;
+    /// they are kept for its next re-image.
     fn resplat_in_place(
-        &self,
+        &mut self,
         layers: &mut [DependentLayer],
         extremes: &[Option<Resolved>],
         stale: &[u64],
+        terms: Option<(u64, ViewTerms)>,
     ) -> Result<bool> {
         if layers.first().is_none_or(|l| l.n != self.hemisphere().unwrap_or(0)) {
             return Ok(false);
         }
+        let rules = self.splat_rules()?;
+        let top = self.dependent_top();
         let views = self.splat_views(extremes)?;
         let at: Vec<usize> =
             views.iter().enumerate().filter(|(_, (id, _))| stale.contains(id)).map(|(i, _)| i).collect();
         let views: Vec<SplatView<'_>> = views.into_iter().map(|(_, v)| v).collect();
-        Ok(resplat::resplat(&self.surface, layers, &views, &at, self.dependent_top(), self.splat_rules()?))
+        let kept = terms.filter(|(id, _)| stale == [*id]);
+        let (done, terms) = match kept {
+            Some((id, t)) => {
+                let done =
+                    resplat::resplat(&self.surface, layers, &views, &at, top, rules, &mut resplat::Terms::Apply(&t));
+                (done, Some((id, t)))
+            }
+            None if at.len() == 1 && self.terms_fit(layers, &views, at[0])? => {
+                let mut t = ViewTerms::default();
+                let done = resplat::resplat(
+                    &self.surface,
+                    layers,
+                    &views,
+                    &at,
+                    top,
+                    rules,
+                    &mut resplat::Terms::Record(&mut t),
+                );
+                (done, Some((stale[0], t)))
+            }
+            None => (resplat::resplat(&self.surface, layers, &views, &at, top, rules, &mut resplat::Terms::None), None),
+        };
+        self.terms = terms.filter(|_| done);
+        Ok(done)
+    }
+
+    /// Whether recording the terms of view `v` (an index into `views`) fits in memory.
+    fn terms_fit(&self, layers: &[DependentLayer], views: &[SplatView<'_>], v: usize) -> Result<bool> {
+        let need: u64 =
+            views[v].parts.iter().filter_map(|p| layers.get(p.layer as usize).map(|l| ViewTerms::estimate(l, p))).sum();
+        let mut e = crate::memory::Estimate::default();
+        e.add("the model", self.resident_bytes()?);
+        e.add("the re-imaged view's terms", need);
+        Ok(e.check("recording the terms", need, self.settings.memory_limit, "").is_ok())
     }
 
     /// Updates the built pyramid when only the images of dependent views changed (the views
@@ -624,6 +670,7 @@ impl Model {
         stale: &[usize],
         extremes: &[Option<Resolved>],
         signature: &[(u64, u64, Resolved, FadeCurve)],
+        terms: Option<(u64, ViewTerms)>,
     ) -> Result<Option<Arc<Pyramid>>> {
         let same_validity = signature.len() == self.built_dependent.len()
             && signature.iter().zip(&self.built_dependent).all(|(a, b)| a.0 == b.0 && a.2 == b.2 && a.3 == b.3);
@@ -662,7 +709,7 @@ impl Model {
         };
         let dependent = if same_cells {
             let mut layers = Arc::try_unwrap(kept).unwrap_or_else(|a| (*a).clone());
-            if self.resplat_in_place(&mut layers, extremes, &stale_ids)? {
+            if self.resplat_in_place(&mut layers, extremes, &stale_ids, terms)? {
                 Arc::new(layers)
             } else {
                 self.dependent_pyramid(extremes)?
@@ -829,7 +876,7 @@ pub(crate) fn fill_gaps(
 /// The dependent pyramid from the dependent views' parts: their cells splatted into hemisphere
 /// arrays at every layer up to `top` ([`splat`]), then flooded and filtered top-down. It needs
 /// no independent colour. Layers above `top` stay empty.
-fn build_dependent(
+pub(crate) fn build_dependent(
     surface: &Surface,
     views: &[SplatView<'_>],
     n: u32,

@@ -5,6 +5,7 @@
 //! capture's directions usually cover a fraction of the disk, and f16 keeps 11 bits (≈ 66 dB).
 
 use half::f16;
+use half::slice::{HalfBitsSliceExt, HalfFloatSliceExt};
 
 /// One layer of hemisphere arrays, sparse in cells and in elements: cell `i` (key `keys[i]`)
 /// stores the elements whose bits are set in `mask[i·words..(i+1)·words]` (element e = a·n + b
@@ -89,6 +90,15 @@ impl DependentLayer {
         true
     }
 
+    /// Overwrites the colour P of stored element `at` (its strength a kept).
+    #[inline]
+    pub fn set_colour(&mut self, at: usize, rgb: [f32; 3]) {
+        let e = &mut self.elements[at];
+        for c in 0..3 {
+            e[c] = f16::from_f32(rgb[c]).to_bits();
+        }
+    }
+
     /// Appends the layers one after another (their keys ascending across them).
     pub fn concat(n: u32, parts: &[DependentLayer]) -> DependentLayer {
         let cells: usize = parts.iter().map(DependentLayer::len).sum();
@@ -145,15 +155,30 @@ impl DependentLayer {
 
     /// Cell `i` as a dense n² array (zeros where not stored).
     pub fn array_into(&self, i: usize, out: &mut [[f32; 4]]) {
-        out.fill([0.0; 4]);
-        let mut at = self.start[i] as usize;
-        for (wi, &word) in self.cell_mask(i).iter().enumerate() {
+        let (first, end) = (self.start[i] as usize, self.start[i + 1] as usize);
+        let count = end - first;
+        // Decoded at once (the f16 conversion is vectorised over a slice) into the front of
+        // `out`, then moved out to the elements' places from the last: the r-th stored element
+        // goes to an element e ≥ r, so nothing is overwritten before it is moved.
+        let bits: &[u16] = bytemuck::cast_slice(&self.elements[first..end]);
+        let floats: &mut [f32] = bytemuck::cast_slice_mut(&mut out[..count]);
+        bits.reinterpret_cast::<f16>().convert_to_f32_slice(floats);
+        let mut r = count;
+        for (wi, &word) in self.cell_mask(i).iter().enumerate().rev() {
             let mut bits = word;
             while bits != 0 {
-                let b = bits.trailing_zeros() as usize;
-                out[wi * 64 + b] = decode(self.elements[at]);
-                at += 1;
-                bits &= bits - 1;
+                let b = 63 - bits.leading_zeros() as usize;
+                let e = wi * 64 + b;
+                r -= 1;
+                out[e] = out[r];
+                bits &= !(1u64 << b);
+            }
+        }
+        // Zero what is not stored (the front held the decoded values).
+        let mask = self.cell_mask(i);
+        for (e, o) in out.iter_mut().enumerate() {
+            if mask[e / 64] >> (e % 64) & 1 == 0 {
+                *o = [0.0; 4];
             }
         }
     }

@@ -5,8 +5,11 @@
 
 use super::flood::{sort_dependent, sort_independent};
 use super::{Arrays, DependentLayer, IndependentLayer, cell_area, cell_frame, provenance};
-use crate::hemisphere::resample;
+use crate::hemisphere::{Taps, lookups, resample};
 use crate::surface::Surface;
+use glam::Vec4;
+use half::f16;
+use half::slice::{HalfBitsSliceExt, HalfFloatSliceExt};
 use rayon::prelude::*;
 
 /// Parents (at layer k) of `fine_keys` that `coarse` lacks.
@@ -133,6 +136,189 @@ pub fn filtered_dependent(surface: &Surface, fine: &DependentLayer, p: u64, k: u
     // cell's independent colour.
     let inv = 1.0 / area_all.max(f32::MIN_POSITIVE);
     num.iter_mut().for_each(|s| *s = s.map(|v| v * inv));
+}
+
+/// What refiltering the dependent cells `parents` of a layer needs besides their children's
+/// elements, found once: for a view re-imaged again, whose children change colour only (their
+/// weighted elements and strengths stay, and so do the parents'). Per parent its children's
+/// indices and areas, and per stored element the disk point each child is looked up at: the
+/// numbers [`filtered_dependent`] computes, so the colours it writes are bit for bit the same.
+#[derive(Debug, Default)]
+pub struct Refilter {
+    /// Per parent: its index in the coarse layer and 1 / the children's total area.
+    parents: Vec<(u32, f32)>,
+    /// Per parent, each child's index in the fine layer (`u32::MAX`: none) and area.
+    children: Vec<[(u32, f32); 4]>,
+    /// Per parent, its first lookup (the lookup count appended).
+    start: Vec<u32>,
+    /// Per stored element of a parent, per child with data (in child order): the taps looked
+    /// up, [`Taps::NONE`] where the child adds nothing there.
+    points: Vec<Taps>,
+}
+
+const NO_CHILD: u32 = u32::MAX;
+
+impl Refilter {
+    /// The plan of the (filtered) cells `parents` of `coarse` (layer k) from `fine`; `None`
+    /// where it would not fit the u32 offsets.
+    pub fn new(
+        surface: &Surface,
+        fine: &DependentLayer,
+        coarse: &DependentLayer,
+        parents: &[u64],
+        k: u32,
+    ) -> Option<Refilter> {
+        let n = fine.n;
+        let n2 = (n * n) as usize;
+        // Runs of parents in parallel, each a plan of its own, joined in order.
+        let made: Vec<Option<Refilter>> = parents
+            .par_chunks(128)
+            .map_init(
+                || (vec![[0.0f32; 4]; n2], [(); 4].map(|()| Vec::with_capacity(n2))),
+                |(src, per_child), ps| {
+                    let mut out = Refilter { start: vec![0], ..Default::default() };
+                    for &p in ps {
+                        let i = coarse.find(p)?;
+                        let to = cell_frame(surface, p, k);
+                        let mut children = [(NO_CHILD, 0.0f32); 4];
+                        let mut area_all = 0.0f32;
+                        let mut have = 0;
+                        for q in 0..4u64 {
+                            let child = (p << 2) | q;
+                            let a = cell_area(surface, child, k + 1);
+                            area_all += a;
+                            children[q as usize].1 = a;
+                            if let Some(c) = fine.find(child) {
+                                children[q as usize].0 = u32::try_from(c).ok()?;
+                                fine.array_into(c, src);
+                                per_child[have].clear();
+                                per_child[have].extend(lookups(src, &cell_frame(surface, child, k + 1), &to, n));
+                                have += 1;
+                            }
+                        }
+                        let inv = 1.0 / area_all.max(f32::MIN_POSITIVE);
+                        for e in stored(coarse, i) {
+                            for l in &per_child[..have] {
+                                out.points.push(l[e].map_or(Taps::NONE, |v| Taps::new(n, v)));
+                            }
+                        }
+                        out.parents.push((u32::try_from(i).ok()?, inv));
+                        out.children.push(children);
+                        out.start.push(out.points.len() as u32);
+                    }
+                    Some(out)
+                },
+            )
+            .collect();
+        let mut out = Refilter { start: vec![0], ..Default::default() };
+        for m in made {
+            let m = m?;
+            let offset = *out.start.last()?;
+            out.parents.extend_from_slice(&m.parents);
+            out.children.extend_from_slice(&m.children);
+            out.points.extend_from_slice(&m.points);
+            for &s in &m.start[1..] {
+                out.start.push(offset.checked_add(s)?);
+            }
+        }
+        Some(out)
+    }
+
+    /// Parents it redoes.
+    pub fn len(&self) -> usize {
+        self.parents.len()
+    }
+    pub fn is_empty(&self) -> bool {
+        self.parents.is_empty()
+    }
+
+    pub fn bytes(&self) -> usize {
+        self.parents.len() * (8 + 32 + 4) + self.points.len() * std::mem::size_of::<Taps>()
+    }
+
+    /// Writes the parents' colours in `coarse` from the children in `fine` as they are now.
+    pub fn apply(&self, fine: &DependentLayer, coarse: &mut DependentLayer) {
+        const RUN: usize = 128;
+        let n = fine.n;
+        let n2 = (n * n) as usize;
+        // Runs of parents in parallel, each writing its own span of the coarse elements (the
+        // parents ascend, and so do their elements).
+        let mut runs: Vec<(usize, usize, &mut [[u16; 4]])> = Vec::new();
+        let (mut rest, mut offset) = (&mut coarse.elements[..], 0usize);
+        for first in (0..self.parents.len()).step_by(RUN) {
+            let last = (first + RUN).min(self.parents.len());
+            let lo = coarse.start[self.parents[first].0 as usize] as usize;
+            let hi = coarse.start[self.parents[last - 1].0 as usize + 1] as usize;
+            let (_, tail) = std::mem::take(&mut rest).split_at_mut(lo - offset);
+            let (span, tail) = tail.split_at_mut(hi - lo);
+            (rest, offset) = (tail, hi);
+            runs.push((first, last, span));
+        }
+        let starts = &coarse.start;
+        runs.into_par_iter().for_each_init(
+            || (vec![vec![[0.0f32; 4]; n2]; 4], Vec::new(), Vec::new()),
+            |(src, rgb, bits), (first, last, span)| {
+                rgb.clear();
+                // Other cells' elements lie between the parents': each parent's own place.
+                let mut places: Vec<(usize, usize)> = Vec::with_capacity(last - first);
+                let base = starts[self.parents[first].0 as usize] as usize;
+                for j in first..last {
+                    let (i, inv) = self.parents[j];
+                    let mut have = 0;
+                    let mut weight = [0.0f32; 4];
+                    for &(c, a) in &self.children[j] {
+                        if c != NO_CHILD {
+                            fine.array_into(c as usize, &mut src[have]);
+                            weight[have] = a;
+                            have += 1;
+                        }
+                    }
+                    let count = (starts[i as usize + 1] - starts[i as usize]) as usize;
+                    places.push((starts[i as usize] as usize - base, count));
+                    let points = &self.points[self.start[j] as usize..self.start[j + 1] as usize];
+                    debug_assert_eq!(points.len(), count * have);
+                    for e in points.chunks_exact(have.max(1)).take(count) {
+                        // `filtered_dependent`'s sums, lane by lane (the strengths, lane 3, stay).
+                        let mut num = Vec4::ZERO;
+                        for (q, p) in e.iter().enumerate() {
+                            if p.is_none() {
+                                continue; // a zero element: adds nothing
+                            }
+                            let mut t = Vec4::ZERO;
+                            for (at, wt) in p.weights(n) {
+                                t += wt * Vec4::from_array(src[q][at]);
+                            }
+                            num += weight[q] * t;
+                        }
+                        rgb.extend_from_slice(&(num * inv).to_array()[..3]);
+                    }
+                }
+                bits.clear();
+                bits.resize(rgb.len(), 0u16);
+                bits.reinterpret_cast_mut::<f16>().convert_from_f32_slice(rgb);
+                let mut b = bits.chunks_exact(3);
+                for (at, count) in places {
+                    for (el, b) in span[at..at + count].iter_mut().zip(&mut b) {
+                        el[..3].copy_from_slice(b);
+                    }
+                }
+            },
+        );
+    }
+}
+
+/// The elements cell `i` of `layer` stores, in order.
+fn stored(layer: &DependentLayer, i: usize) -> impl Iterator<Item = usize> + '_ {
+    layer.cell_mask(i).iter().enumerate().flat_map(|(w, &word)| {
+        let mut bits = word;
+        std::iter::from_fn(move || {
+            (bits != 0).then(|| {
+                let b = bits.trailing_zeros() as usize;
+                bits &= bits - 1;
+                w * 64 + b
+            })
+        })
+    })
 }
 
 #[cfg(test)]

@@ -16,6 +16,7 @@ pub mod missed;
 pub mod repaint;
 pub mod resplat;
 pub mod splat;
+pub mod terms;
 pub mod update;
 pub mod upsample;
 

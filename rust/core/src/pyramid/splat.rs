@@ -78,12 +78,34 @@ pub fn shown(e: [f32; 4], indep: [f32; 3]) -> [f32; 3] {
 /// and strength A (Σ f·m or Σ f·share·m).
 #[inline]
 pub fn element(c: [f32; 3], w: f32, a: f32) -> [f32; 4] {
+    match scale(w, a) {
+        Some((s, a)) => [c[0] * s, c[1] * s, c[2] * s, a],
+        None => [0.0; 4],
+    }
+}
+
+/// The factor s that turns an element's colour sum C into P = s·C, and its stored strength
+/// min(A, 1); `None` for an element without weight.
+#[inline]
+pub fn scale(w: f32, a: f32) -> Option<(f32, f32)> {
     if w <= 0.0 || a <= 0.0 {
-        return [0.0; 4];
+        return None;
     }
     let a = a.min(1.0);
-    let s = a / w;
-    [c[0] * s, c[1] * s, c[2] * s, a]
+    Some((a / w, a))
+}
+
+/// What a cell's colour sums are made of, term by term, as [`splat_cells`] adds them (for
+/// [`super::terms`]); `()` records nothing.
+pub trait Tape {
+    /// View `v`'s term `prod` = f·w·(m·rgb), with `fw` = f·w, is about to be added to the colour
+    /// sum `acc` of element `e`.
+    fn term(&mut self, e: usize, v: u32, fw: f32, prod: [f32; 3], acc: [f32; 3]);
+}
+
+impl Tape for () {
+    #[inline(always)]
+    fn term(&mut self, _: usize, _: u32, _: f32, _: [f32; 3], _: [f32; 3]) {}
 }
 
 /// Disk position of the direction from `p` towards `target`, in `frame`.
@@ -170,7 +192,18 @@ pub fn splat_layer(
                         continue;
                     }
                     let key = a + off as u64;
-                    splat_cell(surface, views, &lists, &refs[s..e], key, k, (strength, reach, rule), &centres, scratch);
+                    splat_cell(
+                        surface,
+                        views,
+                        &lists,
+                        &refs[s..e],
+                        key,
+                        k,
+                        (strength, reach, rule),
+                        &centres,
+                        scratch,
+                        &mut (),
+                    );
                     out.push(key, &scratch.arr, provenance::VIEW);
                 }
                 (scratch.count, scratch.refs) = (count, refs);
@@ -183,40 +216,64 @@ pub fn splat_layer(
 
 /// The arrays of the cells `keys` (ascending, each with an entry of some view) of dependent
 /// layer k, exactly as [`splat_layer`] makes them: for re-splatting the cells of re-imaged views
-/// in place. Dense n² arrays, in the order of `keys`.
+/// in place. Dense n² arrays, in the order of `keys`. `tape(i)` records the sums of cell
+/// `keys[i]` as they are made, `done(i, tape, arr, sums)` sees each made array with its
+/// per-element sums (C, W, A).
 #[allow(clippy::too_many_arguments)]
-pub fn splat_cells(
+pub fn splat_cells<T: Tape + Send, R: Send>(
     surface: &Surface,
     views: &[SplatView<'_>],
     keys: &[u64],
     k: u32,
     n: u32,
-    strength: Strength,
-    reach: f32,
-    rule: Rule,
-) -> Vec<Vec<[f32; 4]>> {
+    (strength, reach, rule): (Strength, f32, Rule),
+    tape: impl Fn() -> T + Sync + Send,
+    done: impl Fn(usize, &mut T, &[[f32; 4]], &[([f32; 3], f32, f32)]) -> R + Sync + Send,
+) -> Vec<R> {
     let lists: Vec<Option<&DependentPart>> =
         views.iter().map(|v| v.parts.iter().find(|p| p.layer == k && !p.entries.is_empty())).collect();
     let centres: Vec<Vec2> = (0..n)
         .flat_map(|a| (0..n).map(move |b| hemisphere::clamp_to_disk(hemisphere::element_centre(n, a, b))))
         .collect();
-    keys.par_chunks(64)
+    const BATCH: usize = 64;
+    keys.par_chunks(BATCH)
+        .enumerate()
         .map_init(
-            || Scratch::new(n),
-            |scratch, ks| {
+            || (Scratch::new(n), tape(), vec![0usize; lists.len()]),
+            |(scratch, tape, cursor), (c, ks)| {
+                // Each view's first entry at or after the batch, then merge walks (the keys and
+                // the entries ascend).
+                for (at, l) in cursor.iter_mut().zip(&lists) {
+                    *at = l.map_or(0, |p| p.entries.partition_point(|e| e.0 < ks[0]));
+                }
+                let mut refs: Vec<(u32, u32)> = Vec::with_capacity(lists.len());
                 ks.iter()
-                    .map(|&key| {
+                    .enumerate()
+                    .map(|(i, &key)| {
                         // The cell's (view, entry) pairs in view order, as the CSR of splat_layer.
-                        let refs: Vec<(u32, u32)> = lists
-                            .iter()
-                            .enumerate()
-                            .filter_map(|(v, l)| {
-                                let i = (*l)?.entries.binary_search_by_key(&key, |e| e.0).ok()?;
-                                Some((v as u32, i as u32))
-                            })
-                            .collect();
-                        splat_cell(surface, views, &lists, &refs, key, k, (strength, reach, rule), &centres, scratch);
-                        scratch.arr.clone()
+                        refs.clear();
+                        for (v, (at, l)) in cursor.iter_mut().zip(&lists).enumerate() {
+                            let Some(p) = l else { continue };
+                            while *at < p.entries.len() && p.entries[*at].0 < key {
+                                *at += 1;
+                            }
+                            if *at < p.entries.len() && p.entries[*at].0 == key {
+                                refs.push((v as u32, *at as u32));
+                            }
+                        }
+                        splat_cell(
+                            surface,
+                            views,
+                            &lists,
+                            &refs,
+                            key,
+                            k,
+                            (strength, reach, rule),
+                            &centres,
+                            scratch,
+                            tape,
+                        );
+                        done(c * BATCH + i, tape, &scratch.arr, &scratch.acc)
                     })
                     .collect::<Vec<_>>()
             },
@@ -234,8 +291,9 @@ struct Scratch {
     acc: Vec<([f32; 3], f32, f32)>,
     arr: Vec<[f32; 4]>,
     disk: Vec<Vec2>,
-    /// The partition's members: entry [m·rgb, m], colour weight and strength per unit of fade.
-    members: Vec<([f32; 4], f32, f32)>,
+    /// The partition's members: view, entry [m·rgb, m], colour weight and strength per unit
+    /// of fade.
+    members: Vec<(u32, [f32; 4], f32, f32)>,
 }
 
 impl Scratch {
@@ -253,6 +311,21 @@ impl Scratch {
     }
 }
 
+/// Adds view `v`'s entry `e` = [m·rgb, m] with fade `f`, colour weight `w` and strength `a`
+/// to the sums of element `el`, telling `tape`.
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn add(acc: &mut ([f32; 3], f32, f32), el: usize, v: u32, f: f32, e: &[f32; 4], w: f32, a: f32, tape: &mut impl Tape) {
+    let fw = f * w;
+    let prod = [fw * e[0], fw * e[1], fw * e[2]];
+    tape.term(el, v, fw, prod, acc.0);
+    for ch in 0..3 {
+        acc.0[ch] += prod[ch];
+    }
+    acc.1 += fw * e[3];
+    acc.2 += f * a * e[3];
+}
+
 /// One cell's array into `scratch.arr` from its views' entries `cell` ((view, entry index)).
 #[allow(clippy::too_many_arguments)]
 fn splat_cell(
@@ -265,19 +338,12 @@ fn splat_cell(
     (strength, reach, rule): (Strength, f32, Rule),
     centres: &[Vec2],
     scratch: &mut Scratch,
+    tape: &mut impl Tape,
 ) {
     let (c, ci, cj) = crate::cells::unkey(key, k);
     let p = surface.point(c, centre_uv(k, ci, cj));
     let frame = cell_frame(surface, key, k);
     scratch.acc.iter_mut().for_each(|a| *a = ([0.0; 3], 0.0, 0.0));
-    // e = [m·rgb, m]: adds fade × colour weight w to the colour sums and fade × strength a.
-    let add = |acc: &mut ([f32; 3], f32, f32), f: f32, e: &[f32; 4], w: f32, a: f32| {
-        for ch in 0..3 {
-            acc.0[ch] += f * w * e[ch];
-        }
-        acc.1 += f * w * e[3];
-        acc.2 += f * a * e[3];
-    };
     // A view's colour weight and strength per unit of fade and mask.
     let weights = |v: u32, partition: bool| -> (f32, f32) {
         let share = lists[v as usize].expect("a view with an entry has a part").share;
@@ -294,21 +360,25 @@ fn splat_cell(
         let e = lists[v as usize].expect("a view with an entry has a part").entries[i as usize].1;
         let (w, a) = weights(v, false);
         match view.validity {
-            Validity::Whole => scratch.acc.iter_mut().for_each(|acc| add(acc, 1.0, &e, w, a)),
+            Validity::Whole => {
+                for (el, acc) in scratch.acc.iter_mut().enumerate() {
+                    add(acc, el, v, 1.0, &e, w, a, tape);
+                }
+            }
             Validity::Polygon(points, curve) => {
                 let q0 = disk_towards(&frame, p, view.eye);
                 let poly: Vec<Vec2> = points.iter().map(|&x| disk_towards(&frame, p, x)).collect();
-                for (acc, &at) in scratch.acc.iter_mut().zip(centres) {
+                for (el, (acc, &at)) in scratch.acc.iter_mut().zip(centres).enumerate() {
                     let f = fade(&poly, q0, at, curve);
                     if f > 0.0 {
-                        add(acc, f, &e, w, a);
+                        add(acc, el, v, f, &e, w, a, tape);
                     }
                 }
             }
             Validity::Partition => {
                 scratch.disk.push(disk_towards(&frame, p, view.eye));
                 let (w, a) = weights(v, true);
-                scratch.members.push((e, w, a));
+                scratch.members.push((v, e, w, a));
             }
         }
     }
@@ -329,7 +399,7 @@ fn splat_cell(
                 .fold((Vec2::splat(f32::MAX), Vec2::splat(f32::MIN)), |(l, h), q| (l.min(*q), h.max(*q)));
             (lo - Vec2::splat(reach_disk), hi + Vec2::splat(reach_disk))
         };
-        for (acc, &at) in scratch.acc.iter_mut().zip(centres) {
+        for (el, (acc, &at)) in scratch.acc.iter_mut().zip(centres).enumerate() {
             if at.x < lo.x || at.y < lo.y || at.x > hi.x || at.y > hi.y {
                 continue;
             }
@@ -337,8 +407,8 @@ fn splat_cell(
                 if owner == GHOST || f <= 0.0 {
                     continue;
                 }
-                let (e, w, a) = scratch.members[owner as usize];
-                add(acc, f, &e, w, a);
+                let (v, e, w, a) = scratch.members[owner as usize];
+                add(acc, el, v, f, &e, w, a, tape);
             }
         }
     }
