@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import io
 import json
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -176,6 +177,40 @@ def test_eval_prints_scores_and_writes_side_by_sides(
     # -q: the table still prints, the progress does not
     code, out, err = run(capsys, "-q", "eval", *capture_args(scene), "--holdout", "4", "--layers", "2", "-o", out_dir)
     assert code == 0 and err == "" and out.count("\n") == 4
+
+
+def test_eval_on_a_separate_held_out_set_scores_what_holdout_scores(
+    capsys: pytest.CaptureFixture[str], scene: dict[str, Path], tmp_path: Path
+) -> None:
+    """`--heldout-colmap/--heldout-images`: the capture's views 0 and 4 as a COLMAP model of their
+    own, the others as the capture, score exactly what `--holdout 4` scores on the whole."""
+    lines = (scene["sparse"] / "images.txt").read_text().splitlines()
+    pairs = [lines[i : i + 2] for i in range(1, len(lines), 2)]
+    held = ("000.png", "004.png")
+    for name, want in (("train", False), ("held", True)):
+        (tmp_path / name).mkdir()
+        shutil.copy(scene["sparse"] / "cameras.txt", tmp_path / name / "cameras.txt")
+        chosen = [line for pair in pairs if (pair[0].split()[-1] in held) == want for line in pair]
+        (tmp_path / name / "images.txt").write_text("\n".join(["# subset", *chosen]) + "\n")
+    common = ["--mesh", scene["mesh.obj"], "--masks", scene["masks"], "--layers", "3", "--dependent", "all"]
+
+    def scores(*args: object) -> dict[str, tuple[str, str]]:
+        code, out, err = run(capsys, "-q", "eval", *args, *common, "-o", tmp_path / "out")
+        assert code == 0, err
+        rows = [line.split() for line in out.splitlines()[1:]]  # "# view PSNR SSIM …", "mean PSNR SSIM"
+        return {t[0]: (t[1], t[2]) for t in (r if r[0] == "mean" else r[1:] for r in rows)}
+
+    whole = scores("--colmap", scene["sparse"], "--images", scene["images"], "--holdout", "4")
+    apart = scores(
+        "--colmap", tmp_path / "train", "--images", scene["images"],
+        "--heldout-colmap", tmp_path / "held", "--heldout-images", scene["images"],
+    )  # fmt: skip
+    assert set(apart) == {"000.png", "004.png", "mean"} and apart == whole
+    assert float(apart["mean"][0]) > 22.0
+    # The held-out photos' folder is needed, and a held-out set without its model is an error.
+    code, _, err = run(capsys, "-q", "eval", "--colmap", tmp_path / "train", "--images", scene["images"],
+                       "--heldout-colmap", tmp_path / "held", *common)  # fmt: skip
+    assert code != 0 and "--heldout-images" in err and err.count("\n") == 1, err
 
 
 def test_eval_from_transforms_json(capsys: pytest.CaptureFixture[str], scene: dict[str, Path], tmp_path: Path) -> None:
