@@ -152,6 +152,32 @@ def test_progress_bar_prints_a_line_per_stage() -> None:
     assert lines[1].startswith("independent") and "1/1" in lines[1]
 
 
+def test_a_capture_with_no_photos_says_so(
+    capsys: pytest.CaptureFixture[str], scene: dict[str, Path], tmp_path: Path
+) -> None:
+    """A COLMAP model (or transforms.json) that lists no images names itself, rather than blaming
+    --holdout or the build."""
+    empty = tmp_path / "sparse"
+    empty.mkdir()
+    shutil.copy(scene["sparse"] / "cameras.txt", empty / "cameras.txt")
+    (empty / "images.txt").write_text("# no images\n")
+    frames = tmp_path / "transforms.json"
+    frames.write_text(json.dumps({"fl_x": 50, "fl_y": 50, "cx": 32, "cy": 24, "w": 64, "h": 48, "frames": []}))
+    capture = ["--colmap", empty, "--images", scene["images"], "--mesh", scene["mesh.obj"]]
+    for command, args in [
+        ("build", [*capture, "-o", tmp_path / "m.vdt"]),
+        ("eval", [*capture, "-o", tmp_path / "ev"]),
+        ("build", ["--transforms", frames, "--mesh", scene["mesh.obj"], "-o", tmp_path / "m.vdt"]),
+        ("eval", [*capture_args(scene), "--heldout-colmap", empty, "--heldout-images", scene["images"]]),
+    ]:
+        code, _, err = run(capsys, command, *args)
+        assert_one_line_error(code, err, command)
+        # (transforms.json's reader refuses empty frames itself.)
+        assert ("frames' is empty" if "--transforms" in args else "lists no photos") in err, err
+        assert str(frames if "--transforms" in args else empty) in err and "holdout" not in err, err
+    assert not (tmp_path / "m.vdt").exists()
+
+
 # ----- commands ----------------------------------------------------------------------------------
 
 

@@ -24,7 +24,7 @@ import numpy as np
 import numpy.typing as npt
 
 from . import _vdtex
-from .errors import VdtexError
+from .errors import InputError, VdtexError
 
 if TYPE_CHECKING:
     from .camera import Camera
@@ -328,8 +328,19 @@ def _read_capture(args: argparse.Namespace) -> list[ViewRecord]:
     if args.colmap is not None:
         if args.images is None:
             raise ValueError("--colmap needs --images DIR, the folder the photos' names are relative to")
-        return read_colmap(args.colmap, args.images, masks_dir=args.masks)
-    return read_transforms(args.transforms, images_dir=args.images, masks_dir=args.masks)
+        records = read_colmap(args.colmap, args.images, masks_dir=args.masks)
+    else:
+        records = read_transforms(args.transforms, images_dir=args.images, masks_dir=args.masks)
+    return _some(records, args.colmap, args.transforms, "to build from")
+
+
+def _some(records: list[ViewRecord], colmap: str | None, transforms: str | None, why: str) -> list[ViewRecord]:
+    """`records`, or an InputError naming the model that lists no photos (before --holdout or the
+    build could blame themselves)."""
+    if not records:
+        source = f"the COLMAP model {colmap}" if colmap is not None else str(transforms)
+        raise InputError(f"{source} lists no photos: there are none {why}")
+    return records
 
 
 def _dependent_spec(text: str) -> DependentSpec:
@@ -650,9 +661,11 @@ def _read_heldout(args: argparse.Namespace) -> list[ViewRecord] | None:
     if args.heldout_colmap is not None:
         if args.heldout_images is None:
             raise ValueError("--heldout-colmap needs --heldout-images DIR, the folder the held-out photos are in")
-        return read_colmap(args.heldout_colmap, args.heldout_images, masks_dir=args.heldout_masks)
+        records = read_colmap(args.heldout_colmap, args.heldout_images, masks_dir=args.heldout_masks)
+        return _some(records, args.heldout_colmap, None, "to score")
     if args.heldout_transforms is not None:
-        return read_transforms(args.heldout_transforms, images_dir=args.heldout_images, masks_dir=args.heldout_masks)
+        records = read_transforms(args.heldout_transforms, images_dir=args.heldout_images, masks_dir=args.heldout_masks)
+        return _some(records, None, args.heldout_transforms, "to score")
     if args.heldout_images is not None or args.heldout_masks is not None:
         raise ValueError("--heldout-images and --heldout-masks need --heldout-colmap or --heldout-transforms")
     return None
