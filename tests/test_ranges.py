@@ -93,3 +93,14 @@ def test_a_camera_that_sees_nothing_warns(built) -> None:
     with pytest.warns(vdtex.ViewWarning, match=r"the camera at \(0, 0, 3\) sees none of the surface"):
         v = m.add_view(np.full((24, 32, 3), 0.5, np.float32), away)
     assert v.num_samples == 0
+
+
+@pytest.mark.parametrize(("scale", "says"), [(1e25, "its cameras down"), (1e-12, "spans only 2e-12")])
+def test_scales_single_precision_cannot_handle_are_mesh_errors(scale: float, says: str) -> None:
+    """Coordinates of 1e25 rendered every pixel NaN; a mesh 1e-12 across lost its faces with a message
+    about zero areas. Both say what is wrong and what to do; 1e18 and 1e-7 still work."""
+    v, f = sphere_mesh(8, 8)
+    with pytest.raises(vdtex.MeshError, match=says):
+        vdtex.Surface(np.asarray(v) * scale, f, layers=2)
+    for fine in (1e18, 1e-7):
+        vdtex.Surface(np.asarray(v) * fine, f, layers=2)

@@ -142,6 +142,7 @@ pub fn write_exr(path: &Path, width: u32, height: u32, rgba: &[[f32; 4]]) -> Res
 pub fn read_exr(path: &Path) -> Result<(u32, u32, Vec<[f32; 4]>)> {
     use exr::prelude::{ReadChannels, ReadLayers};
     let bytes = std::fs::read(path).map_err(|e| Error::Io { path: path.to_path_buf(), source: e })?;
+    check_exr_size(path, &bytes)?;
     let image = exr::prelude::read()
         .no_deep_data()
         .largest_resolution_level()
@@ -161,6 +162,37 @@ pub fn read_exr(path: &Path) -> Result<(u32, u32, Vec<[f32; 4]>)> {
         return Err(Error::Format(format!("{}: EXR image of {}×{} is too large", path.display(), size.0, size.1)));
     };
     Ok((width, height, image.layer_data.channel_data.pixels.1))
+}
+
+/// The largest image side vdtex reads (a camera's, `vdtex.camera.MAX_SIZE`).
+pub const MAX_SIDE: usize = 1 << 20;
+
+/// Refuses an EXR whose header claims more pixels than can be held, before anything is
+/// allocated for them: sides beyond [`MAX_SIDE`], or float RGBA pixels beyond
+/// nine tenths of the memory available (a few mutated header bytes claimed 16 million columns,
+/// and the decoder allocated 1.5 GB for an 8 × 6 file).
+fn check_exr_size(path: &Path, bytes: &[u8]) -> Result<()> {
+    let meta = exr::meta::MetaData::read_from_buffered(std::io::Cursor::new(bytes), false)
+        .map_err(|e| Error::Format(format!("{}: not a readable OpenEXR RGB(A) image ({e})", path.display())))?;
+    let max = MAX_SIDE;
+    for h in &meta.headers {
+        let (w, ht) = (h.layer_size.width(), h.layer_size.height());
+        let need = (w as u128) * (ht as u128) * 16;
+        let room = crate::memory::available().map_or(u128::MAX, |a| u128::from(a / 10 * 9));
+        if w > max || ht > max || need > room {
+            return Err(Error::Format(format!(
+                "{}: the EXR header claims {w}×{ht} pixels ({} as float RGBA), {}",
+                path.display(),
+                crate::memory::human(u64::try_from(need).unwrap_or(u64::MAX)),
+                if w > max || ht > max {
+                    format!("beyond the largest side vdtex reads, {max}")
+                } else {
+                    "more than the memory available".to_string()
+                }
+            )));
+        }
+    }
+    Ok(())
 }
 
 /// Float RGBA in [0, 1] → 8-bit RGBA: clipped to [0, 1], ×255, rounded; NaN gives 0.
@@ -226,6 +258,20 @@ mod tests {
         assert_eq!(px[5], [2.0, 1.0, 0.5, 1.0]);
         assert!(px.iter().all(|p| p[3] == 1.0));
         std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn an_exr_claiming_more_pixels_than_it_could_hold_is_refused_before_decoding() {
+        let dir = scratch("exr-claim");
+        let path = dir.join("claims.exr");
+        write_exr(&path, 8, 6, &[[0.5; 4]; 48]).unwrap();
+        let mut bytes = std::fs::read(&path).unwrap();
+        // dataWindow (box2i: xMin, yMin, xMax, yMax) → 16,777,217 columns, as a fuzzed header had.
+        let at = bytes.windows(17).position(|w| w == b"dataWindow\0box2i\0").unwrap() + 17 + 4;
+        bytes[at + 8..at + 12].copy_from_slice(&(1i32 << 24).to_le_bytes());
+        std::fs::write(&path, &bytes).unwrap();
+        let e = read_exr(&path).unwrap_err().to_string();
+        assert!(e.contains("claims.exr") && e.contains("claims 16777217×6 pixels"), "{e}");
     }
 
     #[test]

@@ -74,6 +74,7 @@ impl Mesh {
                 p.x, p.y, p.z
             )));
         }
+        check_scale(&positions, source)?;
         if face_offsets.is_empty() || face_offsets[0] != 0 {
             return Err(Error::Value(format!("{source}: face offsets must start at 0")));
         }
@@ -204,6 +205,36 @@ impl Mesh {
         }
         uses.values().filter(|&&n| n > 2).count()
     }
+}
+
+/// The largest coordinate magnitude vdtex accepts: its maths is f32, whose products of
+/// coordinates (areas, normals, squared distances) overflow past about 1e19 (renders turned
+/// NaN at 1e22 and drifted at 1e20).
+pub const MAX_COORDINATE: f32 = 1e18;
+
+/// The smallest extent (the bounding box's largest side) of a mesh vdtex accepts: below it
+/// the f32 products of its edges underflow and its faces lose their area (at 1e-12).
+pub const MIN_EXTENT: f32 = 1e-8;
+
+/// Refuses positions that f32 maths cannot handle, naming the way out (scale the scene).
+fn check_scale(positions: &[Vec3], source: &str) -> Result<()> {
+    if let Some((i, p)) = positions.iter().enumerate().find(|(_, p)| p.abs().max_element() > MAX_COORDINATE) {
+        return Err(Error::Mesh(format!(
+            "{source}: vertex {i} has a coordinate of {:e}; vdtex computes in single precision, which \
+             cannot handle coordinates beyond ±{MAX_COORDINATE:e}: scale the mesh and its cameras down",
+            p.abs().max_element()
+        )));
+    }
+    let (lo, hi) = positions.iter().fold((Vec3::MAX, Vec3::MIN), |(l, h), p| (l.min(*p), h.max(*p)));
+    let extent = (hi - lo).max_element();
+    if extent > 0.0 && extent < MIN_EXTENT {
+        return Err(Error::Mesh(format!(
+            "{source}: the mesh spans only {extent:e} (its bounding box's largest side); vdtex computes in \
+             single precision, which loses faces smaller than about {MIN_EXTENT:e}: scale the mesh and its \
+             cameras up"
+        )));
+    }
+    Ok(())
 }
 
 /// Newell's normal of a polygon: its direction is the polygon normal, its length twice the area.
@@ -345,6 +376,24 @@ mod tests {
     }
 
     const SQUARE: [[f32; 3]; 4] = [[0., 0., 0.], [1., 0., 0.], [1., 1., 0.], [0., 1., 0.]];
+
+    #[test]
+    fn scales_f32_cannot_handle_are_refused_with_the_way_out() {
+        let scaled = |s: f32| SQUARE.map(|p| p.map(|x| x * s));
+        for s in [1e-7, 1.0, 1e6, 1e18] {
+            assert!(tri_mesh(&scaled(s), &[&[0, 1, 2, 3]]).is_ok(), "{s}");
+        }
+        let e = tri_mesh(&scaled(1e25), &[&[0, 1, 2, 3]]).unwrap_err().to_string();
+        assert!(
+            e.contains("vertex 1 has a coordinate of 1e25") && e.contains("scale the mesh and its cameras down"),
+            "{e}"
+        );
+        let e = tri_mesh(&scaled(1e-12), &[&[0, 1, 2, 3]]).unwrap_err().to_string();
+        assert!(e.contains("spans only 1e-12") && e.contains("scale the mesh and its cameras up"), "{e}");
+        // A mesh of one point is not a scale problem: its faces have no area.
+        let e = tri_mesh(&[[2.0; 3]; 3], &[&[0, 1, 2]]).unwrap_err().to_string();
+        assert!(e.contains("no faces with non-zero area"), "{e}");
+    }
 
     #[test]
     fn rejects_out_of_range_and_degenerate_faces() {
