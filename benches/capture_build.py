@@ -1,12 +1,13 @@
 """Time and peak memory of building a real capture with every photo view-dependent, as
-``vdtex build --dependent all`` builds it (benches/README.md, "Captures: memory and time"), without
-writing the model file.
+``vdtex build --dependent all`` builds it (benches/README.md, "Captures: memory and time"), and
+optionally saves it.
 
     python benches/capture_build.py dtu_scan24 --layers 5
     python benches/capture_build.py castle            # layers auto
+    python benches/capture_build.py castle --save /tmp/castle.vdt
 
 Prints the time to decode and rasterise the photos, to build, the whole, and the peak RSS of the
-process (from the OS).
+process (from the OS); with ``--save``, the time of the save and the peak RSS after it.
 """
 
 from __future__ import annotations
@@ -25,6 +26,7 @@ def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("scene", choices=["dtu_scan24", "castle"])
     p.add_argument("--layers", default="auto", help="L or auto (default)")
+    p.add_argument("--save", type=Path, help="also write the model to this .vdt file")
     args = p.parse_args()
     d = DATA / args.scene
     t0 = time.perf_counter()
@@ -43,6 +45,14 @@ def main() -> None:
     )
     print(f"decode + rasterise {t_views:.1f} s, build {t_build:.1f} s, in all {t_views + t_build:.1f} s")
     print(f"stored {model.nbytes / 2**20:.0f} MiB; peak RSS {peak:.0f} MiB")
+    if args.save is not None:
+        t2 = time.perf_counter()
+        model.save(args.save)
+        t_save = time.perf_counter() - t2
+        after = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+        size = args.save.stat().st_size / 2**20
+        print(f"save {t_save:.1f} s ({size:.0f} MiB file)")
+        print(f"peak RSS of build + save {after:.0f} MiB (+{after - peak:.0f})")
 
 
 if __name__ == "__main__":

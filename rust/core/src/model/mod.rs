@@ -550,7 +550,7 @@ impl Model {
             let views: Vec<&View> = guards.iter().map(|g| &**g).collect();
             let base: Vec<BaseWeights> =
                 views.par_iter().map(|v| BaseWeights::new(&surface, v, self.settings.weighting)).collect();
-            fill::accumulate_streamed(&views, &base, self.lod(), layers, surface.num_base_cells())?
+            fill::accumulate_streamed(&views, &base, None, self.lod(), layers, surface.num_base_cells())?
         };
         for c in self.cache.values_mut() {
             if let Parts::Both(p, _) = &mut c.parts {

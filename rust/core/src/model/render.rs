@@ -9,7 +9,7 @@ use crate::camera::Camera;
 use crate::error::{Error, Result};
 use crate::export::{self, AtlasImage, TexturedMesh};
 use crate::pyramid::Pyramid;
-use crate::pyramid::fill::{self, IndependentPart};
+use crate::pyramid::fill;
 use crate::recon::{self, Mode, Request, Resolved};
 use crate::surface::{CORNER_UV, Surface};
 use glam::Vec3;
@@ -149,29 +149,26 @@ impl Model {
             return Ok(c.clone());
         }
         let colors = self.coverage_colors()?;
-        // Each view's parts at its depth itself (no level-of-detail bias: a coverage image needs
+        // Each view's cells at its depth itself (no level-of-detail bias: a coverage image needs
         // no detail finer than a pixel, and this keeps it to a fraction of the pyramid's
-        // memory), made one view at a time and recoloured at once.
-        let recoloured: Vec<Vec<IndependentPart>> = colors
-            .iter()
-            .map(|(id, rgb)| {
-                let Some(mv) = self.views.iter().find(|v| v.id == *id) else { return Ok(Vec::new()) };
-                let v = read(&mv.view)?;
-                let base = fill::BaseWeights::new(&self.surface, &v, self.settings.weighting);
-                let parts = fill::independent_parts(&v, crate::lod::Lod::new(0.0, 1), &base)?;
-                Ok(parts
-                    .into_iter()
-                    .map(|(k, entries)| {
-                        let e =
-                            entries.iter().map(|&(key, s)| (key, [s[3] * rgb[0], s[3] * rgb[1], s[3] * rgb[2], s[3]]));
-                        (k, e.collect())
-                    })
-                    .collect())
-            })
-            .collect::<Result<_>>()?;
-        let refs: Vec<&[IndependentPart]> = recoloured.iter().map(|p| p.as_slice()).collect();
-        let sums = fill::accumulate_independent(&refs, self.surface.layers());
-        let independent = super::fill_gaps(&self.surface, sums.iter().map(fill::Sums::to_layer).collect(), false);
+        // memory), added one view at a time in its coverage colour into dense per-layer sums:
+        // no view's cell list is held, so a save costs no second copy of the model.
+        let (mut guards, mut paint) = (Vec::with_capacity(colors.len()), Vec::with_capacity(colors.len()));
+        for (id, rgb) in &colors {
+            if let Some(mv) = self.views.iter().find(|v| v.id == *id) {
+                guards.push(read(&mv.view)?);
+                paint.push(*rgb);
+            }
+        }
+        let views: Vec<&crate::view::View> = guards.iter().map(|g| &**g).collect();
+        let base: Vec<fill::BaseWeights> =
+            views.iter().map(|v| fill::BaseWeights::new(&self.surface, v, self.settings.weighting)).collect();
+        let layers = self.surface.layers();
+        let lod = crate::lod::Lod::new(0.0, 1);
+        let summed =
+            fill::accumulate_streamed(&views, &base, Some(&paint), lod, layers, self.surface.num_base_cells())?;
+        drop(guards);
+        let independent = super::fill_gaps(&self.surface, summed, false);
         let p = Arc::new(Pyramid {
             hemisphere: pyramid.hemisphere,
             unseen_color: pyramid.unseen_color,

@@ -204,10 +204,12 @@ pub fn dependent_parts(surface: &Surface, view: &View, bias: f64, cap: u32) -> R
 /// time, its entries at its layers added (one pass over its cache, [`add_into`]), in view order,
 /// into a dense buffer per layer over the cells of the layer-0 cells the views see. The peak
 /// holds those buffers, however many photos there are; the sums are f32, deterministic (view
-/// order). `base` holds each view's base weights.
+/// order). `base` holds each view's base weights; `paint`, if given, one colour per view that
+/// replaces its cells' colours (the coverage pyramid), their weights kept.
 pub fn accumulate_streamed(
     views: &[&View],
     base: &[BaseWeights],
+    paint: Option<&[[f32; 3]]>,
     lod: Lod,
     layers: u32,
     num_base: usize,
@@ -236,7 +238,7 @@ pub fn accumulate_streamed(
                 bufs[k as usize] = vec![[0.0; 4]; seen.len() << (2 * k)];
             }
         }
-        add_into(v, &s, &base[i], &slot, &mut bufs)?;
+        add_into(v, &s, &base[i], paint.map(|p| p[i]), &slot, &mut bufs)?;
     }
     let mut out = Vec::with_capacity(layers as usize + 1);
     for (k, buf) in bufs.into_iter().enumerate() {
@@ -267,6 +269,7 @@ fn add_into(
     view: &View,
     shares: &[(u32, f32)],
     base: &BaseWeights,
+    paint: Option<[f32; 3]>,
     slot: &[u32],
     bufs: &mut [Vec<[f32; 4]>],
 ) -> Result<()> {
@@ -300,7 +303,7 @@ fn add_into(
         let mut looks: Vec<BaseLookup<'_>> = levels.iter().map(|&k| base.lookup(k)).collect();
         chunks.visit(c, |l, key, rgb, m| {
             if m > 0.0 {
-                let e = entry(share_of[l] * looks[l].weight(key), rgb, m);
+                let e = entry(share_of[l] * looks[l].weight(key), paint.unwrap_or(rgb), m);
                 let (offset, piece) = &mut mine[l];
                 let b = &mut piece[at(key, levels[l]) - *offset];
                 for ch in 0..4 {
