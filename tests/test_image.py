@@ -134,3 +134,12 @@ def test_a_truncated_image_is_a_format_error(tmp_path, name) -> None:
     if name.endswith(".jpg"):
         (tmp_path / "padded.jpg").write_bytes(whole + b"\x00" * 16)
         assert vdtex.read_image(tmp_path / "padded.jpg").shape[2] == 3
+
+
+@pytest.mark.parametrize("name", ["x.png", "x.exr"])
+def test_a_file_system_that_refuses_the_write_is_an_os_error(name) -> None:
+    # sysfs refuses new files even to root, as a read-only file system does.
+    pixels = np.zeros((4, 4, 3), np.uint8) if name.endswith("png") else np.zeros((4, 4, 4), np.float32)
+    with pytest.raises(OSError, match=rf"/sys/{name}: ") as info:
+        vdtex.save_image(f"/sys/{name}", pixels)
+    assert not isinstance(info.value, vdtex.FormatError)

@@ -49,6 +49,38 @@ def test_out_of_range_numbers_name_their_parameter(built, case) -> None:
     assert isinstance(info.value, ValueError) and isinstance(info.value, vdtex.VdtexError)
 
 
+def test_a_render_too_large_to_hold_is_refused_before_it_is_made(built) -> None:
+    s, cam, m = built
+    side = 1 << 20  # 16 TiB of float RGBA pixels
+    with pytest.raises(vdtex.MemoryLimitError, match=rf"rendering {side}×{side} .*; render a smaller size"):
+        m.render(cam, size=(side, side))
+    assert m.render(cam, size=(64, 48)).shape == (48, 64, 4)
+    huge = vdtex.Camera.look_at((0, 0, 3), (0, 0, 0), fov_y_deg=45, size=(side, side))
+    with pytest.raises(vdtex.MemoryLimitError, match=rf"the {side}×{side} id buffer needs about .*a smaller camera"):
+        vdtex.rasterize(s, huge, supersample=1)
+
+
+def test_a_texture_atlas_too_large_to_hold_is_refused_before_it_is_made(built) -> None:
+    s, cam, _ = built
+    # 240 cells of 1024² texels: 252 million texels, about 57 GiB with what textures keep per texel.
+    if _available_bytes() > 64 << 30:
+        pytest.skip("this machine could hold the atlas")
+    m = vdtex.Model(s, texels_per_cell=1022)
+    m.add_view(np.full((24, 32, 3), 0.5, np.float32), cam)
+    m.build()
+    match = r"16384×16384 texture atlas \(texels_per_cell = 1022\) needs about .*use a smaller texels_per_cell"
+    with pytest.raises(vdtex.MemoryLimitError, match=match):
+        m.render(cam)
+
+
+def _available_bytes() -> int:
+    with open("/proc/meminfo") as f:
+        for line in f:
+            if line.startswith("MemAvailable:"):
+                return int(line.split()[1]) * 1024
+    return 0
+
+
 def test_input_errors_from_the_core_are_the_same_class_and_pickle(built) -> None:
     s, cam, m = built
     with pytest.raises(InputError, match="mode must be one of"):
@@ -95,12 +127,29 @@ def test_a_camera_that_sees_nothing_warns(built) -> None:
     assert v.num_samples == 0
 
 
-@pytest.mark.parametrize(("scale", "says"), [(1e25, "its cameras down"), (1e-12, "spans only 2e-12")])
+@pytest.mark.parametrize(
+    ("scale", "says"), [(1e25, "its cameras down"), (1e11, "coordinate of 1e11"), (1e-12, "spans only 2e-12")]
+)
 def test_scales_single_precision_cannot_handle_are_mesh_errors(scale: float, says: str) -> None:
-    """Coordinates of 1e25 rendered every pixel NaN; a mesh 1e-12 across lost its faces with a message
-    about zero areas. Both say what is wrong and what to do; 1e18 and 1e-7 still work."""
+    """Coordinates of 1e25 rendered every pixel NaN, 1e11 some, and at 1e10 the camera depth drifted; a
+    mesh 1e-12 across lost its faces with a message about zero areas. Each says what is wrong and what
+    to do."""
     v, f = sphere_mesh(8, 8)
     with pytest.raises(vdtex.MeshError, match=says):
         vdtex.Surface(np.asarray(v) * scale, f, layers=2)
-    for fine in (1e18, 1e-7):
-        vdtex.Surface(np.asarray(v) * fine, f, layers=2)
+
+
+def test_scales_that_are_accepted_render_as_at_unit_scale() -> None:
+    v, f = sphere_mesh(8, 8)
+
+    def seen(scale: float) -> tuple[float, np.ndarray]:
+        m = vdtex.Model(vdtex.Surface(np.asarray(v) * scale, f, layers=2))
+        cam = vdtex.Camera.look_at((0, 0, 3 * scale), (0, 0, 0), fov_y_deg=45, size=(32, 24))
+        m.add_view(np.full((24, 32, 3), 0.5, np.float32), cam)
+        return m.build().camera_depth(cam), m.render(cam)
+
+    depth, image = seen(1.0)
+    for scale in (1e9, 1e-7):
+        d, im = seen(scale)
+        assert abs(d - depth) < 1e-5, (scale, d, depth)
+        assert np.isfinite(im).all() and np.abs(im - image).max() < 1e-3, scale

@@ -79,10 +79,29 @@ pub fn check_texels_per_cell(surface: &Surface, t: u32) -> Result<(u32, u32)> {
     Ok((cols as u32, size as u32))
 }
 
+/// Refuses an atlas whose texels, with what the texture updates keep per texel, would not fit
+/// the memory available, before any is made. Per texel: its site (12 bytes), point and normal
+/// (24), the taps of the two layers a texture blends (32 each; renders at other depths add 32 a
+/// layer) and the peak of resolving one (96, see [`taps`]), the texture (16), its copy on the
+/// adapter (16) and in the caller's array (16). (DTU with texels_per_cell = 40 asked for about
+/// 60 GiB and was killed.)
+fn check_atlas_memory(surface: &Surface, t: u32, size: u32) -> Result<()> {
+    let texels = surface.num_base_cells() as u64 * u64::from(t + 2).pow(2);
+    let items = [
+        ("sites, points and normals", texels * 36),
+        ("taps of two layers", texels * (2 * 32 + 96)),
+        ("texture, on the adapter and returned", texels * 48),
+    ];
+    let lower =
+        format!("use a smaller texels_per_cell (the default for this surface is {})", default_texels_per_cell(surface));
+    crate::memory::check_new(&format!("a {size}×{size} texture atlas (texels_per_cell = {t})"), &items, &lower)
+}
+
 impl Atlas {
     pub fn new(surface: &Surface, texels_per_cell: Option<u32>) -> Result<Atlas> {
         let t = texels_per_cell.unwrap_or_else(|| default_texels_per_cell(surface));
         let (cols, size) = check_texels_per_cell(surface, t)?;
+        check_atlas_memory(surface, t, size)?;
         let tile = t + 2;
         let per = (tile * tile) as usize;
         let sites = (0..surface.num_base_cells() * per)
@@ -234,17 +253,15 @@ pub fn hat_taps(surface: &Surface, site: Site, k: u32) -> [(u64, f32); 4] {
 }
 
 fn taps(surface: &Surface, sites: &[Site], k: u32) -> Taps {
-    let per_texel: Vec<[(u64, f32); 4]> = sites.par_iter().map(|&s| hat_taps(surface, s, k)).collect();
-    let mut keys: Vec<u64> = per_texel.par_iter().flat_map_iter(|t| t.iter().map(|x| x.0)).collect();
+    // Exact-length collections throughout (a growing one peaks at twice its size), and the sorted
+    // key copy shrunk to its distinct keys: per texel 96 bytes at the peak, 32 kept.
+    let (near, w): (Vec<[u64; 4]>, Vec<[f32; 4]>) =
+        sites.par_iter().map(|&s| hat_taps(surface, s, k)).map(|t| (t.map(|x| x.0), t.map(|x| x.1))).unzip();
+    let mut keys: Vec<u64> = bytemuck::cast_slice::<[u64; 4], u64>(&near).to_vec();
     keys.par_sort_unstable();
     keys.dedup();
-    let (idx, w) = per_texel
-        .par_iter()
-        .map(|t| {
-            let find = |key: u64| keys.binary_search(&key).unwrap_or(0) as u32;
-            (t.map(|x| find(x.0)), t.map(|x| x.1))
-        })
-        .unzip();
+    keys.shrink_to_fit();
+    let idx = near.par_iter().map(|t| t.map(|key| keys.binary_search(&key).unwrap_or(0) as u32)).collect();
     Taps { keys, idx, w }
 }
 

@@ -100,6 +100,17 @@ impl Estimate {
     }
 }
 
+/// Refuses, before anything is allocated, a new allocation of `items` (what, bytes) that the
+/// memory available would not hold: a size from a file or an argument that claims gigabytes is
+/// an error, not an abort. `lower` says what lowers it.
+pub fn check_new(what: &str, items: &[(&str, u64)], lower: &str) -> Result<()> {
+    let mut e = Estimate::default();
+    for &(w, b) in items {
+        e.add(w, b);
+    }
+    e.check(what, e.total(), None, lower)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

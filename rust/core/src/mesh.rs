@@ -207,10 +207,11 @@ impl Mesh {
     }
 }
 
-/// The largest coordinate magnitude vdtex accepts: its maths is f32, whose products of
-/// coordinates (areas, normals, squared distances) overflow past about 1e19 (renders turned
-/// NaN at 1e22 and drifted at 1e20).
-pub const MAX_COORDINATE: f32 = 1e18;
+/// The largest coordinate magnitude vdtex accepts: its maths is f32, whose products of up to
+/// four coordinates (areas of projected cells, squared distances squared) overflow past about
+/// 1e9.5. A sphere scaled by 1e10 measured another camera depth than at 1, and by 1e11 rendered
+/// NaN pixels; at 1e9 it renders as at 1 (`tests/test_ranges.py`).
+pub const MAX_COORDINATE: f32 = 1e9;
 
 /// The smallest extent (the bounding box's largest side) of a mesh vdtex accepts: below it
 /// the f32 products of its edges underflow and its faces lose their area (at 1e-12).
@@ -380,7 +381,7 @@ mod tests {
     #[test]
     fn scales_f32_cannot_handle_are_refused_with_the_way_out() {
         let scaled = |s: f32| SQUARE.map(|p| p.map(|x| x * s));
-        for s in [1e-7, 1.0, 1e6, 1e18] {
+        for s in [1e-7, 1.0, 1e6, 1e9] {
             assert!(tri_mesh(&scaled(s), &[&[0, 1, 2, 3]]).is_ok(), "{s}");
         }
         let e = tri_mesh(&scaled(1e25), &[&[0, 1, 2, 3]]).unwrap_err().to_string();

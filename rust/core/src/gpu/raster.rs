@@ -378,6 +378,16 @@ fn give_back(target: Target) {
     }
 }
 
+/// The camera's image size × the supersample `s`, refused where a side passes u32.
+fn id_buffer_size(camera: &Camera, s: u32) -> Result<(u32, u32)> {
+    let (w, h) = camera.size();
+    let (w, h) = (u64::from(w) * u64::from(s), u64::from(h) * u64::from(s));
+    match (u32::try_from(w), u32::try_from(h)) {
+        (Ok(w), Ok(h)) => Ok((w, h)),
+        _ => Err(Error::Value(format!("the id buffer ({w}×{h}) is too large"))),
+    }
+}
+
 /// Rasterises `mesh` from `camera` at `s`× resolution, tile by tile, handing each tile to `sink`
 /// in row-major tile order. `max_tile` bounds the tile side (clamped to the adapter's limit).
 pub fn rasterize_tiles(
@@ -391,12 +401,7 @@ pub fn rasterize_tiles(
     check_supersample(s)?;
     let gpu = gpu()?;
     let p = pipeline(gpu, mesh.geometry, output)?;
-    let (w, h) = camera.size();
-    let (w, h) = (w as u64 * s as u64, h as u64 * s as u64);
-    if w > u32::MAX as u64 || h > u32::MAX as u64 {
-        return Err(Error::Value(format!("the id buffer ({w}×{h}) is too large")));
-    }
-    let (w, h) = (w as u32, h as u32);
+    let (w, h) = id_buffer_size(camera, s)?;
     let tile = max_tile.clamp(16, gpu.limits.max_texture_dimension_2d);
     let (tw, th) = (w.min(tile), h.min(tile));
     let target = take_target(gpu, (output, tw, th))?;
@@ -464,7 +469,14 @@ fn draw(
 /// Rasterises into one id buffer of (W·s) × (H·s) pixels.
 pub fn rasterize(mesh: &GpuMesh, camera: &Camera, s: u32, max_tile: u32) -> Result<Raster> {
     check_supersample(s)?;
-    let (w, h) = (camera.size().0 * s, camera.size().1 * s);
+    let (w, h) = id_buffer_size(camera, s)?;
+    // The id pixels, and the caller's copy of them (an array for Python).
+    let bytes = u64::from(w) * u64::from(h) * 16;
+    crate::memory::check_new(
+        &format!("the {w}×{h} id buffer"),
+        &[("id pixels", bytes), ("their copy", bytes)],
+        "rasterise a smaller camera or a lower supersample",
+    )?;
     let mut ids = vec![[0u32; 4]; w as usize * h as usize];
     rasterize_tiles(mesh, camera, s, max_tile, Output::Full, |t| {
         for y in 0..t.height {

@@ -122,6 +122,25 @@ fn vertices(surface: &Surface, atlas: &Atlas, origin: DVec3) -> (Vec<[f32; 5]>, 
     (v, idx)
 }
 
+/// Refuses a render whose image would not fit before anything is made for it: the float RGBA
+/// target and its depth (system memory on a software adapter), the readback buffer, which the
+/// adapter caps at `max_buffer`, and the returned pixels. Without it a 16384² render (4 GiB of
+/// float pixels) failed as "Texture ... is invalid".
+fn check_render_memory(w: u32, h: u32, max_buffer: u64) -> Result<()> {
+    let pixels = u64::from(w) * u64::from(h);
+    let readback = pixels * 16;
+    if readback > max_buffer {
+        return Err(Error::Memory(format!(
+            "rendering {w}×{h} reads back {} of float RGBA pixels, more than the adapter's largest buffer ({}); \
+             render a smaller size",
+            crate::memory::human(readback),
+            crate::memory::human(max_buffer)
+        )));
+    }
+    let items = [("target and depth", pixels * 20), ("readback", readback), ("pixels", readback)];
+    crate::memory::check_new(&format!("rendering {w}×{h}"), &items, "render a smaller size")
+}
+
 /// Renders `surface` textured with `rgba` (the atlas, size² texels, row-major) from `camera` into
 /// a (w, h) RGBA float32 image; `size` defaults to the camera's image size (the camera is scaled
 /// to it otherwise).
@@ -142,6 +161,7 @@ pub fn render(
         return Err(Error::Value(format!("atlas has {} texels, expected {a}×{a}", rgba.len())));
     }
     let gpu = gpu()?;
+    check_render_memory(w, h, gpu.limits.max_buffer_size)?;
     let max = gpu.limits.max_texture_dimension_2d;
     if w > max || h > max || a > max {
         return Err(Error::Gpu(format!(
@@ -249,4 +269,23 @@ pub fn render(
         read_texture(gpu, &color, 16)
     })?;
     Ok((w, h, bytemuck::cast_slice(&bytes).to_vec()))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_render_that_would_not_fit_is_refused_with_its_size() {
+        assert!(check_render_memory(640, 480, 1 << 30).is_ok());
+        let e = check_render_memory(16384, 16384, 1 << 30).unwrap_err().to_string();
+        assert!(
+            e.contains("rendering 16384×16384 reads back 4.0 GiB") && e.contains("largest buffer (1.0 GiB)"),
+            "{e}"
+        );
+        if crate::memory::available().is_some() {
+            let e = check_render_memory(1 << 20, 1 << 20, u64::MAX).unwrap_err().to_string();
+            assert!(e.contains("rendering 1048576×1048576 needs about") && e.contains("render a smaller size"), "{e}");
+        }
+    }
 }
