@@ -10,8 +10,8 @@ use vdtex_core::model::{Extreme, Model, Settings};
 use vdtex_core::view::Image;
 use vdtex_core::{Camera, Mesh, Surface, View, ViewKind};
 
-/// A torus of `n × m` quads (major radius 1, minor 0.4): every corner regular, `n·m` cells.
-pub fn torus(n: u32, m: u32, layers: u32) -> Surface {
+/// The vertices of [`torus`]`(n, m, _)`, in its input order.
+pub fn torus_vertices(n: u32, m: u32) -> Vec<Vec3> {
     let mut pos = Vec::new();
     for i in 0..n {
         let a = std::f32::consts::TAU * i as f32 / n as f32;
@@ -21,6 +21,12 @@ pub fn torus(n: u32, m: u32, layers: u32) -> Surface {
             pos.push(Vec3::new(r * a.cos(), 0.4 * b.sin(), r * a.sin()));
         }
     }
+    pos
+}
+
+/// A torus of `n × m` quads (major radius 1, minor 0.4): every corner regular, `n·m` cells.
+pub fn torus(n: u32, m: u32, layers: u32) -> Surface {
+    let pos = torus_vertices(n, m);
     let at = |i: u32, j: u32| (i % n) * m + j % m;
     let mut idx = Vec::new();
     for i in 0..n {

@@ -234,12 +234,14 @@ def _vdtex_scores(
     args: argparse.Namespace, train: list[ViewRecord], test: list[ViewRecord]
 ) -> list[tuple[float, float]]:
     """vdtex's held-out scores on `test` built from `train`, with `vdtex eval` options."""
-    from vdtex.cli import _dependent_spec, model_options, parser
+    from vdtex.cli import build_parser
+    from vdtex.cli.args import model_options
+    from vdtex.cli.common import dependent_spec
     from vdtex.eval import evaluate
 
-    opts = parser().parse_args(["eval", "--mesh", args.mesh, "--colmap", "-", *shlex.split(args.vdtex)])
+    opts = build_parser().parse_args(["eval", "--mesh", args.mesh, "--colmap", "-", *shlex.split(args.vdtex)])
     scores = evaluate(
-        train, args.mesh, heldout=test, dependent=_dependent_spec(opts.dependent), mode=opts.mode, **model_options(opts)
+        train, args.mesh, heldout=test, dependent=dependent_spec(opts.dependent), mode=opts.mode, **model_options(opts)
     )
     return [(s.psnr, s.ssim) for s in scores]
 

@@ -51,7 +51,7 @@ def main(out: Path) -> None:
     ]
     view = model.add_view(painting, side, kind="dependent", extreme_points=np.array(extreme))
     model.build()
-    vdtex.plot_views(model, out / "views.png")
+    vdtex.plot_views(model, path=out / "views.png")  # needs matplotlib: pip install "vdtex[plot]"
 
     # 4. Look at it from the painting camera, from 20° away and from the front.
     for name, az in [("side", 0), ("near", 20), ("front", 90)]:

@@ -3,12 +3,16 @@
 from __future__ import annotations
 
 import math
+import os
 from pathlib import Path
 
 import numpy as np
 import pytest
 
 import vdtex
+
+# Figures are drawn off screen, whatever the machine has.
+os.environ.setdefault("MPLBACKEND", "Agg")
 
 DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data"
 

@@ -84,3 +84,20 @@ def test_wrong_shapes_are_value_errors() -> None:
     cam = vdtex.Camera(K, np.eye(3), np.zeros(3), size=(4, 4))
     with pytest.raises(ValueError, match=r"points must have shape \(n, 3\)"):
         cam.project(np.zeros((3, 2)))
+
+
+def test_resized_scales_the_intrinsics_so_pixels_see_the_same_points() -> None:
+    cam = vdtex.Camera.look_at((0.3, 0.2, 3.0), (0, 0, 0), fov_y_deg=50, size=(640, 480))
+    half = cam.resized((320, 240))
+    assert half.size == (320, 240)
+    np.testing.assert_allclose(half.R, cam.R)
+    np.testing.assert_allclose(half.t, cam.t)
+    pts = np.array([[0.1, -0.2, 0.3], [0.5, 0.4, -0.1]])
+    (full_px, z), (half_px, hz) = cam.project(pts), half.project(pts)
+    np.testing.assert_allclose(half_px, full_px / 2, rtol=1e-12)
+    np.testing.assert_allclose(hz, z)
+    wide = cam.resized((1280, 480))  # per axis
+    np.testing.assert_allclose(wide.project(pts)[0], full_px * [2, 1], rtol=1e-12)
+    for bad in ((0, 10), (10, 2**21), (1.5, 10)):
+        with pytest.raises(vdtex.InputError, match=r"size must be two integers in 1\.\.="):
+            cam.resized(bad)  # type: ignore[arg-type]

@@ -15,7 +15,8 @@ import pytest
 from test_eval import SIZE, write_scene
 
 import vdtex
-from vdtex.cli import ProgressBar, main
+from vdtex.cli import main
+from vdtex.progress import StageBars, progress_callback
 
 HAS_FILES = hasattr(vdtex.Model, "save") and hasattr(vdtex.Model, "load")
 needs_files = pytest.mark.skipif(not HAS_FILES, reason="vdtex.Model.save/load (model files) not available")
@@ -138,18 +139,20 @@ def test_input_errors_are_one_line(capsys: pytest.CaptureFixture[str], scene: di
     assert not (tmp_path / "m.vdt").exists()
 
 
-def test_progress_bar_prints_a_line_per_stage() -> None:
+def test_progress_bars_show_one_line_per_stage() -> None:
     s = io.StringIO()
-    bar = ProgressBar(s)
+    bar = StageBars(s)
     for i in range(3):
         bar("adding views", i + 1, 3)
     bar("independent", 0, 1)  # a stage that never reports its end is shown complete
     bar("done", 1, 1)
     bar.close()  # nothing more
-    lines = s.getvalue().splitlines()
+    # tqdm redraws a line in place with \r; what stays on screen is each line's last drawing.
+    lines = [line.split("\r")[-1] for line in s.getvalue().split("\n") if line.strip()]
     assert len(lines) == 2, lines
-    assert lines[0].startswith("adding views") and "3/3" in lines[0] and "#" * 30 in lines[0]
+    assert lines[0].startswith("adding views") and "3/3" in lines[0] and "100%" in lines[0]
     assert lines[1].startswith("independent") and "1/1" in lines[1]
+    assert progress_callback(True).__class__ is StageBars and progress_callback(False) is None
 
 
 def test_a_capture_with_no_photos_says_so(
@@ -280,7 +283,7 @@ def test_build_prints_held_out_views_and_is_quiet_with_q(
     assert code == 0, err
     assert "held out 2 of 8 views (index % 4 == 0): 000.png, 004.png" in out
     assert f"wrote {path}" in out and "6 views (6 independent, 0 dependent)" in out
-    assert "adding views" in err and "[" + "#" * 30 + "]" in err
+    assert "adding views" in err and "6/6" in err and "100%" in err
     assert path.is_file()
     code, out, err = run(capsys, "-q", "build", *capture_args(scene, masks=False), "--layers", "2", "-o", path)
     assert code == 0 and out == "" and err == ""
@@ -305,12 +308,13 @@ def test_render_orbit_and_colmap(
     capsys: pytest.CaptureFixture[str], scene: dict[str, Path], model_file: Path, tmp_path: Path, monkeypatch
 ) -> None:
     orbit_dir = tmp_path / "orbit"
-    monkeypatch.setitem(sys.modules, "PIL", None)  # as if Pillow were not installed
+    monkeypatch.setattr("vdtex.cli.render.video_available", lambda: False)  # as without imageio-ffmpeg
     code, out, err = run(capsys, "render", model_file, "--orbit", "4", "--size", "64x48", "-o", orbit_dir)
     assert code == 0, err
-    assert "note: Pillow is not installed" in err and "rendering" in err
-    names = sorted(p.name for p in orbit_dir.iterdir())
+    assert "rendering" in err and "orbit.gif" in out
+    names = sorted(p.name for p in orbit_dir.glob("*.png"))
     assert names == [f"orbit_{i:03d}.png" for i in range(4)]
+    assert sorted(p.name for p in orbit_dir.iterdir() if p.suffix != ".png") == ["orbit.gif"]
     for n in names:
         img = vdtex.read_image(orbit_dir / n)
         assert img.shape == (48, 64, 4) and 0.05 < (img[..., 3] > 0).mean() < 0.9
@@ -331,8 +335,9 @@ def test_render_orbit_and_colmap(
 
 
 @needs_files
-def test_render_orbit_gif_with_pillow(capsys: pytest.CaptureFixture[str], model_file: Path, tmp_path: Path) -> None:
-    pil = pytest.importorskip("PIL.Image")
+def test_render_orbit_gif(capsys: pytest.CaptureFixture[str], model_file: Path, tmp_path: Path) -> None:
+    from PIL import Image as pil
+
     code, _, err = run(capsys, "-q", "render", model_file, "--orbit", "3", "--size", "32x24", "-o", tmp_path)
     assert code == 0, err
     with pil.open(tmp_path / "orbit.gif") as gif:

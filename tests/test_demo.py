@@ -52,12 +52,7 @@ def test_demo_writes_every_file(result) -> None:
     assert vdtex.read_image(result.files["ids"]).shape == (960, 1280, 3)
     sheet = vdtex.read_image(result.files["contact_sheet"])
     assert sheet.shape[0] > 400 and sheet.shape[1] > 1000
-    try:
-        import PIL  # noqa: F401
-    except ImportError:
-        assert "orbit_gif" not in result.files
-    else:
-        assert result.files["orbit_gif"].read_bytes()[:6] in (b"GIF87a", b"GIF89a")
+    assert result.files["orbit_gif"].read_bytes()[:6] in (b"GIF87a", b"GIF89a")
     assert set(result.times) >= {"build", "orbit renders", "views plot"}
     assert all(t >= 0 for t in result.times.values())
 

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import sphere_mesh
+from conftest import data_dir, sphere_mesh
 
 import vdtex
 from vdtex.eval import (
@@ -177,6 +177,30 @@ def test_ssim_mask_respected() -> None:
     m = ssim_map(a, b)
     assert m.shape == (48, 96) and m.dtype == np.float32
     assert ssim(a, b) == pytest.approx(float(m.mean()), abs=1e-6)
+
+
+def test_ssim_equals_scikit_image_on_real_photos() -> None:
+    """Per pixel, ssim_map is scikit-image's SSIM map (gaussian window σ = 1.5, population
+    covariance, K1 = 0.01, K2 = 0.03, reflected borders) averaged over the channels, within 1e-5.
+    Its mean is over every pixel; scikit-image's mean leaves out a border of 5 pixels. The reference
+    is scikit-image in float64: in float32 it differs from itself in float64 by 1.5e-4."""
+    skimage_metrics = pytest.importorskip("skimage.metrics")
+    photos = sorted((data_dir("castle") / "images").iterdir())[:2]
+    rng = np.random.default_rng(7)
+    options = {"gaussian_weights": True, "sigma": 1.5, "use_sample_covariance": False, "data_range": 1.0}
+    for path in photos:
+        photo = vdtex.read_image(path)[300:600, 500:900, :3].astype(np.float32) / 255.0
+        noisy = np.clip(photo + rng.normal(0.0, 0.05, photo.shape), 0.0, 1.0).astype(np.float32)
+        shifted = np.roll(photo, (2, 3), axis=(0, 1))  # another real image: structure, not noise
+        for other in (noisy, shifted):
+            p64, o64 = photo.astype(np.float64), other.astype(np.float64)
+            _, full = skimage_metrics.structural_similarity(p64, o64, channel_axis=-1, full=True, **options)
+            ours = ssim_map(photo, other)
+            assert np.abs(ours - full.mean(axis=-1)).max() < 1e-5, path.name
+            inner = np.zeros(photo.shape[:2], bool)
+            inner[5:-5, 5:-5] = True
+            reference = skimage_metrics.structural_similarity(p64, o64, channel_axis=-1, **options)
+            assert ssim(photo, other, inner) == pytest.approx(reference, abs=1e-5)
 
 
 def test_ssim_small_and_gray_images() -> None:

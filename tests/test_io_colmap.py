@@ -12,6 +12,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+import vdtex
 from vdtex import Camera, CameraError, FormatError
 from vdtex.io import Distortion, ViewRecord, read_colmap, undistort_image
 
@@ -935,3 +936,20 @@ def test_an_image_name_that_leaves_the_images_folder_is_refused(tmp_path: Path, 
     root2 = make_model(tmp_path / "ok", images="7 1 0 0 0 0 0 5 2 sub/../b.png\n\n")
     (root2 / "images" / "sub").mkdir()
     assert [v.name for v in read(root2)] == ["sub/../b.png"]
+
+
+def test_the_cameras_of_a_model_are_read_without_its_photos(tmp_path: Path) -> None:
+    root = make_model(tmp_path)
+    with_photos = read(root)
+    for f in (root / "images").iterdir():
+        f.unlink()  # the cameras need no photos
+    cameras = vdtex.io.read_colmap_cameras(root / "sparse")
+    assert [n for n, _ in cameras] == [r.name for r in with_photos]
+    for (_, cam), rec in zip(cameras, with_photos):
+        assert cam == rec.camera
+    with pytest.raises(vdtex.MissingFileError, match="folder not found"):
+        vdtex.io.read_colmap_cameras(tmp_path / "nowhere")
+    (tmp_path / "bad").mkdir()
+    bad = make_model(tmp_path / "bad", images="7 1 0 0 0 0 0 5 9 a.png\n\n")
+    with pytest.raises(vdtex.FormatError, match=r"images\.txt:\d+: image 'a\.png' refers to CAMERA_ID 9"):
+        vdtex.io.read_colmap_cameras(bad / "sparse")

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 import vdtex
-from vdtex.paint import TEMPLATE_AMBIENT, TEMPLATE_GREY, paint_template, resized
+from vdtex.paint import TEMPLATE_AMBIENT, TEMPLATE_GREY, paint_template
 
 
 def cam(size=(160, 120), azimuth: float = 0.0, dist: float = 3.0) -> vdtex.Camera:
@@ -50,7 +50,7 @@ def test_template_at_another_size(model) -> None:
     c = cam()
     t = paint_template(model, c, "shaded", size=(80, 60))
     assert t.shape == (60, 80, 4)
-    want = vdtex.rasterize(model.surface, resized(c, (80, 60)), supersample=2).coverage()
+    want = vdtex.rasterize(model.surface, c.resized((80, 60)), supersample=2).coverage()
     np.testing.assert_array_equal(t[..., 3], want)
     assert abs(float((t[..., 3] > 0).mean()) - float((model.paint_template(c)[..., 3] > 0).mean())) < 0.03
     one = paint_template(model, c, "shaded", supersample=1)

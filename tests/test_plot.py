@@ -36,56 +36,70 @@ def model(sphere) -> vdtex.Model:
     return m
 
 
-def is_background(px: np.ndarray) -> bool:
-    return bool(np.abs(px.astype(np.float32) / 255 - np.float32(plot.BACKGROUND)).max() < 0.02)
+@pytest.fixture
+def plt():
+    plt = pytest.importorskip("matplotlib.pyplot")
+    yield plt
+    plt.close("all")
 
 
-def test_plot_views_draws_every_camera(model, tmp_path) -> None:
-    path = tmp_path / "views.png"
-    pc = vdtex.plot_views(model, path, size=(640, 480))
-    img = vdtex.read_image(path)
-    assert img.shape[:2] == (480, 640) and pc.size == (640, 480)
-    px, z = pc.project(np.array([v.camera.position for v in model.views]))
-    assert (z > 0).all()
-    assert ((px >= 0) & (px < [640, 480])).all()  # every camera is in the picture
-    for v, (x, y) in zip(model.views, px):
-        dot = img[int(y), int(x), :3]
-        assert not is_background(dot)
-        want = plot.DEPENDENT_COLOR if v.kind == "dependent" else plot.INDEPENDENT_COLOR
-        patch = img[int(y) - 1 : int(y) + 2, int(x) - 1 : int(x) + 2, :3] / 255
-        if not (np.abs(patch - want).max(axis=2) < 0.15).any():
-            pytest.fail(f"{v}: the dot at {x:.0f}, {y:.0f} is {dot}, not its kind's colour {want}")
+def frusta(ax) -> list:
+    from mpl_toolkits.mplot3d.art3d import Line3DCollection
+
+    return [c for c in ax.collections if isinstance(c, Line3DCollection)]
+
+
+def segments(lc) -> np.ndarray:
+    # A Line3DCollection keeps its 3D segments here; get_segments() gives them projected, after a draw.
+    return np.asarray(lc._segments3d)
+
+
+def test_plot_views_draws_every_camera_by_kind_and_the_extreme_polygon(model, plt, tmp_path) -> None:
+    ax = vdtex.plot_views(model)
+    assert ax.name == "3d" and ax.figure is not None
+    lines = frusta(ax)
+    assert len(lines) == len(model.views)
+    for v, lc in zip(model.views, lines):
+        segs = segments(lc)
+        assert segs.shape == (8, 2, 3)  # eye to 4 corners, and the image rectangle
+        np.testing.assert_allclose(segs[:4, 0], np.repeat(v.camera.position[None], 4, 0), atol=1e-9)
+        np.testing.assert_allclose(lc.get_colors()[0][:3], plot.KIND_COLORS[v.kind])
     ext = model.extreme_points(model.views[-1])
-    pe, _ = pc.project(ext)
-    for x, y in pe:
-        assert not is_background(img[int(y), int(x), :3])
-    # The object is drawn shaded in the middle; most of the picture is background.
-    centre, _ = pc.project(np.zeros((1, 3)))
-    cx, cy = centre[0]
-    assert not is_background(img[int(cy), int(cx), :3])
-    bg = np.abs(img[..., :3].astype(np.float32) / 255 - np.float32(plot.BACKGROUND)).max(axis=2) < 0.02
-    assert 0.5 < bg.mean() < 0.99
+    (ring,) = ax.lines
+    x, y, z = ring.get_data_3d()
+    np.testing.assert_allclose(np.stack([x, y, z], 1), np.vstack([ext, ext[:1]]))
+    assert [t.get_text() for t in ax.get_legend().get_texts()] == [
+        "independent view",
+        "dependent view",
+        "extreme points",
+    ]
+    # Equal axes that hold every camera and extreme point.
+    lim = np.array([ax.get_xlim(), ax.get_ylim(), ax.get_zlim()])
+    assert np.allclose(lim[:, 1] - lim[:, 0], lim[0, 1] - lim[0, 0])
+    every = np.vstack([[v.camera.position for v in model.views], ext])
+    assert ((every >= lim[:, 0]) & (every <= lim[:, 1])).all()
 
 
-def test_plot_views_from_a_given_camera(model, tmp_path) -> None:
-    c = cam(20, elevation=60, dist=9.0, size=(320, 240))
-    pc = vdtex.plot_views(model, tmp_path / "v.png", size=(200, 150), camera=c, legend=False)
-    assert pc.size == (200, 150)
-    np.testing.assert_allclose(pc.position, c.position)
-    img = vdtex.read_image(tmp_path / "v.png")
-    assert img.shape[:2] == (150, 200)
-    px, _ = pc.project(model.views[0].camera.position[None])
-    x, y = px[0]
-    assert not is_background(img[int(y), int(x), :3])
-    with pytest.raises(ValueError, match="size"):
-        vdtex.plot_views(model, tmp_path / "v.png", size=(0, 10))
+@pytest.mark.parametrize(("name", "magic"), [("v.png", b"\x89PNG"), ("v.svg", b"<?xml"), ("v.pdf", b"%PDF")])
+def test_plot_views_saves_png_svg_and_pdf(model, plt, tmp_path, name: str, magic: bytes) -> None:
+    vdtex.plot_views(model, path=tmp_path / name, max_faces=500, legend=False)
+    assert (tmp_path / name).read_bytes()[: len(magic)] == magic
 
 
-def test_the_plot_camera_sees_everything(model) -> None:
-    pc = plot.plot_camera(model, (400, 300))
-    pts = [v.camera.position for v in model.views] + list(model.extreme_points(model.views[-1]))
-    px, z = pc.project(np.array(pts))
-    assert (z > 0).all() and ((px > 0) & (px < [400, 300])).all()
+def test_plot_views_draws_into_a_given_axes(model, plt) -> None:
+    fig = plt.figure()
+    ax = fig.add_subplot(1, 2, 2, projection="3d")
+    assert vdtex.plot_views(model, ax, legend=False) is ax and ax.get_legend() is None
+    with pytest.raises(vdtex.InputError, match="max_faces"):
+        vdtex.plot_views(model, max_faces=0)
+
+
+def test_plot_views_without_matplotlib_names_the_extra(model, monkeypatch) -> None:
+    import sys
+
+    monkeypatch.setitem(sys.modules, "matplotlib.pyplot", None)
+    with pytest.raises(vdtex.MissingExtraError, match=r"pip install 'vdtex\[plot\]'"):
+        vdtex.plot_views(model)
 
 
 def test_extreme_points_are_kept_and_auto_ones_are_placed_as_the_model_does(sphere) -> None:
@@ -117,34 +131,32 @@ def test_extreme_points_are_kept_and_auto_ones_are_placed_as_the_model_does(sphe
         m.extreme_points(a)
 
 
-def test_contact_sheet_and_text() -> None:
+def test_contact_sheet_tiles_and_labels_in_a_real_font() -> None:
     a = np.zeros((30, 40, 4), np.float32)
     a[5:25, 10:30] = (1, 0, 0, 1)
     b = np.full((60, 40, 3), 200, np.uint8)
     sheet = vdtex.contact_sheet([a, b, a], ["red", "grey 200", "again"], columns=2, tile=(80, 60))
     assert sheet.shape == (2 * (60 + 22 + 4) + 4, 2 * (80 + 4) + 4, 3) and sheet.dtype == np.float32
     # The red square is scaled ×2 into the first tile, centred; the background shows around it.
-    assert np.allclose(sheet[4 + 30, 4 + 40], (1, 0, 0))
-    assert np.allclose(sheet[4 + 2, 4 + 2], plot.BACKGROUND)
+    np.testing.assert_allclose(sheet[4 + 30, 4 + 40], (1, 0, 0), atol=1 / 255)
+    np.testing.assert_allclose(sheet[4 + 2, 4 + 2], plot.BACKGROUND, atol=1 / 255)
     label = sheet[4 + 60 : 4 + 60 + 22, 4 : 4 + 80]
-    assert (label.min(axis=2) < 0.5).any()  # the label's text is drawn
+    dark = label.min(axis=2) < 0.5
+    assert dark.any()  # the label's text is drawn
+    # Antialiased glyphs of a TrueType font have grey edges, a bitmap font's pixels have none.
+    assert ((label.min(axis=2) > 0.2) & (label.min(axis=2) < 0.8)).any()
     blank = vdtex.contact_sheet([a, b])
     assert blank.shape[0] == 240 + 8
     with pytest.raises(ValueError, match="label"):
         vdtex.contact_sheet([a, b], ["one"])
-    canvas = np.ones((20, 60, 3), np.float32)
-    plot.draw_text(canvas, 1, 1, "Ab 1.5°", (0, 0, 0))
-    w, h = plot.text_size("Ab 1.5°")
-    assert (canvas[1 : 1 + h, 1 : 1 + w] < 0.5).any() and (canvas[:, 1 + w :] == 1).all()
+    long = vdtex.contact_sheet([a], ["a label far too long for a tile eighty pixels wide"], tile=(80, 60))
+    assert (long[4 + 60 :, 4 + 80 :] == 1).all()  # cut to the tile, nothing drawn beside it
 
 
-def test_plot_of_a_loaded_model_shows_its_saved_cameras(model, tmp_path) -> None:
-    if not hasattr(vdtex.Model, "load") or not hasattr(vdtex._vdtex, "save_model"):
-        pytest.skip("this vdtex has no model files")
+def test_plot_of_a_loaded_model_shows_its_saved_cameras(model, plt, tmp_path) -> None:
     model.save(tmp_path / "m.vdt")
     loaded = vdtex.Model.load(tmp_path / "m.vdt")
-    pc = vdtex.plot_views(loaded, tmp_path / "loaded.png", size=(320, 240))
-    img = vdtex.read_image(tmp_path / "loaded.png")
-    px, _ = pc.project(np.array([v.camera.position for v in model.views]))
-    for x, y in px:
-        assert not is_background(img[int(y), int(x), :3])
+    ax = vdtex.plot_views(loaded)
+    eyes = [segments(lc)[0, 0] for lc in frusta(ax)]
+    np.testing.assert_allclose(eyes, [v.camera.position for v in model.views], atol=1e-6)
+    assert len(ax.lines) == 0  # a model file keeps no extreme points

@@ -9,17 +9,22 @@ from __future__ import annotations
 
 from . import io
 from ._vdtex import __version__
+from .animation import save_animation
 from .blend import BlendFunction, BlendPoint
 from .camera import Camera
 from .capture import capture_model
 from .errors import (
     CameraError,
+    FileError,
     FormatError,
     GpuError,
     InputError,
+    InputTypeError,
     MemoryLimitError,
     MeshError,
     MeshWarning,
+    MissingExtraError,
+    MissingFileError,
     VdtexError,
     ViewWarning,
 )
@@ -40,14 +45,18 @@ __all__ = [
     "BlendPoint",
     "Camera",
     "CameraError",
+    "FileError",
     "FormatError",
     "GpuError",
     "InputError",
+    "InputTypeError",
     "Layer",
     "LayerChoice",
     "MemoryLimitError",
     "MeshError",
     "MeshWarning",
+    "MissingExtraError",
+    "MissingFileError",
     "Model",
     "Provenance",
     "Raster",
@@ -65,5 +74,6 @@ __all__ = [
     "plot_views",
     "rasterize",
     "read_image",
+    "save_animation",
     "save_image",
 ]

@@ -12,15 +12,8 @@ __all__ = [
     "DEPENDENT_LAYERS_BELOW_DEPTH",
     "BlendFunction",
     "Camera",
-    "CameraError",
-    "FormatError",
-    "GpuError",
-    "InputError",
-    "MemoryLimitError",
-    "MeshError",
     "Model",
     "Surface",
-    "VdtexError",
     "View",
     "__version__",
     "auto_dependent_layers",
@@ -40,14 +33,6 @@ __all__ = [
 __version__: str
 DEPENDENT_LAYERS_BELOW_DEPTH: int
 DEFAULT_LOD_BIAS: float
-
-class VdtexError(Exception): ...
-class MeshError(VdtexError): ...
-class CameraError(VdtexError): ...
-class GpuError(VdtexError): ...
-class FormatError(VdtexError): ...
-class MemoryLimitError(VdtexError): ...
-class InputError(VdtexError, ValueError): ...
 
 @final
 class Surface:
@@ -100,6 +85,7 @@ class Camera:
     def size(self) -> tuple[int, int]: ...
     @property
     def position(self) -> npt.NDArray[np.float64]: ...
+    def resized(self, size: tuple[int, int]) -> Camera: ...
     def project(self, points: npt.NDArray[np.float64]) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64]]: ...
 
 @final

@@ -15,13 +15,49 @@ the object's centre (the origin for a BlendFunction used alone).
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import NamedTuple
 
+import numpy as np
 import numpy.typing as npt
 
 from . import _vdtex
-from .model import BlendPoint, _blend_point, _vec3
+from .errors import InputError
 
 __all__ = ["BlendFunction", "BlendPoint"]
+
+
+class BlendPoint(NamedTuple):
+    """A blend point: camera position, viewing direction (unit) and independent share."""
+
+    position: tuple[float, float, float]
+    direction: tuple[float, float, float]
+    value: float
+
+
+def vec3(a: npt.ArrayLike, name: str) -> tuple[float, float, float]:
+    """``a`` as three finite floats; an :class:`InputError` naming ``name`` otherwise."""
+    v = np.asarray(a, dtype=np.float64).reshape(-1)
+    if v.shape != (3,) or not np.isfinite(v).all():
+        raise InputError(f"{name} must be 3 finite numbers, got {a!r}")
+    return float(v[0]), float(v[1]), float(v[2])
+
+
+def blend_point(p: tuple[npt.ArrayLike, npt.ArrayLike, float]) -> BlendPoint:
+    """``(position, direction, value)`` checked as a :class:`BlendPoint`: the direction made unit,
+    the value in [0, 1]."""
+    try:
+        position, direction, value = p
+    except (TypeError, ValueError):
+        raise InputError(f"a blend point is (position, direction, value), got {p!r}") from None
+    d = np.asarray(vec3(direction, "blend point direction"))
+    n = float(np.linalg.norm(d))
+    if n == 0.0:
+        raise InputError("blend point direction is zero; expected a non-zero vector")
+    dx, dy, dz = (float(x) for x in d / n)
+    v = float(value)
+    if not 0.0 <= v <= 1.0:
+        raise InputError(f"blend point value must be in [0, 1], got {value!r}")
+    return BlendPoint(vec3(position, "blend point position"), (dx, dy, dz), v)
 
 
 class BlendFunction:
@@ -42,7 +78,7 @@ class BlendFunction:
         c_v: float | None = None,
         c_p: float | None = None,
     ) -> None:
-        self.points: list[BlendPoint] = [_blend_point(p) for p in points]
+        self.points: list[BlendPoint] = [blend_point(p) for p in points]
         self._inner = _vdtex.BlendFunction(
             [(p.position, p.direction, p.value) for p in self.points],
             None if c_v is None else float(c_v),
@@ -62,7 +98,7 @@ class BlendFunction:
 
     def __call__(self, position: npt.ArrayLike, direction: npt.ArrayLike) -> float:
         """B for a camera at ``position`` (3,) looking along ``direction`` (3,), in [0, 1]."""
-        return float(self._inner(_vec3(position, "position"), _vec3(direction, "direction")))
+        return float(self._inner(vec3(position, "position"), vec3(direction, "direction")))
 
     def __repr__(self) -> str:
         return f"BlendFunction({len(self.points)} points, c_v={self.c_v:.4g}, c_p={self.c_p:.4g})"

@@ -14,6 +14,7 @@ import numpy as np
 import numpy.typing as npt
 
 from . import _vdtex
+from .errors import CameraError, InputError
 
 ArrayF = npt.NDArray[np.float64]
 
@@ -22,12 +23,12 @@ ArrayF = npt.NDArray[np.float64]
 MAX_SIZE = 1 << 20
 
 
-def _size(size: Sequence[int]) -> tuple[int, int]:
+def _size(size: Sequence[int], error: type[Exception] = CameraError) -> tuple[int, int]:
     if len(size) != 2:
-        raise ValueError(f"size must be (width, height), got {size!r}")
+        raise InputError(f"size must be (width, height), got {size!r}")
     w, h = (int(s) for s in size)
     if not (0 < w <= MAX_SIZE and 0 < h <= MAX_SIZE) or w != size[0] or h != size[1]:
-        raise _vdtex.CameraError(f"size must be two integers in 1..={MAX_SIZE} (width, height), got {tuple(size)!r}")
+        raise error(f"size must be two integers in 1..={MAX_SIZE} (width, height), got {tuple(size)!r}")
     return w, h
 
 
@@ -56,11 +57,11 @@ class Camera:
     def __init__(self, K: npt.ArrayLike, R: npt.ArrayLike, t: npt.ArrayLike, *, size: Sequence[int]) -> None:
         k, r, tt = (np.ascontiguousarray(a, np.float64) for a in (K, R, t))
         if k.shape != (3, 3):
-            raise ValueError(f"K must have shape (3, 3), got {k.shape}")
+            raise InputError(f"K must have shape (3, 3), got {k.shape}")
         if r.shape != (3, 3):
-            raise ValueError(f"R must have shape (3, 3), got {r.shape}")
+            raise InputError(f"R must have shape (3, 3), got {r.shape}")
         if tt.shape != (3,):
-            raise ValueError(f"t must have shape (3,), got {tt.shape}")
+            raise InputError(f"t must have shape (3,), got {tt.shape}")
         self._inner = _vdtex.Camera(k, r, tt, _size(size))
 
     @classmethod
@@ -86,14 +87,14 @@ class Camera:
         """
         e, g, u = (np.asarray(a, np.float64).reshape(3) for a in (eye, target, up))
         if not 0.0 < fov_y_deg < 180.0:
-            raise _vdtex.CameraError(f"fov_y_deg must be in (0, 180), got {fov_y_deg}")
+            raise CameraError(f"fov_y_deg must be in (0, 180), got {fov_y_deg}")
         z = g - e
         if not np.isfinite(z).all() or np.linalg.norm(z) == 0.0:
-            raise _vdtex.CameraError(f"eye {e.tolist()} and target {g.tolist()} must be distinct finite points")
+            raise CameraError(f"eye {e.tolist()} and target {g.tolist()} must be distinct finite points")
         z /= np.linalg.norm(z)
         x = np.cross(z, u)
         if float(np.linalg.norm(x)) < 1e-9 * max(float(np.linalg.norm(u)), 1e-300):
-            raise _vdtex.CameraError(f"up {u.tolist()} is parallel to the viewing direction; choose another up")
+            raise CameraError(f"up {u.tolist()} is parallel to the viewing direction; choose another up")
         x /= np.linalg.norm(x)
         y = np.cross(z, x)
         r = np.stack([x, y, z])
@@ -110,7 +111,7 @@ class Camera:
         (x right, y up, z backwards), (4, 4) or (3, 4). Intrinsics in pixels."""
         m = np.asarray(c2w, np.float64)
         if m.shape not in ((4, 4), (3, 4)):
-            raise ValueError(f"c2w must have shape (4, 4) or (3, 4), got {m.shape}")
+            raise InputError(f"c2w must have shape (4, 4) or (3, 4), got {m.shape}")
         rot_c2w = m[:3, :3] @ np.diag([1.0, -1.0, -1.0])  # OpenGL → OpenCV camera axes
         r = rot_c2w.T
         k = np.array([[fx, 0.0, cx], [0.0, fy, cy], [0.0, 0.0, 1.0]])
@@ -141,6 +142,17 @@ class Camera:
         """(3,) float64 camera centre in world coordinates."""
         return self._inner.position
 
+    def resized(self, size: Sequence[int]) -> Camera:
+        """The same camera for an image of ``size`` (width, height): K scaled per axis, so every
+        pixel keeps seeing the same part of the scene (a downscaled photo's camera).
+
+        Raises
+        ------
+        vdtex.InputError
+            For a size that is not two integers in 1..=2²⁰.
+        """
+        return Camera._wrap(self._inner.resized(_size(size, InputError)))
+
     def project(self, points: npt.ArrayLike) -> tuple[ArrayF, ArrayF]:
         """Project world points.
 
@@ -157,7 +169,7 @@ class Camera:
         """
         p = np.ascontiguousarray(points, np.float64)
         if p.ndim != 2 or p.shape[1] != 3:
-            raise ValueError(f"points must have shape (n, 3), got {p.shape}")
+            raise InputError(f"points must have shape (n, 3), got {p.shape}")
         return self._inner.project(p)
 
     def __repr__(self) -> str:
@@ -198,9 +210,9 @@ def orbit(
         Camera i at azimuth ``start_deg + 360·i/n`` degrees.
     """
     if int(n) < 1:
-        raise ValueError(f"an orbit needs at least 1 camera, got n={n}")
+        raise InputError(f"an orbit needs at least 1 camera, got n={n}")
     if not (math.isfinite(radius) and radius > 0):
-        raise ValueError(f"radius must be a positive distance, got {radius}")
+        raise InputError(f"radius must be a positive distance, got {radius}")
     g = np.asarray(target, np.float64).reshape(3)
     u = np.asarray(up, np.float64).reshape(3)
     u = u / np.linalg.norm(u)

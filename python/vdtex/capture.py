@@ -6,17 +6,17 @@ from __future__ import annotations
 
 import os
 from collections.abc import Collection, Sequence
-from typing import TYPE_CHECKING, Any, Callable, Literal, Union
+from typing import TYPE_CHECKING, Any, Literal, Union
 
 from . import _vdtex
 from .layers import DEPENDENT_LAYERS_BELOW_DEPTH, auto_layers
 from .model import Model
+from .progress import ProgressCallback, progress_callback
 from .surface import Surface
 
 if TYPE_CHECKING:
     from .io import ViewRecord
 
-ProgressCallback = Callable[[str, int, int], None]
 Layers = Union[int, Literal["auto"]]
 
 #: ``supersample="auto"`` gives a capture's largest photo about this many id pixels.
@@ -50,7 +50,7 @@ def capture_model(
     dependent_layers: Layers | None = "auto",
     memory_limit: int | None = None,
     partition: Literal["nearest", "ulr", "delaunay"] = "nearest",
-    progress: ProgressCallback | None = None,
+    progress: ProgressCallback | bool | None = None,
     build: bool = True,
 ) -> Model:
     """A model of the photos ``records`` on ``mesh``, built.
@@ -73,6 +73,8 @@ def capture_model(
         As for :class:`vdtex.Model`; "auto": :func:`auto_supersample` from the photos' size.
     hemisphere, texels_per_cell, lod_bias, dependent_strength, weighting, memory_limit, partition
         As for :class:`vdtex.Model`.
+    progress : callable(stage, done, total), True for bars on stderr, or None
+        See :mod:`vdtex.progress`.
     build : bool
         Build before returning.
     """
@@ -123,9 +125,10 @@ def capture_model(
     }
     model = Model(surface, **kwargs)
     model.layers_note = note
-    model.add_records(records, dependent=dep, kind=kind, progress=progress)
+    bars = progress_callback(progress)
+    model.add_records(records, dependent=dep, kind=kind, progress=bars)
     if build:
-        model.build(progress=progress)
+        model.build(progress=bars)
     return model
 
 

@@ -20,8 +20,6 @@ stripes, near and far), ``front.png`` (90° away: no stripes), ``coverage.png``,
 
 from __future__ import annotations
 
-import importlib
-import io
 import math
 import time
 from collections.abc import Callable
@@ -31,8 +29,9 @@ from pathlib import Path
 import numpy as np
 import numpy.typing as npt
 
-from . import _vdtex
+from .animation import save_animation
 from .camera import Camera, orbit
+from .errors import InputError, MissingExtraError
 from .gpu import gpu_info
 from .image import read_image, save_image
 from .model import Model
@@ -76,7 +75,7 @@ def vase_mesh(around: int = 16, rows: int = 12) -> tuple[F64, list[list[int]]]:
     faces : list of 4-index lists, counter-clockwise seen from outside
     """
     if around < 4 or around % 2:
-        raise ValueError(f"around must be an even number ≥ 4, got {around}")
+        raise InputError(f"around must be an even number ≥ 4, got {around}")
     t = np.linspace(0.0, 1.0, rows + 1)
     ys = 0.05 + 1.5 * t
     radius = 0.32 + 0.17 * np.sin(t * 5.0 + 0.3) - 0.05 * t
@@ -207,20 +206,11 @@ def _crop_zoom(image: F32, zoom: int) -> F32:
     return np.repeat(np.repeat(crop, zoom, 0), zoom, 1)
 
 
-def _write_gif(path: Path, frames: list[F32], ms: int) -> bool:
-    """An animated GIF of RGBA frames over white, when Pillow is importable."""
-    try:
-        pil = importlib.import_module("PIL.Image")
-    except ImportError:
-        return False
-    images = []
-    for f in frames:
-        rgb = f[..., :3] * f[..., 3:4] + (1.0 - f[..., 3:4])
-        images.append(pil.fromarray((np.clip(rgb, 0, 1) * 255 + 0.5).astype(np.uint8)))
-    buf = io.BytesIO()
-    images[0].save(buf, format="GIF", save_all=True, append_images=images[1:], duration=ms, loop=0)
-    _vdtex.write_bytes(path, buf.getvalue())  # whole or not at all, like every vdtex writer
-    return True
+def _close(figure: object) -> None:
+    """Let pyplot forget a figure that has been saved (it keeps every figure it made)."""
+    import matplotlib.pyplot as plt
+
+    plt.close(figure)  # type: ignore[arg-type]
 
 
 @dataclass
@@ -232,7 +222,7 @@ class DemoResult:
     files : dict of str to Path
         Every file written, by name (``"orbit_00"`` … ``"orbit_11"``, ``"close"``, ``"far"``,
         ``"front"``, ``"coverage"``, ``"views"``, ``"template"``, ``"ids"``, ``"contact_sheet"``,
-        and ``"orbit_gif"`` with Pillow).
+        and ``"orbit_gif"``).
     times : dict of str to float
         Seconds per step.
     depths : dict of str to float
@@ -351,11 +341,8 @@ def run(out: Path, *, quiet: bool = False, quick: bool = False) -> DemoResult:
     for i, cam in enumerate(orbit(12, TARGET, 3.2, elevation_deg=15.0, fov_y_deg=40.0, size=size)):
         frames.append(model.render(cam, "full"))
         write(f"orbit_{i:02d}", frames[-1])
-    if _write_gif(out / "orbit.gif", frames, 150):
-        res.files["orbit_gif"] = out / "orbit.gif"
-        gif_note = "orbit.gif"
-    else:
-        gif_note = "no orbit.gif (install Pillow for it)"
+    res.files["orbit_gif"] = save_animation(out / "orbit.gif", frames, fps=1000 / 150)
+    gif_note = "orbit.gif"
     step("orbit renders")
 
     close = camera_at(SIDE_AZIMUTH, 12.0, 2.5, size)
@@ -385,9 +372,13 @@ def run(out: Path, *, quiet: bool = False, quick: bool = False) -> DemoResult:
     write("coverage", coverage)
     step("coverage")
 
-    plot_size = (400, 300) if quick else (800, 600)
-    plot_views(model, out / "views.png", plot_size)
-    res.files["views"] = out / "views.png"
+    try:
+        ax = plot_views(model, path=out / "views.png", figsize=(4.0, 3.0) if quick else (8.0, 6.0))
+    except MissingExtraError as e:
+        say(f"no views.png: {e}")
+    else:
+        _close(ax.figure)
+        res.files["views"] = out / "views.png"
     step("views plot")
 
     stripe_view = dict(views)["stripes"]
@@ -396,16 +387,14 @@ def run(out: Path, *, quiet: bool = False, quick: bool = False) -> DemoResult:
     step("paint template")
 
     tiles: list[npt.NDArray[np.generic]] = [renders["close"], _crop_zoom(renders["far"], 3), renders["front"]]
-    tiles += [coverage, read_image(out / "views.png"), template, *frames]
-    labels = [
-        f"close d={res.depths['close']:.1f}",
-        f"far d={res.depths['far']:.1f} (x3 crop)",
-        "front: no stripes",
-        "coverage",
-        "views + extreme pts",
-        "paint template",
-    ]
-    labels += [f"orbit {30 * i} deg" + (" side" if i == 0 else " front" if i == 3 else "") for i in range(12)]
+    labels = [f"close d={res.depths['close']:.1f}", f"far d={res.depths['far']:.1f} (x3 crop)", "front: no stripes"]
+    tiles += [coverage, template]
+    labels += ["coverage", "paint template"]
+    if "views" in res.files:
+        tiles.append(read_image(res.files["views"]))
+        labels.append("views and extreme points")
+    tiles += frames
+    labels += [f"orbit {30 * i}°" + (" side" if i == 0 else " front" if i == 3 else "") for i in range(12)]
     tile = (160, 120) if quick else (240, 180)
     write("contact_sheet", contact_sheet(tiles, labels, columns=6, tile=tile))
     step("contact sheet")
@@ -416,11 +405,11 @@ def run(out: Path, *, quiet: bool = False, quick: bool = False) -> DemoResult:
     say(f"  {'total':<18} {total:7.2f} s")
     say(
         f"wrote {len(res.files)} files to {out}/: orbit_00..11.png, {gif_note}, close.png, far.png, front.png, "
-        "coverage.png, views.png, template.png, ids.png, contact_sheet.png"
+        "coverage.png, template.png, ids.png, contact_sheet.png" + (", views.png" if "views" in res.files else "")
     )
     say(
-        "contact sheet, left to right, top to bottom: close, far (×3 crop), front, coverage, views, "
-        "paint template; orbit 0°..330° (0° = the stripes' side, 90° = front)"
+        "contact sheet, left to right, top to bottom: close, far (x3 crop), front, coverage, paint template, "
+        "views (with matplotlib); orbit 0°..330° (0° = the stripes' side, 90° = front)"
     )
     return res
 

@@ -6,8 +6,11 @@ The metrics work on any pair of float images:
 
 * :func:`psnr`: ``10 log10(peak² / MSE)`` over the masked pixels and all channels.
 * :func:`ssim`: the SSIM of Wang et al. (2004), Gaussian window σ = 1.5 (11 × 11), K1 = 0.01,
-  K2 = 0.03, per channel and averaged over the channels, computed with a separable convolution
-  in numpy (reflected borders), then averaged over the masked pixels.
+  K2 = 0.03, per channel and averaged over the channels, computed in float64 with a separable
+  convolution in numpy (reflected borders), then averaged over the masked pixels. Per pixel it is
+  ``skimage.metrics.structural_similarity(gaussian_weights=True, sigma=1.5,
+  use_sample_covariance=False, full=True)`` on float64 images within 1e-5 (tested); the mean
+  differs from scikit-image's, which leaves out a border of 5 pixels.
 * :func:`side_by_side`: photo | render | absolute-error heat map, for looking at the results.
 """
 
@@ -16,7 +19,7 @@ from __future__ import annotations
 import math
 import os
 import time
-from collections.abc import Callable, Collection, Sequence
+from collections.abc import Collection, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Literal, Union
@@ -24,16 +27,18 @@ from typing import TYPE_CHECKING, Literal, Union
 import numpy as np
 import numpy.typing as npt
 
-from .image import save_image
+from .errors import InputError, InputTypeError
+from .image import resize, save_image
 from .model import Mode
+from .progress import ProgressCallback, progress_callback
 from .surface import Surface
 
 if TYPE_CHECKING:
     from .io import ViewRecord
 
 F32 = npt.NDArray[np.float32]
+F64 = npt.NDArray[np.float64]
 BoolArray = npt.NDArray[np.bool_]
-ProgressCallback = Callable[[str, int, int], None]
 DependentSpec = Union[Literal["none", "all"], Collection[Union[int, str]]]
 
 __all__ = [
@@ -109,25 +114,25 @@ def to_float(image: npt.ArrayLike) -> F32:
         return a.astype(np.float32) / np.float32(65535.0)
     if np.issubdtype(a.dtype, np.floating) or a.dtype == np.bool_:
         return a.astype(np.float32, copy=False)
-    raise TypeError(f"images must be uint8, uint16 or float, got dtype {a.dtype}")
+    raise InputTypeError(f"images must be uint8, uint16 or float, got dtype {a.dtype}")
 
 
 def _pair(a: npt.ArrayLike, b: npt.ArrayLike, mask: npt.ArrayLike | None) -> tuple[F32, F32, BoolArray]:
     """Two images as (H, W, C) float32 of the same shape, and a (H, W) bool mask."""
     x, y = to_float(a), to_float(b)
     if x.shape != y.shape:
-        raise ValueError(f"images must have the same shape, got {x.shape} and {y.shape}")
+        raise InputError(f"images must have the same shape, got {x.shape} and {y.shape}")
     if x.ndim == 2:
         x, y = x[..., None], y[..., None]
     if x.ndim != 3 or x.shape[0] == 0 or x.shape[1] == 0:
-        raise ValueError(f"images must have shape (H, W) or (H, W, C) with H, W > 0, got {x.shape}")
+        raise InputError(f"images must have shape (H, W) or (H, W, C) with H, W > 0, got {x.shape}")
     h, w = x.shape[:2]
     if mask is None:
         m = np.ones((h, w), np.bool_)
     else:
         m = np.asarray(mask)
         if m.shape != (h, w):
-            raise ValueError(f"mask must have shape (H, W) = {(h, w)}, got {m.shape}")
+            raise InputError(f"mask must have shape (H, W) = {(h, w)}, got {m.shape}")
         m = m.astype(np.bool_, copy=False)
     return x, y, m
 
@@ -169,20 +174,20 @@ def gaussian_window(sigma: float = 1.5, size: int = 11) -> npt.NDArray[np.float6
         ``exp(−x² / 2σ²)`` at x = −(size−1)/2 … (size−1)/2, summing to 1.
     """
     if size < 1 or size % 2 == 0:
-        raise ValueError(f"window size must be a positive odd number, got {size}")
+        raise InputError(f"window size must be a positive odd number, got {size}")
     if not sigma > 0:
-        raise ValueError(f"sigma must be positive, got {sigma}")
+        raise InputError(f"sigma must be positive, got {sigma}")
     x = np.arange(size, dtype=np.float64) - (size - 1) / 2
     g: npt.NDArray[np.float64] = np.exp(-(x * x) / (2.0 * sigma * sigma))
     g /= g.sum()
     return g
 
 
-def _blur(image: F32, taps: npt.NDArray[np.float64]) -> F32:
+def _blur(image: F64, taps: npt.NDArray[np.float64]) -> F64:
     """Separable convolution of a (H, W) image with `taps` along both axes, borders reflected
     about the edge pixels' outer edges (scipy.ndimage's "reflect", numpy's "symmetric")."""
     r = len(taps) // 2
-    w = taps.astype(np.float32)
+    w = taps
     out = image
     for axis in (0, 1):
         n = out.shape[axis]
@@ -228,11 +233,12 @@ def ssim_map(
     """
     x, y, _ = _pair(a, b, None)
     taps = gaussian_window(sigma, size)
-    c1 = np.float32((SSIM_K1 * data_range) ** 2)
-    c2 = np.float32((SSIM_K2 * data_range) ** 2)
-    total = np.zeros(x.shape[:2], np.float32)
+    c1 = (SSIM_K1 * data_range) ** 2
+    c2 = (SSIM_K2 * data_range) ** 2
+    # In float64: var = E[p²] − μ² cancels, and in float32 flat regions were off by 1.5e-4.
+    total = np.zeros(x.shape[:2], np.float64)
     for c in range(x.shape[2]):
-        p, q = np.ascontiguousarray(x[..., c]), np.ascontiguousarray(y[..., c])
+        p, q = x[..., c].astype(np.float64), y[..., c].astype(np.float64)
         mu_p, mu_q = _blur(p, taps), _blur(q, taps)
         var_p = _blur(p * p, taps) - mu_p * mu_p
         var_q = _blur(q * q, taps) - mu_q * mu_q
@@ -240,7 +246,8 @@ def ssim_map(
         num = (2 * mu_p * mu_q + c1) * (2 * cov + c2)
         den = (mu_p * mu_p + mu_q * mu_q + c1) * (var_p + var_q + c2)
         total += num / den
-    return total / np.float32(x.shape[2])
+    out: F32 = (total / x.shape[2]).astype(np.float32)
+    return out
 
 
 def ssim(
@@ -318,9 +325,9 @@ def side_by_side(
     """
     p, r = to_float(photo), to_float(render)
     if p.ndim != 3 or r.ndim != 3 or p.shape[:2] != r.shape[:2] or p.shape[2] < 3 or r.shape[2] < 3:
-        raise ValueError(f"photo and render must be (H, W, 3|4) of the same size, got {p.shape} and {r.shape}")
+        raise InputError(f"photo and render must be (H, W, 3|4) of the same size, got {p.shape} and {r.shape}")
     if not error_scale > 0:
-        raise ValueError(f"error_scale must be positive, got {error_scale}")
+        raise InputError(f"error_scale must be positive, got {error_scale}")
     rgb = r[..., :3]
     if r.shape[2] == 4:
         alpha = r[..., 3:4]
@@ -330,22 +337,9 @@ def side_by_side(
     if mask is not None:
         m = np.asarray(mask, np.bool_)
         if m.shape != p.shape[:2]:
-            raise ValueError(f"mask must have shape {p.shape[:2]}, got {m.shape}")
+            raise InputError(f"mask must have shape {p.shape[:2]}, got {m.shape}")
         heat[~m] = (0.05, 0.05, 0.2)
     return np.concatenate([np.clip(p[..., :3], 0, 1), np.clip(rgb, 0, 1), heat], axis=1).astype(np.float32)
-
-
-def _downscale(image: F32, factor: int) -> F32:
-    """Box-filter an (H, W, C) image by an integer factor (edge rows/columns that do not fill
-    a box are dropped)."""
-    if factor <= 1:
-        return image
-    h, w = image.shape[0] // factor, image.shape[1] // factor
-    if h == 0 or w == 0:
-        return image
-    a = image[: h * factor, : w * factor]
-    out: F32 = a.reshape(h, factor, w, factor, -1).mean(axis=(1, 3)).astype(np.float32)
-    return out
 
 
 # ----- evaluation ------------------------------------------------------------------------------
@@ -361,13 +355,13 @@ def held_out(n: int, every: int) -> list[int]:
         K < 0, K = 1 (every view), or fewer than two views when K > 0.
     """
     if every < 0:
-        raise ValueError(f"holdout must be 0 (none) or at least 2, got {every}")
+        raise InputError(f"holdout must be 0 (none) or at least 2, got {every}")
     if every == 0:
         return []
     if every == 1:
-        raise ValueError("holdout 1 would hold out every view; use 0 (none) or at least 2")
+        raise InputError("holdout 1 would hold out every view; use 0 (none) or at least 2")
     if n < 2:
-        raise ValueError(f"holding out views needs at least 2 views, got {n}")
+        raise InputError(f"holding out views needs at least 2 views, got {n}")
     return list(range(0, n, every))
 
 
@@ -408,9 +402,9 @@ def dependent_indices(names: Sequence[str], spec: DependentSpec) -> set[int]:
             i = int(item)
         except ValueError:
             shown = ", ".join(repr(n) for n in names[:5]) + (", …" if len(names) > 5 else "")
-            raise ValueError(f"no view named {item!r} (the views are {shown}; or give a 0-based index)") from None
+            raise InputError(f"no view named {item!r} (the views are {shown}; or give a 0-based index)") from None
         if not -len(names) <= i < len(names):
-            raise ValueError(f"view index {i} is out of range; there are {len(names)} views (0..{len(names) - 1})")
+            raise InputError(f"view index {i} is out of range; there are {len(names)} views (0..{len(names) - 1})")
         out.add(i % len(names))
     return out
 
@@ -483,8 +477,8 @@ def evaluate(
         Folder for side-by-side PNGs (photo | render | error, :func:`side_by_side`), one
         ``{index:03d}_{name}.png`` per held-out view; none written when omitted.
     preview_width : int
-        Each panel of a side-by-side is box-downscaled by an integer factor to at most this
-        width (the scores use the full resolution).
+        Each panel of a side-by-side is scaled down to at most this width (the scores use the
+        full resolution).
     progress : callable(stage, done, total), True for bars on stderr, or None
 
     Returns
@@ -504,17 +498,11 @@ def evaluate(
     """
     from .capture import capture_model
 
-    cb: ProgressCallback | None
-    if progress is True:
-        from .cli import ProgressBar
-
-        cb = ProgressBar()
-    else:
-        cb = progress or None
+    cb = progress_callback(progress)
     names = [r.name for r in records]
     if heldout is None:
         if holdout < 2:
-            raise ValueError(f"holdout must be at least 2 (hold out every K-th view), got {holdout}")
+            raise InputError(f"holdout must be at least 2 (hold out every K-th view), got {holdout}")
         test_idx = held_out(len(records), holdout)
         test_set = set(test_idx)
         train = [i for i in range(len(records)) if i not in test_set]
@@ -523,9 +511,9 @@ def evaluate(
         train = list(range(len(records)))
         tests = list(enumerate(heldout))
         if not tests:
-            raise ValueError("heldout: the held-out set is empty")
+            raise InputError("heldout: the held-out set is empty")
     if not train:
-        raise ValueError(f"holdout {holdout} leaves no view of {len(records)} to build from")
+        raise InputError(f"holdout {holdout} leaves no view of {len(records)} to build from")
     dep = dependent_indices(names, dependent)
     model = capture_model(
         [records[i] for i in train],
@@ -563,8 +551,9 @@ def evaluate(
         score_ssim = ssim(photo, rgb, covered)
         if folder is not None:
             panel = side_by_side(photo, render, covered)
-            factor = max(1, math.ceil(w / max(1, preview_width)))
-            save_image(folder / f"{i:03d}_{_safe(rec.name)}.png", _downscale(panel, factor))
+            scale = min(1.0, preview_width / w)
+            preview = resize(panel, (max(1, round(panel.shape[1] * scale)), max(1, round(panel.shape[0] * scale))))
+            save_image(folder / f"{i:03d}_{file_stem(rec.name)}.png", preview)
         scores.append(
             ViewScore(i, rec.name, score_psnr, score_ssim, int(covered.sum()), w * h, time.perf_counter() - t0)
         )
@@ -575,7 +564,7 @@ def evaluate(
     return scores
 
 
-def _safe(name: str) -> str:
+def file_stem(name: str) -> str:
     """A view name as one file-name component without its extension (``a/b.jpg`` → ``a_b``)."""
     stem = str(Path(name).with_suffix("")) if Path(name).suffix else name
     return "".join(c if c.isalnum() or c in "-_." else "_" for c in stem.replace(os.sep, "_").replace("/", "_"))

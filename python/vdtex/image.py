@@ -9,6 +9,7 @@ import numpy as np
 import numpy.typing as npt
 
 from . import _vdtex
+from .errors import InputError, InputTypeError
 
 _EXTENSIONS = (".png", ".exr")
 
@@ -72,19 +73,19 @@ def save_image(path: str | os.PathLike[str], array: npt.ArrayLike) -> None:
     p = os.fspath(path)
     ext = os.path.splitext(p)[1].lower()
     if ext not in _EXTENSIONS:
-        raise ValueError(f"{p}: unsupported image extension; expected .png or .exr")
+        raise InputError(f"{p}: unsupported image extension; expected .png or .exr")
     a = np.asarray(array)
     if ext == ".exr":
         _vdtex.write_exr(p, _to_exr_rgba(a, p))
         return
     if np.issubdtype(a.dtype, np.floating):
         if not np.isfinite(a).all():
-            raise ValueError(f"{p}: the image contains NaN or infinite values")
+            raise InputError(f"{p}: the image contains NaN or infinite values")
         a = (np.clip(a, 0.0, 1.0) * 255.0 + 0.5).astype(np.uint8)
     elif a.dtype == np.bool_:
         a = a.astype(np.uint8) * 255
     elif a.dtype not in (np.uint8, np.uint16):
-        raise TypeError(f"{p}: images are uint8, uint16 or float, got {a.dtype}")
+        raise InputTypeError(f"{p}: images are uint8, uint16 or float, got {a.dtype}")
     _vdtex.write_png(p, np.ascontiguousarray(a))
 
 
@@ -93,7 +94,7 @@ def _to_exr_rgba(a: npt.NDArray[np.generic], p: str) -> npt.NDArray[np.float32]:
     if a.ndim == 2:
         a = a[..., np.newaxis]
     if a.ndim != 3 or not 1 <= a.shape[2] <= 4 or a.shape[0] == 0 or a.shape[1] == 0:
-        raise ValueError(f"{p}: an EXR image must have shape (H, W) or (H, W, 1..4) with H, W > 0, got {a.shape}")
+        raise InputError(f"{p}: an EXR image must have shape (H, W) or (H, W, 1..4) with H, W > 0, got {a.shape}")
     if a.dtype == np.uint8:
         f = a.astype(np.float32) / np.float32(255.0)
     elif a.dtype == np.uint16:
@@ -101,7 +102,7 @@ def _to_exr_rgba(a: npt.NDArray[np.generic], p: str) -> npt.NDArray[np.float32]:
     elif a.dtype == np.bool_ or np.issubdtype(a.dtype, np.floating):
         f = a.astype(np.float32)
     else:
-        raise TypeError(f"{p}: images are uint8, uint16, bool or float, got {a.dtype}")
+        raise InputTypeError(f"{p}: images are uint8, uint16, bool or float, got {a.dtype}")
     c = f.shape[2]
     out = np.empty((f.shape[0], f.shape[1], 4), np.float32)
     out[..., :3] = f[..., :3] if c >= 3 else f[..., :1]
@@ -116,7 +117,7 @@ def _scale(dtype: np.dtype[np.generic], name: str) -> float:
         return 1.0 / 65535.0
     if dtype == np.float32 or dtype == np.float64:
         return 1.0
-    raise TypeError(f"{name} must be uint8, uint16 or float32, got {dtype}")
+    raise InputTypeError(f"{name} must be uint8, uint16 or float32, got {dtype}")
 
 
 def to_view_rgba(
@@ -129,13 +130,13 @@ def to_view_rgba(
     if a.dtype != np.uint8 or (m is not None and m.dtype not in (np.uint8, np.bool_)):
         return to_rgba(a, m, name=name)
     if a.ndim != 3 or a.shape[2] not in (3, 4):
-        raise ValueError(f"{name} must have shape (H, W, 3) or (H, W, 4), got {a.shape}")
+        raise InputError(f"{name} must have shape (H, W, 3) or (H, W, 4), got {a.shape}")
     out = np.empty((a.shape[0], a.shape[1], 4), np.uint8)
     out[..., :3] = a[..., :3]
     out[..., 3] = a[..., 3] if a.shape[2] == 4 else 255
     if m is not None:
         if m.shape != a.shape[:2]:
-            raise ValueError(f"mask must have shape {a.shape[:2]} to match the {name}, got {m.shape}")
+            raise InputError(f"mask must have shape {a.shape[:2]} to match the {name}, got {m.shape}")
         out[..., 3] = m.astype(np.uint8) * 255 if m.dtype == np.bool_ else m
     return out
 
@@ -152,7 +153,7 @@ def to_rgba(image: npt.ArrayLike, mask: npt.ArrayLike | None = None, *, name: st
     """
     a = np.asarray(image)
     if a.ndim != 3 or a.shape[2] not in (3, 4):
-        raise ValueError(f"{name} must have shape (H, W, 3) or (H, W, 4), got {a.shape}")
+        raise InputError(f"{name} must have shape (H, W, 3) or (H, W, 4), got {a.shape}")
     out = np.empty((a.shape[0], a.shape[1], 4), np.float32)
     out[..., :3] = a[..., :3] * np.float32(_scale(a.dtype, name))
     if a.shape[2] == 4:
@@ -162,8 +163,52 @@ def to_rgba(image: npt.ArrayLike, mask: npt.ArrayLike | None = None, *, name: st
     if mask is not None:
         m = np.asarray(mask)
         if m.shape != a.shape[:2]:
-            raise ValueError(f"mask must have shape {a.shape[:2]} to match the {name}, got {m.shape}")
+            raise InputError(f"mask must have shape {a.shape[:2]} to match the {name}, got {m.shape}")
         out[..., 3] = m if m.dtype == np.bool_ else m * np.float32(_scale(m.dtype, "mask"))
     if not np.isfinite(out).all():
-        raise ValueError(f"{name} contains NaN or infinite values")
+        raise InputError(f"{name} contains NaN or infinite values")
     return out
+
+
+def resize(image: npt.ArrayLike, size: tuple[int, int]) -> npt.NDArray[np.float32]:
+    """An (H, W) or (H, W, C) float image resized to ``size`` = (width, height), with Pillow in
+    float precision, one channel at a time: antialiased bilinear (each output pixel averages the
+    input pixels its footprint covers when shrinking). vdtex's one image resizer.
+
+    Raises
+    ------
+    vdtex.InputError
+        For a size that is not two positive integers, or an image that is not 2- or 3-dimensional.
+    """
+    from PIL import Image
+
+    w, h = (int(s) for s in size)
+    if w < 1 or h < 1:
+        raise InputError(f"size must be two positive integers (width, height), got {tuple(size)!r}")
+    a = np.asarray(image, np.float32)
+    if a.ndim not in (2, 3) or 0 in a.shape:
+        raise InputError(f"image must have shape (H, W) or (H, W, C) with H, W > 0, got {a.shape}")
+    if (a.shape[1], a.shape[0]) == (w, h):
+        return a.copy()
+    planes = a[..., None] if a.ndim == 2 else a
+    bilinear = Image.Resampling.BILINEAR
+    channels = [Image.fromarray(np.ascontiguousarray(planes[..., c]), mode="F") for c in range(planes.shape[2])]
+    out = np.stack([np.asarray(c.resize((w, h), bilinear)) for c in channels], axis=-1).astype(np.float32)
+    return out[..., 0] if a.ndim == 2 else out
+
+
+def to_float_rgb(
+    image: npt.ArrayLike, background: tuple[float, float, float] = (1.0, 1.0, 1.0)
+) -> npt.NDArray[np.float32]:
+    """(H, W, 3) float32 of an (H, W), (H, W, 3) or (H, W, 4) image (uint8, uint16 or float in
+    [0, 1]), RGBA composited over ``background`` (straight alpha)."""
+    a = np.asarray(image)
+    f = a.astype(np.float32) * np.float32(_scale(a.dtype, "image")) if a.dtype.kind in "ui" else a.astype(np.float32)
+    if f.ndim == 2:
+        f = np.repeat(f[..., None], 3, axis=2)
+    if f.ndim != 3 or f.shape[2] not in (3, 4):
+        raise InputError(f"image must have shape (H, W), (H, W, 3) or (H, W, 4), got {a.shape}")
+    if f.shape[2] == 4:
+        al = np.clip(f[..., 3:4], 0.0, 1.0)
+        return (f[..., :3] * al + np.asarray(background, np.float32) * (1.0 - al)).astype(np.float32)
+    return np.ascontiguousarray(f[..., :3])

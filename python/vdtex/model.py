@@ -22,10 +22,8 @@ dependent cell only the elements that hold weight (8 bytes each, as f16) plus
 from __future__ import annotations
 
 import os
-import sys
-import time
 import warnings
-from collections.abc import Callable, Collection, Sequence
+from collections.abc import Collection, Sequence
 from dataclasses import dataclass
 from enum import IntEnum
 from pathlib import Path
@@ -35,16 +33,18 @@ import numpy as np
 import numpy.typing as npt
 
 from . import _vdtex
+from .blend import BlendPoint, blend_point
 from .camera import MAX_SIZE, Camera
 from .errors import InputError, ViewWarning, integer
 from .gpu import ensure_runtime_dir
+from .paint import paint_template
+from .progress import ProgressCallback, progress_callback
 from .surface import Surface
 from .view import Kind, View
 
 if TYPE_CHECKING:
     from .io import ViewRecord
 
-ProgressCallback = Callable[[str, int, int], None]
 
 #: The report's rules throughout, for ``Model(surface, **REPORT_RULES)``: no level-of-detail bias,
 #: α = Σ depth share × mask × fade, every view weighted alike.
@@ -94,20 +94,6 @@ class Layer:
     dependent_cells: npt.NDArray[np.int64]
     dependent: npt.NDArray[np.float32]
     dependent_provenance: npt.NDArray[np.uint8]
-
-
-class _Bar:
-    """A minimal progress bar on stderr (no dependency)."""
-
-    def __init__(self) -> None:
-        self.t0 = time.perf_counter()
-
-    def __call__(self, stage: str, done: int, total: int) -> None:
-        frac = done / total if total else 1.0
-        bar = "#" * int(30 * frac)
-        end = "\n" if stage == "done" else ""
-        sys.stderr.write(f"\r{stage:<12} [{bar:<30}] {done}/{total} {time.perf_counter() - self.t0:6.1f}s{end}")
-        sys.stderr.flush()
 
 
 class Model:
@@ -181,9 +167,9 @@ class Model:
     ) -> None:
         c = tuple(float(x) for x in unseen_color)
         if len(c) != 3:
-            raise ValueError(f"unseen_color must be (r, g, b), got {unseen_color!r}")
+            raise InputError(f"unseen_color must be (r, g, b), got {unseen_color!r}")
         if isinstance(hemisphere, str) and hemisphere != "auto":
-            raise ValueError(f'hemisphere must be an integer in 2..=32 or "auto", got {hemisphere!r}')
+            raise InputError(f'hemisphere must be an integer in 2..=32 or "auto", got {hemisphere!r}')
         n = 0 if hemisphere == "auto" else integer(hemisphere, "hemisphere", 2, 32)
         supersample = integer(supersample, "supersample", 1, 4)
         if texels_per_cell is not None:
@@ -286,7 +272,7 @@ class Model:
         *,
         dependent: Collection[int] | Literal["all", "none"] = (),
         kind: Literal["both", "dependent"] = "both",
-        progress: ProgressCallback | None = None,
+        progress: ProgressCallback | bool | None = None,
     ) -> list[View]:
         """Add calibrated photos (from :func:`vdtex.io.read_colmap` or :func:`vdtex.io.read_transforms`),
         decoding one image at a time.
@@ -300,7 +286,8 @@ class Model:
         kind : {"both", "dependent"}
             What the view-dependent photos are: "both" (default) also feeds them into the
             independent base coat.
-        progress : callable(stage, done, total), optional
+        progress : callable(stage, done, total), True for a bar on stderr, or None
+            See :mod:`vdtex.progress`.
 
         Returns
         -------
@@ -309,12 +296,13 @@ class Model:
         """
         if isinstance(dependent, str):
             if dependent not in ("all", "none"):
-                raise ValueError(f'dependent must be "all", "none" or a collection of indices, got {dependent!r}')
+                raise InputError(f'dependent must be "all", "none" or a collection of indices, got {dependent!r}')
             dependent = range(len(records)) if dependent == "all" else ()
         if kind not in ("both", "dependent"):
-            raise ValueError(f'kind must be "both" or "dependent", got {kind!r}')
+            raise InputError(f'kind must be "both" or "dependent", got {kind!r}')
         dependent = set(dependent)
         views = []
+        progress = progress_callback(progress)
         if progress:
             progress("adding views", 0, len(records))
         for i, rec in enumerate(records):
@@ -331,7 +319,7 @@ class Model:
         self._check_editable()
         vid = self._ids.pop(id(view), None)
         if vid is None:
-            raise ValueError(f"{view!r} is not a view of this model")
+            raise InputError(f"{view!r} is not a view of this model")
         self._inner.remove_view(vid)
         del self._views[vid]
         self._extremes.pop(vid, None)
@@ -341,7 +329,7 @@ class Model:
         float64 positions."""
         vid = self._ids.get(id(view))
         if vid is None:
-            raise ValueError(f"{view!r} is not a view of this model")
+            raise InputError(f"{view!r} is not a view of this model")
         e = self._extremes[vid]
         return e if e is None or isinstance(e, str) else e.copy()
 
@@ -356,8 +344,6 @@ class Model:
         "shaded": the object plain shaded in light grey, lit from the camera, alpha = coverage;
         "current": ``self.render(camera, "full")``. See :func:`vdtex.paint.paint_template`.
         """
-        from .paint import paint_template
-
         return paint_template(self, camera, style, size)
 
     @property
@@ -377,9 +363,9 @@ class Model:
         Parameters
         ----------
         progress : callable(stage, done, total), True for a bar on stderr, or None
+            See :mod:`vdtex.progress`.
         """
-        cb: ProgressCallback | None = _Bar() if progress is True else (progress or None)
-        self._inner.build(cb)
+        self._inner.build(progress_callback(progress))
         return self
 
     @property
@@ -451,12 +437,12 @@ class Model:
 
     @blend_points.setter
     def blend_points(self, points: Sequence[tuple[npt.ArrayLike, npt.ArrayLike, float]]) -> None:
-        self._set_blend([_blend_point(p) for p in points], self._blend_falloff)
+        self._set_blend([blend_point(p) for p in points], self._blend_falloff)
 
     def add_blend_point(self, position: npt.ArrayLike, direction: npt.ArrayLike, value: float) -> None:
         """Add a blend point: at a camera at ``position`` looking along ``direction``, show
         ``value`` (0–1) of the view-independent colour and the rest of the dependent one."""
-        self._set_blend([*self._blend_points, _blend_point((position, direction, value))], self._blend_falloff)
+        self._set_blend([*self._blend_points, blend_point((position, direction, value))], self._blend_falloff)
 
     @property
     def blend_falloff(self) -> tuple[float, float]:
@@ -672,7 +658,7 @@ class Model:
 
     def _check_editable(self) -> None:
         if self._source is not None:
-            raise ValueError(f"a model loaded from {self._source} has no source views; build a new model to add views")
+            raise InputError(f"a model loaded from {self._source} has no source views; build a new model to add views")
 
     def _ensure_built(self) -> None:
         if not self._inner.is_built():
@@ -710,37 +696,6 @@ def _saved_view(v: dict[str, Any]) -> SavedView:
     return SavedView(v["kind"], Camera._wrap(v["camera"]), float(v["depth"]), v["name"], colour)
 
 
-class BlendPoint(NamedTuple):
-    """A blend point: camera position, viewing direction (unit) and independent share."""
-
-    position: tuple[float, float, float]
-    direction: tuple[float, float, float]
-    value: float
-
-
-def _vec3(a: npt.ArrayLike, name: str) -> tuple[float, float, float]:
-    v = np.asarray(a, dtype=np.float64).reshape(-1)
-    if v.shape != (3,) or not np.isfinite(v).all():
-        raise ValueError(f"{name} must be 3 finite numbers, got {a!r}")
-    return float(v[0]), float(v[1]), float(v[2])
-
-
-def _blend_point(p: tuple[npt.ArrayLike, npt.ArrayLike, float]) -> BlendPoint:
-    try:
-        position, direction, value = p
-    except (TypeError, ValueError):
-        raise ValueError(f"a blend point is (position, direction, value), got {p!r}") from None
-    d = np.asarray(_vec3(direction, "blend point direction"))
-    n = float(np.linalg.norm(d))
-    if n == 0.0:
-        raise ValueError("blend point direction is zero; expected a non-zero vector")
-    dx, dy, dz = (float(x) for x in d / n)
-    v = float(value)
-    if not 0.0 <= v <= 1.0:
-        raise ValueError(f"blend point value must be in [0, 1], got {value!r}")
-    return BlendPoint(_vec3(position, "blend point position"), (dx, dy, dz), v)
-
-
 def _threads(threads: int | None) -> int | None:
     """The thread count for the core: None (its default) or 1..=4096 (a pool per count is kept)."""
     return None if threads is None else integer(threads, "threads", 1, 4096)
@@ -756,11 +711,11 @@ def _check_out(out: object, size: int) -> None:
     """A clear error for an ``out=`` atlas buffer that cannot take the texture."""
     want = f"a writable C-contiguous ({size}, {size}, 4) float32 array"
     if not isinstance(out, np.ndarray):
-        raise ValueError(f"out: expected {want}, got {type(out).__name__}")
+        raise InputError(f"out: expected {want}, got {type(out).__name__}")
     if out.dtype != np.float32 or out.shape != (size, size, 4):
-        raise ValueError(f"out: expected {want}, got {out.dtype} with shape {out.shape}")
+        raise InputError(f"out: expected {want}, got {out.dtype} with shape {out.shape}")
     if not out.flags.c_contiguous or not out.flags.writeable:
-        raise ValueError(f"out: expected {want}, got one that is not C-contiguous or not writable")
+        raise InputError(f"out: expected {want}, got one that is not C-contiguous or not writable")
 
 
 def _vertices(vertices: npt.ArrayLike | None) -> npt.NDArray[np.float32] | None:
@@ -771,7 +726,7 @@ def _vertices(vertices: npt.ArrayLike | None) -> npt.NDArray[np.float32] | None:
     except (TypeError, ValueError) as e:
         raise InputError(f"vertices must be an array of numbers of shape (num_input_vertices, 3) ({e})") from None
     if v.ndim != 2 or v.shape[1] != 3:
-        raise ValueError(f"vertices must have shape (num_input_vertices, 3), got {v.shape}")
+        raise InputError(f"vertices must have shape (num_input_vertices, 3), got {v.shape}")
     return v
 
 

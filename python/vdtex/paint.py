@@ -16,6 +16,7 @@ import numpy as np
 import numpy.typing as npt
 
 from .camera import Camera
+from .errors import InputError
 from .raster import Raster, rasterize
 from .surface import Surface
 
@@ -28,27 +29,6 @@ Style = Literal["shaded", "current"]
 TEMPLATE_GREY = 0.85
 #: Share of the grey a surface gets however it faces the light (ambient).
 TEMPLATE_AMBIENT = 0.2
-
-
-def resized(camera: Camera, size: Sequence[int] | None) -> Camera:
-    """The same camera for an image of another size (K scaled per axis, as ``Model.render`` does).
-
-    Parameters
-    ----------
-    camera : Camera
-    size : (width, height) or None
-        None returns ``camera`` itself.
-    """
-    if size is None:
-        return camera
-    w, h = (int(s) for s in size)
-    if (w, h) == camera.size:
-        return camera
-    if w <= 0 or h <= 0:
-        raise ValueError(f"size must be two positive integers (width, height), got {tuple(size)!r}")
-    cw, ch = camera.size
-    k = np.diag([w / cw, h / ch, 1.0]) @ camera.K
-    return Camera(k, camera.R, camera.t, size=(w, h))
 
 
 def shade(
@@ -132,8 +112,8 @@ def paint_template(
     if style == "current":
         return model.render(camera, "full", size=None if size is None else (int(size[0]), int(size[1])))
     if style != "shaded":
-        raise ValueError(f'style must be "shaded" or "current", got {style!r}')
-    cam = resized(camera, size)
+        raise InputError(f'style must be "shaded" or "current", got {style!r}')
+    cam = camera if size is None else camera.resized(size)
     raster = rasterize(model.surface, cam, supersample=supersample)
     rgb, alpha = shade(model.surface, raster, cam.position)
     out = np.empty((*alpha.shape, 4), np.float32)
@@ -142,4 +122,4 @@ def paint_template(
     return out
 
 
-__all__ = ["Style", "paint_template", "resized", "shade"]
+__all__ = ["Style", "paint_template", "shade"]

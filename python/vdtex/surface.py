@@ -16,7 +16,7 @@ import numpy as np
 import numpy.typing as npt
 
 from . import _vdtex
-from .errors import InputError, MeshError, MeshWarning, integer
+from .errors import InputError, InputTypeError, MeshError, MeshWarning, integer
 
 F32 = npt.NDArray[np.float32]
 I64 = npt.NDArray[np.int64]
@@ -29,16 +29,16 @@ def _polygons(faces: Any, source: str) -> tuple[I64, I64]:
     if isinstance(faces, np.ndarray) and faces.ndim == 2:
         a = faces
         if not np.issubdtype(a.dtype, np.integer):
-            raise TypeError(f"{source}: faces must be an integer array, got dtype {a.dtype}")
+            raise InputTypeError(f"{source}: faces must be an integer array, got dtype {a.dtype}")
         if a.shape[1] < 3:
-            raise ValueError(f"{source}: faces must have shape (m, 3) or (m, 4), got {a.shape}")
+            raise InputError(f"{source}: faces must have shape (m, 3) or (m, 4), got {a.shape}")
         idx = a.astype(np.int64, copy=False).reshape(-1)
         off = np.arange(0, idx.size + 1, a.shape[1], dtype=np.int64)
     else:
         polys = [np.asarray(f) for f in faces]
         for f, p in enumerate(polys):
             if p.ndim != 1 or (p.size and not np.issubdtype(p.dtype, np.integer)):
-                raise TypeError(f"{source}: face {f} must be a sequence of integer indices, got {p.tolist()!r}")
+                raise InputTypeError(f"{source}: face {f} must be a sequence of integer indices, got {p.tolist()!r}")
             if p.size < 3:
                 raise MeshError(f"{source}: face {f} has {p.size} vertices {p.tolist()}; a face needs at least 3")
         off = np.zeros(len(polys) + 1, np.int64)
@@ -84,12 +84,12 @@ class Surface:
         source = "faces array"
         if faces is None:
             if not (hasattr(vertices, "vertices") and hasattr(vertices, "faces")):
-                raise TypeError("Surface(vertices, faces): pass faces, or a mesh object with .vertices and .faces")
+                raise InputTypeError("Surface(vertices, faces): pass faces, or a mesh object with .vertices and .faces")
             source = f"{type(vertices).__name__} mesh"
             vertices, faces = vertices.vertices, vertices.faces
         v = np.ascontiguousarray(vertices, np.float64)
         if v.ndim != 2 or v.shape[1] != 3:
-            raise ValueError(f"vertices must have shape (n, 3), got {v.shape}")
+            raise InputError(f"vertices must have shape (n, 3), got {v.shape}")
         off, idx = _polygons(faces, source)
         self._inner = _vdtex.Surface(v, off, idx, _layers(layers), source)
         self.source = source
@@ -219,7 +219,7 @@ def _uv(uv: npt.ArrayLike) -> npt.NDArray[np.float32]:
 
 def _layers(layers: int) -> int:
     if isinstance(layers, bool) or not isinstance(layers, (int, np.integer)):
-        raise TypeError(f"layers must be an int, got {type(layers).__name__}")
+        raise InputTypeError(f"layers must be an int, got {type(layers).__name__}")
     return integer(layers, "layers", 0, 12)
 
 

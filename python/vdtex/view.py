@@ -16,7 +16,7 @@ import numpy.typing as npt
 
 from . import _vdtex
 from .camera import Camera
-from .errors import integer
+from .errors import InputError, integer
 from .gpu import ensure_runtime_dir
 from .image import to_view_rgba
 from .surface import Surface
@@ -54,7 +54,7 @@ class View:
         supersample: int = 2,
     ) -> None:
         if kind not in ("independent", "dependent", "both"):
-            raise ValueError(f'kind must be "independent", "dependent" or "both", got {kind!r}')
+            raise InputError(f'kind must be "independent", "dependent" or "both", got {kind!r}')
         rgba = self._checked(image, mask, camera)
         supersample = integer(supersample, "supersample", 1, 4)
         self.surface = surface
@@ -69,7 +69,7 @@ class View:
         rgba = to_view_rgba(image, mask)
         w, h = camera.size
         if rgba.shape[:2] != (h, w):
-            raise ValueError(
+            raise InputError(
                 f"image is {rgba.shape[1]}×{rgba.shape[0]} but the camera is {w}×{h}; expected the camera's size"
             )
         return rgba

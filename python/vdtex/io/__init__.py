@@ -1,6 +1,7 @@
 """Readers of calibrated photo collections (camera models plus images).
 
-* :func:`read_colmap`: COLMAP models, text or binary (:mod:`vdtex.io.colmap`).
+* :func:`read_colmap`: COLMAP models, text or binary (:mod:`vdtex.io.colmap`);
+  :func:`read_colmap_cameras` their cameras alone, without the photos.
 * :func:`read_transforms`: NeRF / instant-ngp ``transforms.json`` (:mod:`vdtex.io.transforms`).
 
 Both return :class:`ViewRecord` lists; distorted photos (COLMAP SIMPLE_RADIAL, RADIAL, OPENCV;
@@ -8,8 +9,16 @@ Both return :class:`ViewRecord` lists; distorted photos (COLMAP SIMPLE_RADIAL, R
 """
 
 from ._record import ViewRecord
-from .colmap import read_colmap
+from .colmap import read_colmap, read_colmap_cameras
 from .transforms import MissingImageWarning, read_transforms
 from .undistort import Distortion, undistort_image
 
-__all__ = ["Distortion", "MissingImageWarning", "ViewRecord", "read_colmap", "read_transforms", "undistort_image"]
+__all__ = [
+    "Distortion",
+    "MissingImageWarning",
+    "ViewRecord",
+    "read_colmap",
+    "read_colmap_cameras",
+    "read_transforms",
+    "undistort_image",
+]

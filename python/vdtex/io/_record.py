@@ -9,7 +9,7 @@ import numpy as np
 import numpy.typing as npt
 
 from ..camera import Camera
-from ..errors import FormatError
+from ..errors import FormatError, MissingFileError
 from ..image import read_image
 from .undistort import Distortion, undistort_image
 
@@ -115,7 +115,7 @@ def find_mask(masks_dir: Path, names: list[str], where: str, image: str) -> Path
     for path in tried:
         if path.is_file():
             return path
-    raise FileNotFoundError(f"{where}: no mask for image {image!r}; tried {', '.join(str(p) for p in tried)}")
+    raise MissingFileError(f"{where}: no mask for image {image!r}; tried {', '.join(str(p) for p in tried)}")
 
 
 def _to_rgb(image: np.ndarray) -> np.ndarray:

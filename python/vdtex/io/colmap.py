@@ -24,11 +24,11 @@ from typing import Literal, NamedTuple
 import numpy as np
 
 from ..camera import Camera
-from ..errors import CameraError, FormatError
+from ..errors import CameraError, FormatError, InputError, MissingFileError
 from ._record import ViewRecord, find_mask
 from .undistort import Distortion
 
-__all__ = ["ViewRecord", "read_colmap"]
+__all__ = ["ViewRecord", "read_colmap", "read_colmap_cameras"]
 
 # COLMAP's camera models: model id → (name, parameter names in the order of cameras.txt/.bin).
 _MODELS: tuple[tuple[str, tuple[str, ...]], ...] = (
@@ -99,28 +99,10 @@ def read_colmap(
     masks = None if masks_dir is None else Path(masks_dir)
     for folder in (sparse, images, masks):
         if folder is not None and not folder.is_dir():
-            raise FileNotFoundError(f"COLMAP reader: folder not found: {folder}")
-    binary = _binary_model(sparse, model_format)
-    ext = ".bin" if binary else ".txt"
-    cameras_path, images_path = sparse / f"cameras{ext}", sparse / f"images{ext}"
-    intrinsics = _read_cameras_bin(cameras_path) if binary else _read_cameras(cameras_path)
-    entries = _read_images_bin(images_path) if binary else _read_images(images_path)
+            raise MissingFileError(f"COLMAP reader: folder not found: {folder}")
     records = []
-    for entry in entries:
+    for entry, intr, camera in _posed(sparse, model_format):
         where = entry.where
-        intr = intrinsics.get(entry.camera_id)
-        if intr is None:
-            known = ", ".join(str(i) for i in sorted(intrinsics)) or "none"
-            raise FormatError(
-                f"{where}: image {entry.name!r} refers to CAMERA_ID {entry.camera_id}, which is "
-                f"not in {cameras_path} (camera ids there: {known})"
-            )
-        try:
-            camera = Camera(intr.K, entry.R, entry.t, size=intr.size)
-        except CameraError as err:
-            raise FormatError(
-                f"{where}: invalid camera for image {entry.name!r} (CAMERA_ID {entry.camera_id}, {intr.where}): {err}"
-            ) from err
         # NAME is relative to the images folder: one that leaves it (`../`, an absolute path)
         # would read any file the user can (symlinks inside the folder are the user's own).
         inside = os.path.normpath(entry.name)
@@ -130,12 +112,61 @@ def read_colmap(
             )
         image_path = images / entry.name
         if not image_path.is_file():
-            raise FileNotFoundError(f"{where}: image {entry.name!r} not found: {image_path}")
+            raise MissingFileError(f"{where}: image {entry.name!r} not found: {image_path}")
         mask_path = None if masks is None else _find_mask(masks, entry.name, where)
         records.append(
             ViewRecord(entry.name, camera, image_path, mask_path, intr.distortion, image_alpha=masks is None)
         )
     return records
+
+
+def read_colmap_cameras(
+    sparse_dir: str | os.PathLike[str], *, model_format: Literal["auto", "text", "binary"] = "auto"
+) -> list[tuple[str, Camera]]:
+    """The cameras of a COLMAP model without its photos: (NAME, camera) per image, in the order of
+    the images file (for rendering a model from a capture's poses, or from held-out ones).
+
+    The cameras are those :func:`read_colmap` gives its records: a distorted camera's is the
+    pinhole camera of its undistorted image.
+
+    Raises
+    ------
+    vdtex.MissingFileError
+        The folder or its model files are missing.
+    vdtex.FormatError
+        As for :func:`read_colmap`.
+    """
+    sparse = Path(sparse_dir)
+    if not sparse.is_dir():
+        raise MissingFileError(f"COLMAP reader: folder not found: {sparse}")
+    return [(entry.name, camera) for entry, _, camera in _posed(sparse, model_format)]
+
+
+def _posed(sparse: Path, model_format: str) -> list[tuple[_Image, _Intrinsics, Camera]]:
+    """Each image entry of the model in ``sparse`` with its intrinsics and pinhole camera."""
+    binary = _binary_model(sparse, model_format)
+    ext = ".bin" if binary else ".txt"
+    cameras_path, images_path = sparse / f"cameras{ext}", sparse / f"images{ext}"
+    intrinsics = _read_cameras_bin(cameras_path) if binary else _read_cameras(cameras_path)
+    entries = _read_images_bin(images_path) if binary else _read_images(images_path)
+    out = []
+    for entry in entries:
+        intr = intrinsics.get(entry.camera_id)
+        if intr is None:
+            known = ", ".join(str(i) for i in sorted(intrinsics)) or "none"
+            raise FormatError(
+                f"{entry.where}: image {entry.name!r} refers to CAMERA_ID {entry.camera_id}, which is "
+                f"not in {cameras_path} (camera ids there: {known})"
+            )
+        try:
+            camera = Camera(intr.K, entry.R, entry.t, size=intr.size)
+        except CameraError as err:
+            raise FormatError(
+                f"{entry.where}: invalid camera for image {entry.name!r} (CAMERA_ID {entry.camera_id}, "
+                f"{intr.where}): {err}"
+            ) from err
+        out.append((entry, intr, camera))
+    return out
 
 
 class _Intrinsics(NamedTuple):
@@ -156,7 +187,7 @@ class _Image(NamedTuple):
 def _binary_model(sparse: Path, model_format: str) -> bool:
     """Whether to read the binary model of `sparse` (see read_colmap's ``model_format``)."""
     if model_format not in ("auto", "text", "binary"):
-        raise ValueError(f"model_format must be 'auto', 'text' or 'binary', got {model_format!r}")
+        raise InputError(f"model_format must be 'auto', 'text' or 'binary', got {model_format!r}")
     if model_format != "auto":
         return model_format == "binary"
     names = ("cameras.bin", "images.bin", "cameras.txt", "images.txt")
@@ -165,7 +196,7 @@ def _binary_model(sparse: Path, model_format: str) -> bool:
         return True
     if {"cameras.txt", "images.txt"} <= set(found):
         return False
-    raise FileNotFoundError(
+    raise MissingFileError(
         f"COLMAP model not found in {sparse}: expected cameras.txt + images.txt or cameras.bin + "
         f"images.bin, found {', '.join(found) or 'none of them'} (the mapper writes models to "
         "numbered subfolders such as sparse/0)"
@@ -295,7 +326,7 @@ def _lines(path: Path) -> list[tuple[int, str]]:
     try:
         text = path.read_text(encoding="utf-8")
     except FileNotFoundError:
-        raise FileNotFoundError(f"COLMAP model file not found: {path}") from None
+        raise MissingFileError(f"COLMAP model file not found: {path}") from None
     except UnicodeDecodeError as err:
         raise FormatError(f"{path}: not a UTF-8 text file ({err})") from None
     lines = text.split("\n")
@@ -331,7 +362,7 @@ class _Bytes:
         try:
             self.data = path.read_bytes()
         except FileNotFoundError:
-            raise FileNotFoundError(f"COLMAP model file not found: {path}") from None
+            raise MissingFileError(f"COLMAP model file not found: {path}") from None
         self.path = path
         self.offset = 0
 

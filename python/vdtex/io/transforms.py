@@ -36,7 +36,7 @@ from typing import Any
 import numpy as np
 
 from ..camera import Camera
-from ..errors import CameraError, FormatError
+from ..errors import CameraError, FormatError, MissingFileError
 from ..image import read_image
 from ._record import ViewRecord, find_mask
 from .undistort import Distortion
@@ -103,7 +103,7 @@ def read_transforms(
     masks = None if masks_dir is None else Path(masks_dir)
     for folder in (base, masks):
         if folder is not None and not folder.is_dir():
-            raise FileNotFoundError(f"transforms.json reader: folder not found: {folder}")
+            raise MissingFileError(f"transforms.json reader: folder not found: {folder}")
     top = _load(json_path)
     frames = top.get("frames")
     if not isinstance(frames, list):
@@ -163,7 +163,7 @@ def _load(path: Path) -> dict[str, Any]:
     try:
         text = path.read_text(encoding="utf-8")
     except FileNotFoundError:
-        raise FileNotFoundError(f"transforms.json not found: {path}") from None
+        raise MissingFileError(f"transforms.json not found: {path}") from None
     except UnicodeDecodeError as err:
         raise FormatError(f"{path}: not a UTF-8 text file ({err})") from None
     try:

@@ -30,6 +30,8 @@ from typing import NamedTuple
 import numpy as np
 import numpy.typing as npt
 
+from ..errors import InputError, InputTypeError
+
 __all__ = ["SUPPORTED_MODELS", "Distortion", "undistort_image"]
 
 #: Distortion models :class:`Distortion` accepts, with the names of their coefficients.
@@ -66,16 +68,16 @@ class Distortion:
     def __post_init__(self) -> None:
         names = SUPPORTED_MODELS.get(self.model)
         if names is None:
-            raise ValueError(
+            raise InputError(
                 f"distortion model {self.model!r} is not supported; supported: {', '.join(SUPPORTED_MODELS)}"
             )
         coeffs = tuple(float(c) for c in self.coeffs)
         if len(coeffs) != len(names):
-            raise ValueError(
+            raise InputError(
                 f"{self.model} has {len(names)} distortion coefficient(s) ({', '.join(names)}), got {len(coeffs)}"
             )
         if not all(math.isfinite(c) for c in coeffs):
-            raise ValueError(f"{self.model} distortion coefficients must be finite, got {coeffs}")
+            raise InputError(f"{self.model} distortion coefficients must be finite, got {coeffs}")
         object.__setattr__(self, "coeffs", coeffs)
 
     @property
@@ -103,7 +105,7 @@ class Distortion:
         """
         p = np.asarray(xy, np.float64)
         if p.shape[-1:] != (2,):
-            raise ValueError(f"xy must have shape (..., 2), got {p.shape}")
+            raise InputError(f"xy must have shape (..., 2), got {p.shape}")
         xd, yd = _distort(p[..., 0], p[..., 1], *self._opencv())
         return np.stack([xd, yd], axis=-1)
 
@@ -126,7 +128,7 @@ class Distortion:
         fx, fy, cx, cy = _pinhole(K)
         p = np.asarray(pixels, np.float64)
         if p.shape[-1:] != (2,):
-            raise ValueError(f"pixels must have shape (..., 2), got {p.shape}")
+            raise InputError(f"pixels must have shape (..., 2), got {p.shape}")
         xd, yd = _distort((p[..., 0] - cx) / fx, (p[..., 1] - cy) / fy, *self._opencv())
         return np.stack([fx * xd + cx, fy * yd + cy], axis=-1)
 
@@ -171,9 +173,9 @@ def undistort_image(
     """
     a = np.asarray(image)
     if a.ndim != 3 or a.shape[2] not in (3, 4):
-        raise ValueError(f"image must have shape (H, W, 3) or (H, W, 4), got {a.shape}")
+        raise InputError(f"image must have shape (H, W, 3) or (H, W, 4), got {a.shape}")
     if a.dtype not in (np.uint8, np.uint16, np.float32):
-        raise TypeError(f"image must be uint8, uint16 or float32, got {a.dtype}")
+        raise InputTypeError(f"image must be uint8, uint16 or float32, got {a.dtype}")
     height, width = a.shape[:2]
     k = np.asarray(K, np.float64)
     _pinhole(k)
@@ -181,9 +183,9 @@ def undistort_image(
     if mask is not None:
         alpha_src = np.asarray(mask)
         if alpha_src.shape != (height, width):
-            raise ValueError(f"mask must have shape {(height, width)} to match the image, got {alpha_src.shape}")
+            raise InputError(f"mask must have shape {(height, width)} to match the image, got {alpha_src.shape}")
         if alpha_src.dtype not in (np.bool_, a.dtype):
-            raise TypeError(f"mask must be bool or {a.dtype} like the image, got {alpha_src.dtype}")
+            raise InputTypeError(f"mask must be bool or {a.dtype} like the image, got {alpha_src.dtype}")
     m = _map(tuple(float(v) for v in k.ravel()), (width, height), distortion)
     full = 1.0 if a.dtype == np.float32 else float(np.iinfo(a.dtype).max)
     src = np.ascontiguousarray(a).reshape(height * width, a.shape[2])
@@ -230,7 +232,7 @@ def _map(k: tuple[float, ...], size: tuple[int, int], distortion: Distortion) ->
     fx, fy, cx, cy = k[0], k[4], k[2], k[5]
     width, height = size
     if width * height >= 2**31:
-        raise ValueError(f"image of {width}x{height} pixels is too large to undistort")
+        raise InputError(f"image of {width}x{height} pixels is too large to undistort")
     k1, k2, p1, p2 = distortion._opencv()
     u = (np.arange(width, dtype=np.float64) + 0.5 - cx) / fx
     v = (np.arange(height, dtype=np.float64) + 0.5 - cy) / fy
@@ -295,9 +297,9 @@ def _pinhole(K: npt.ArrayLike) -> tuple[float, float, float, float]:
     """(fx, fy, cx, cy) of a zero-skew pinhole K."""
     k = np.asarray(K, np.float64)
     if k.shape != (3, 3):
-        raise ValueError(f"K must have shape (3, 3), got {k.shape}")
+        raise InputError(f"K must have shape (3, 3), got {k.shape}")
     if k[0, 1] != 0 or k[1, 0] != 0 or k[2, 0] != 0 or k[2, 1] != 0 or k[2, 2] != 1:
-        raise ValueError(f"K must be [[fx, 0, cx], [0, fy, cy], [0, 0, 1]], got {k.tolist()}")
+        raise InputError(f"K must be [[fx, 0, cx], [0, fy, cy], [0, 0, 1]], got {k.tolist()}")
     if not (k[0, 0] > 0 and k[1, 1] > 0):
-        raise ValueError(f"K must have positive focal lengths, got fx = {k[0, 0]}, fy = {k[1, 1]}")
+        raise InputError(f"K must have positive focal lengths, got fx = {k[0, 0]}, fy = {k[1, 1]}")
     return float(k[0, 0]), float(k[1, 1]), float(k[0, 2]), float(k[1, 2])

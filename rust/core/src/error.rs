@@ -1,7 +1,7 @@
 //! The one error type of the core. Every message names the thing that is wrong (file, line, array,
 //! parameter) and what was expected, so the Python layer can show it as it is.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 /// Errors raised by vdtex-core. The Python bindings map each variant to one exception class
 /// (`rust/python/src/errors.rs`).
@@ -32,6 +32,13 @@ pub enum Error {
         #[source]
         source: std::io::Error,
     },
+}
+
+impl Error {
+    /// The I/O error of `path`, for `map_err`: `.map_err(Error::io(path))`.
+    pub fn io(path: &Path) -> impl Fn(std::io::Error) -> Error + Copy + '_ {
+        move |source| Error::Io { path: path.to_path_buf(), source }
+    }
 }
 
 pub type Result<T, E = Error> = std::result::Result<T, E>;

@@ -113,10 +113,6 @@ fn encode_png(atlas: &AtlasImage) -> Result<Vec<u8>> {
     Ok(png)
 }
 
-fn io_err(path: &Path) -> impl Fn(std::io::Error) -> Error + '_ {
-    move |e| Error::Io { path: path.to_path_buf(), source: e }
-}
-
 /// Writes `{name}.obj`, `{name}.mtl` and `{name}.png` into `folder` (created if missing) and
 /// returns their paths in that order.
 ///
@@ -132,7 +128,7 @@ pub fn write_obj(folder: &Path, name: &str, mesh: &TexturedMesh, atlas: &AtlasIm
     // folder behind).
     let created =
         folder.ancestors().take_while(|a| !a.as_os_str().is_empty() && !a.exists()).last().map(Path::to_path_buf);
-    std::fs::create_dir_all(folder).map_err(io_err(folder))?;
+    std::fs::create_dir_all(folder).map_err(Error::io(folder))?;
     let out = write_obj_set(folder, name, mesh, atlas);
     if let (Err(_), Some(top)) = (&out, created) {
         for dir in folder.ancestors() {
@@ -160,8 +156,8 @@ fn write_obj_set(folder: &Path, name: &str, mesh: &TexturedMesh, atlas: &AtlasIm
     let out = write_atomically(&obj, |obj_file| {
         write_obj_file(obj_file, &obj, name, mesh)?;
         write_atomically(&mtl, |mtl_file| {
-            mtl_file.write_all(mtl_text.as_bytes()).map_err(io_err(&mtl))?;
-            write_atomically(&png, |png_file| png_file.write_all(&png_bytes).map_err(io_err(&png)))?;
+            mtl_file.write_all(mtl_text.as_bytes()).map_err(Error::io(&mtl))?;
+            write_atomically(&png, |png_file| png_file.write_all(&png_bytes).map_err(Error::io(&png)))?;
             png_done.set(true);
             Ok(())
         })?;
@@ -215,7 +211,7 @@ fn write_obj_file(file: &mut std::fs::File, obj: &Path, name: &str, mesh: &Textu
         })?;
         w.flush()
     };
-    write(&mut w).map_err(io_err(obj))
+    write(&mut w).map_err(Error::io(obj))
 }
 
 /// Formats `items` in parallel, a batch at a time (bounded memory), and writes them in order.
@@ -330,7 +326,7 @@ pub fn write_glb(path: &Path, mesh: &TexturedMesh, atlas: &AtlasImage) -> Result
             write_bin(&mut w, mesh, &png, layout.bin_len)?;
             w.flush()
         };
-        write().map_err(io_err(path))
+        write().map_err(Error::io(path))
     })
 }
 

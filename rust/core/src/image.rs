@@ -21,7 +21,7 @@ pub struct Decoded {
 /// Decodes a PNG or JPEG file. Gray, gray+alpha, RGB and RGBA keep their channel count; 16-bit
 /// PNGs stay 16-bit; float formats are converted to 16-bit.
 pub fn read_image(path: &Path) -> Result<Decoded> {
-    let bytes = std::fs::read(path).map_err(|e| Error::Io { path: path.to_path_buf(), source: e })?;
+    let bytes = std::fs::read(path).map_err(Error::io(path))?;
     let reader = image::ImageReader::new(std::io::Cursor::new(&bytes))
         .with_guessed_format()
         .map_err(|e| Error::Format(format!("{}: {e}", path.display())))?;
@@ -93,11 +93,11 @@ pub fn write_png(path: &Path, width: u32, height: u32, channels: u32, pixels: &P
         let mut out = std::io::BufWriter::new(file);
         image::codecs::png::PngEncoder::new(&mut out).write_image(&bytes, width, height, color).map_err(
             |e| match e {
-                image::ImageError::IoError(source) => Error::Io { path: path.to_path_buf(), source },
+                image::ImageError::IoError(source) => Error::io(path)(source),
                 e => Error::Format(format!("{}: could not write PNG ({e})", path.display())),
             },
         )?;
-        std::io::Write::flush(&mut out).map_err(|source| Error::Io { path: path.to_path_buf(), source })
+        std::io::Write::flush(&mut out).map_err(Error::io(path))
     })
 }
 
@@ -131,9 +131,7 @@ pub fn write_exr(path: &Path, width: u32, height: u32, rgba: &[[f32; 4]]) -> Res
         .write()
         .to_buffered(&mut bytes)
         .map_err(|e| Error::Format(format!("{}: could not encode EXR ({e})", path.display())))?;
-    write_atomically(path, |file| {
-        std::io::Write::write_all(file, bytes.get_ref()).map_err(|e| Error::Io { path: path.to_path_buf(), source: e })
-    })
+    write_atomically(path, |file| std::io::Write::write_all(file, bytes.get_ref()).map_err(Error::io(path)))
 }
 
 /// Reads the first RGB(A) layer of an OpenEXR file as float32 RGBA, row-major, top row first:
@@ -141,7 +139,7 @@ pub fn write_exr(path: &Path, width: u32, height: u32, rgba: &[[f32; 4]]) -> Res
 /// channel reads as 1.
 pub fn read_exr(path: &Path) -> Result<(u32, u32, Vec<[f32; 4]>)> {
     use exr::prelude::{ReadChannels, ReadLayers};
-    let bytes = std::fs::read(path).map_err(|e| Error::Io { path: path.to_path_buf(), source: e })?;
+    let bytes = std::fs::read(path).map_err(Error::io(path))?;
     check_exr_size(path, &bytes)?;
     let image = exr::prelude::read()
         .no_deep_data()

@@ -136,7 +136,7 @@ impl Mesh {
     /// Loads an OBJ file (polygons of any size) through tobj. Parse errors name the line.
     pub fn from_obj(path: &Path) -> Result<(Mesh, MeshReport)> {
         let source = path.display().to_string();
-        let bytes = std::fs::read(path).map_err(|e| Error::Io { path: path.to_path_buf(), source: e })?;
+        let bytes = std::fs::read(path).map_err(Error::io(path))?;
         // tobj reads lines as UTF-8 and fails on any other byte, naming no line; a Latin-1 byte
         // in a comment or a group name is no reason to refuse a mesh (one in a number still fails
         // to parse, with its line).

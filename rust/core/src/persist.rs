@@ -272,15 +272,10 @@ fn check_measured(wrote: u64, measured: u64) -> io::Result<()> {
 pub fn write_file(path: &Path, payload: impl Fn(&mut Encoder<'_>) -> io::Result<()>) -> Result<()> {
     let parent = path.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
     if !parent.is_dir() {
-        return Err(Error::Io {
-            path: path.to_path_buf(),
-            source: io::Error::new(
-                io::ErrorKind::NotFound,
-                format!("the folder {} does not exist; create it first", parent.display()),
-            ),
-        });
+        let why = format!("the folder {} does not exist; create it first", parent.display());
+        return Err(Error::io(path)(io::Error::new(io::ErrorKind::NotFound, why)));
     }
-    let io_err = |e: io::Error| Error::Io { path: path.to_path_buf(), source: e };
+    let io_err = Error::io(path);
     let len = measure(&payload).map_err(io_err)?;
     crate::safe_write::write_atomically(path, |file| {
         let write = || -> io::Result<()> {
@@ -330,7 +325,7 @@ impl<'a> Decoder<'a> {
             io::ErrorKind::UnexpectedEof => {
                 Error::Format(format!("{}: truncated: the file ended while it was read", self.path.display()))
             }
-            _ => Error::Io { path: self.path.to_path_buf(), source: e },
+            _ => Error::io(self.path)(e),
         })
     }
     fn array<const N: usize>(&mut self, what: &str) -> Result<[u8; N]> {
@@ -441,7 +436,7 @@ impl<'a> Decoder<'a> {
 /// Reads a file written by [`write_file`]: checks magic, version, length and checksum (one
 /// streamed pass), then runs `payload` on the payload, which it must read exactly.
 pub fn read_file<T>(path: &Path, payload: impl FnOnce(&mut Decoder<'_>) -> Result<T>) -> Result<T> {
-    let io_err = |e: io::Error| Error::Io { path: path.to_path_buf(), source: e };
+    let io_err = Error::io(path);
     let mut file = File::open(path).map_err(io_err)?;
     let meta = file.metadata().map_err(io_err)?;
     if meta.is_dir() {

@@ -36,7 +36,7 @@ pub fn write_atomically(path: &Path, write: impl FnOnce(&mut File) -> Result<()>
         _ => PathBuf::from("."),
     };
     remove_stale(&folder, &name);
-    let io_err = |e: io::Error| Error::Io { path: path.to_path_buf(), source: e };
+    let io_err = Error::io(path);
     let (tmp, mut file) = create_temporary(&folder, &name).map_err(io_err)?;
     if let Ok(meta) = std::fs::metadata(&target) {
         let _ = file.set_permissions(meta.permissions());
@@ -59,26 +59,23 @@ pub fn write_atomically(path: &Path, write: impl FnOnce(&mut File) -> Result<()>
 
 /// The regular file `path` stands for: itself (missing or regular) or a symlink's target.
 fn resolve(path: &Path) -> Result<PathBuf> {
-    let refuse = |what: &str| Error::Io {
-        path: path.to_path_buf(),
-        source: io::Error::new(
-            io::ErrorKind::InvalidInput,
-            format!(
-                "is {what}, not a regular file; vdtex replaces only regular files (or writes through a symlink to one)"
-            ),
-        ),
+    let refuse = |what: &str| {
+        let why = format!(
+            "is {what}, not a regular file; vdtex replaces only regular files (or writes through a symlink to one)"
+        );
+        Error::io(path)(io::Error::new(io::ErrorKind::InvalidInput, why))
     };
     let meta = match std::fs::symlink_metadata(path) {
         Ok(m) => m,
         Err(e) if e.kind() == io::ErrorKind::NotFound => return Ok(path.to_path_buf()),
-        Err(e) => return Err(Error::Io { path: path.to_path_buf(), source: e }),
+        Err(e) => return Err(Error::io(path)(e)),
     };
     if meta.file_type().is_symlink() {
         let target = std::fs::canonicalize(path).map_err(|_| refuse("a symlink to nothing"))?;
         return match std::fs::metadata(&target) {
             Ok(m) if m.is_file() => Ok(target),
             Ok(m) => Err(refuse(&format!("a symlink to {}", kind(&m)))),
-            Err(e) => Err(Error::Io { path: path.to_path_buf(), source: e }),
+            Err(e) => Err(Error::io(path)(e)),
         };
     }
     if meta.is_file() { Ok(path.to_path_buf()) } else { Err(refuse(kind(&meta))) }
@@ -178,7 +175,7 @@ mod tests {
     fn write_text(path: &Path, text: &str) -> Result<()> {
         write_atomically(path, |f| {
             use std::io::Write;
-            f.write_all(text.as_bytes()).map_err(|e| Error::Io { path: path.to_path_buf(), source: e })
+            f.write_all(text.as_bytes()).map_err(Error::io(path))
         })
     }
 

@@ -3,7 +3,6 @@
 use crate::errors::IntoPy;
 use numpy::ndarray::Array2;
 use numpy::{IntoPyArray, PyArray1, PyArray2, PyReadonlyArray1, PyReadonlyArray2};
-use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 
 #[pyclass(module = "vdtex._vdtex", name = "Camera", frozen)]
@@ -15,7 +14,7 @@ pub struct PyCamera {
 fn mat3(a: &PyReadonlyArray2<'_, f64>, name: &str) -> PyResult<[[f64; 3]; 3]> {
     let a = a.as_array();
     if a.shape() != [3, 3] {
-        return Err(PyValueError::new_err(format!("{name} must have shape (3, 3), got {:?}", a.shape())));
+        return Err(crate::errors::input_err(format!("{name} must have shape (3, 3), got {:?}", a.shape())));
     }
     Ok([0, 1, 2].map(|i| [0, 1, 2].map(|j| a[[i, j]])))
 }
@@ -32,7 +31,7 @@ impl PyCamera {
     ) -> PyResult<Self> {
         let t = t.as_array();
         if t.len() != 3 {
-            return Err(PyValueError::new_err(format!("t must have shape (3,), got {:?}", t.shape())));
+            return Err(crate::errors::input_err(format!("t must have shape (3,), got {:?}", t.shape())));
         }
         let inner = vdtex_core::Camera::new(mat3(&k, "K")?, mat3(&r, "R")?, [t[0], t[1], t[2]], size).py_err()?;
         Ok(PyCamera { inner })
@@ -57,6 +56,10 @@ impl PyCamera {
     fn position<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
         self.inner.position().to_array().to_vec().into_pyarray(py)
     }
+    /// The same camera for an image of `size`: K scaled per axis (`Camera::resized`).
+    fn resized(&self, size: (u32, u32)) -> PyResult<PyCamera> {
+        Ok(PyCamera { inner: self.inner.resized(size).py_err()? })
+    }
     /// points (n, 3) float64 → (pixels (n, 2) float64, depth (n,) float64 camera z).
     fn project<'py>(
         &self,
@@ -65,7 +68,7 @@ impl PyCamera {
     ) -> PyResult<(Bound<'py, PyArray2<f64>>, Bound<'py, PyArray1<f64>>)> {
         let p = points.as_array();
         if p.ncols() != 3 {
-            return Err(PyValueError::new_err(format!("points must have shape (n, 3), got {:?}", p.shape())));
+            return Err(crate::errors::input_err(format!("points must have shape (n, 3), got {:?}", p.shape())));
         }
         let (mut px, mut z) = (Vec::with_capacity(2 * p.nrows()), Vec::with_capacity(p.nrows()));
         for row in p.rows() {

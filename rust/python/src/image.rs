@@ -4,7 +4,6 @@
 use crate::errors::IntoPy;
 use numpy::ndarray::{Array2, Array3};
 use numpy::{IntoPyArray, PyArray3, PyArrayDyn, PyArrayMethods, PyUntypedArrayMethods};
-use pyo3::exceptions::{PyTypeError, PyValueError};
 use pyo3::prelude::*;
 use vdtex_core::image::Pixels;
 
@@ -30,17 +29,17 @@ pub fn write_png(py: Python<'_>, path: std::path::PathBuf, array: &Bound<'_, PyA
         match *shape {
             [h, w] => Ok((w as u32, h as u32, 1)),
             [h, w, c] if (1..=4).contains(&c) => Ok((w as u32, h as u32, c as u32)),
-            _ => {
-                Err(PyValueError::new_err(format!("a PNG image must have shape (H, W) or (H, W, 1..4), got {shape:?}")))
-            }
+            _ => Err(crate::errors::input_err(format!(
+                "a PNG image must have shape (H, W) or (H, W, 1..4), got {shape:?}"
+            ))),
         }
     };
     let (dims, pixels) = if let Ok(a) = array.cast::<PyArrayDyn<u8>>() {
-        (shape_of(a.shape())?, Pixels::U8(a.to_vec().map_err(|e| PyValueError::new_err(e.to_string()))?))
+        (shape_of(a.shape())?, Pixels::U8(a.to_vec().map_err(|e| crate::errors::input_err(e.to_string()))?))
     } else if let Ok(a) = array.cast::<PyArrayDyn<u16>>() {
-        (shape_of(a.shape())?, Pixels::U16(a.to_vec().map_err(|e| PyValueError::new_err(e.to_string()))?))
+        (shape_of(a.shape())?, Pixels::U16(a.to_vec().map_err(|e| crate::errors::input_err(e.to_string()))?))
     } else {
-        return Err(PyTypeError::new_err("write_png takes a uint8 or uint16 numpy array"));
+        return Err(crate::errors::type_err("write_png takes a uint8 or uint16 numpy array"));
     };
     py.detach(move || vdtex_core::image::write_png(&path, dims.0, dims.1, dims.2, &pixels)).py_err()
 }
@@ -51,7 +50,7 @@ pub fn write_png(py: Python<'_>, path: std::path::PathBuf, array: &Bound<'_, PyA
 pub fn write_bytes(py: Python<'_>, path: std::path::PathBuf, data: Vec<u8>) -> PyResult<()> {
     py.detach(move || {
         vdtex_core::safe_write::write_atomically(&path, |f| {
-            std::io::Write::write_all(f, &data).map_err(|source| vdtex_core::Error::Io { path: path.clone(), source })
+            std::io::Write::write_all(f, &data).map_err(vdtex_core::Error::io(&path))
         })
     })
     .py_err()
@@ -61,21 +60,22 @@ pub fn write_bytes(py: Python<'_>, path: std::path::PathBuf, data: Vec<u8>) -> P
 /// atomically; a missing alpha channel is written as 1.
 #[pyfunction]
 pub fn write_exr(py: Python<'_>, path: std::path::PathBuf, array: &Bound<'_, PyAny>) -> PyResult<()> {
-    let a =
-        array.cast::<PyArrayDyn<f32>>().map_err(|_| PyTypeError::new_err("write_exr takes a float32 numpy array"))?;
+    let a = array
+        .cast::<PyArrayDyn<f32>>()
+        .map_err(|_| crate::errors::type_err("write_exr takes a float32 numpy array"))?;
     let (h, w, c) = match *a.shape() {
         [h, w, c @ (3 | 4)] => (h, w, c),
         ref shape => {
-            return Err(PyValueError::new_err(format!(
+            return Err(crate::errors::input_err(format!(
                 "an EXR image must have shape (H, W, 3) or (H, W, 4), got {shape:?}"
             )));
         }
     };
     let (Ok(width), Ok(height)) = (u32::try_from(w), u32::try_from(h)) else {
-        return Err(PyValueError::new_err(format!("an EXR image of {w}×{h} is too large")));
+        return Err(crate::errors::input_err(format!("an EXR image of {w}×{h} is too large")));
     };
     let ro = a.readonly();
-    let flat = ro.as_slice().map_err(|_| PyValueError::new_err("write_exr takes a C-contiguous array"))?;
+    let flat = ro.as_slice().map_err(|_| crate::errors::input_err("write_exr takes a C-contiguous array"))?;
     let rgba: Vec<[f32; 4]> = if c == 4 {
         flat.chunks_exact(4).map(|p| [p[0], p[1], p[2], p[3]]).collect()
     } else {

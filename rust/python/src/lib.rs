@@ -18,7 +18,6 @@ mod view;
 
 #[pymodule]
 fn _vdtex(m: &Bound<'_, PyModule>) -> PyResult<()> {
-    errors::register(m)?;
     m.add_class::<surface::PySurface>()?;
     m.add_class::<camera::PyCamera>()?;
     m.add_class::<view::PyView>()?;

@@ -8,7 +8,6 @@ use numpy::ndarray::{Array2, Array3, Array4};
 use numpy::{
     IntoPyArray, PyArray1, PyArray2, PyArray3, PyArray4, PyArrayMethods, PyReadonlyArray2, PyUntypedArrayMethods,
 };
-use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use std::sync::{Arc, Mutex};
 use vdtex_core::fade::FadeCurve;
@@ -75,7 +74,7 @@ fn curve_of(fade: &Bound<'_, PyAny>) -> PyResult<FadeCurve> {
         return match s.as_str() {
             "linear" => Ok(FadeCurve::Linear),
             "smoothstep" => Ok(FadeCurve::Smoothstep),
-            other => Err(PyValueError::new_err(format!(
+            other => Err(crate::errors::input_err(format!(
                 "fade must be \"linear\", \"smoothstep\" or control points (m, 2), got {other:?}"
             ))),
         };
@@ -83,7 +82,10 @@ fn curve_of(fade: &Bound<'_, PyAny>) -> PyResult<FadeCurve> {
     let a: PyReadonlyArray2<'_, f32> = fade.extract()?;
     let a = a.as_array();
     if a.ncols() != 2 {
-        return Err(PyValueError::new_err(format!("fade control points must have shape (m, 2), got {:?}", a.shape())));
+        return Err(crate::errors::input_err(format!(
+            "fade control points must have shape (m, 2), got {:?}",
+            a.shape()
+        )));
     }
     FadeCurve::points(a.rows().into_iter().map(|r| glam::Vec2::new(r[0], r[1])).collect()).py_err()
 }
@@ -96,7 +98,7 @@ fn extreme_of(e: &Bound<'_, PyAny>) -> PyResult<Extreme> {
         return match s.as_str() {
             "auto" => Ok(Extreme::Auto),
             "nearest" => Ok(Extreme::Nearest),
-            other => Err(PyValueError::new_err(format!(
+            other => Err(crate::errors::input_err(format!(
                 "extreme_points must be None, \"auto\", \"nearest\" or (k, 3) positions, got {other:?}"
             ))),
         };
@@ -104,14 +106,14 @@ fn extreme_of(e: &Bound<'_, PyAny>) -> PyResult<Extreme> {
     let a: PyReadonlyArray2<'_, f64> = e.extract()?;
     let a = a.as_array();
     if a.ncols() != 3 {
-        return Err(PyValueError::new_err(format!("extreme_points must have shape (k, 3), got {:?}", a.shape())));
+        return Err(crate::errors::input_err(format!("extreme_points must have shape (k, 3), got {:?}", a.shape())));
     }
     Ok(Extreme::Points(a.rows().into_iter().map(|r| glam::DVec3::new(r[0], r[1], r[2])).collect()))
 }
 
 impl PyModel {
     fn lock(&self) -> PyResult<std::sync::MutexGuard<'_, Model>> {
-        self.inner.lock().map_err(|_| PyValueError::new_err("model lock poisoned"))
+        self.inner.lock().map_err(|_| crate::errors::input_err("model lock poisoned"))
     }
     /// The lock as a core error, for use inside `py.detach`.
     fn lock_core(&self) -> vdtex_core::Result<std::sync::MutexGuard<'_, Model>> {
@@ -121,7 +123,7 @@ impl PyModel {
         let m = self.lock()?;
         match (m.is_built().py_err()?, m.pyramid()) {
             (true, Some(p)) => Ok((p.clone(), m.surface().clone())),
-            _ => Err(PyValueError::new_err(
+            _ => Err(crate::errors::input_err(
                 "the model changed since it was last built (or was never built); call model.build()",
             )),
         }
@@ -221,7 +223,7 @@ impl PyModel {
     ) -> PyResult<(Bound<'py, PyArray1<i64>>, Bound<'py, PyArray4<f32>>, Bound<'py, PyArray1<u8>>)> {
         let (p, s) = self.built()?;
         if k > s.layers() {
-            return Err(PyValueError::new_err(format!("layer must be in 0..={}, got {k}", s.layers())));
+            return Err(crate::errors::input_err(format!("layer must be in 0..={}, got {k}", s.layers())));
         }
         let l = &p.dependent[k as usize];
         let n = p.hemisphere as usize;
@@ -320,11 +322,12 @@ impl PyModel {
         let a = py.detach(|| self.lock_core()?.atlas()).py_err()?.size() as usize;
         let arr = out.unwrap_or_else(|| PyArray3::<f32>::zeros(py, [a, a, 4], false));
         if arr.shape() != [a, a, 4] {
-            return Err(PyValueError::new_err(format!("out must have shape ({a}, {a}, 4), got {:?}", arr.shape())));
+            return Err(crate::errors::input_err(format!("out must have shape ({a}, {a}, 4), got {:?}", arr.shape())));
         }
         let (depth, blend) = {
-            let mut rw = arr.try_readwrite().map_err(|e| PyValueError::new_err(format!("out is not writable: {e}")))?;
-            let flat = rw.as_slice_mut().map_err(|_| PyValueError::new_err("out must be C-contiguous"))?;
+            let mut rw =
+                arr.try_readwrite().map_err(|e| crate::errors::input_err(format!("out is not writable: {e}")))?;
+            let flat = rw.as_slice_mut().map_err(|_| crate::errors::input_err("out must be C-contiguous"))?;
             let texels: &mut [[f32; 4]] = bytemuck::cast_slice_mut(flat);
             py.detach(|| self.lock_core()?.texture_into(&cam, mode, verts.as_deref(), threads, texels)).py_err()?
         };
@@ -402,7 +405,7 @@ fn bytemuck_flat(v: Vec<[f32; 4]>) -> Vec<f32> {
 pub fn vec3s(a: &PyReadonlyArray2<'_, f32>, name: &str) -> PyResult<Vec<glam::Vec3>> {
     let a = a.as_array();
     if a.ncols() != 3 {
-        return Err(PyValueError::new_err(format!("{name} must have shape (n, 3), got {:?}", a.shape())));
+        return Err(crate::errors::input_err(format!("{name} must have shape (n, 3), got {:?}", a.shape())));
     }
     Ok(a.rows().into_iter().map(|r| glam::Vec3::new(r[0], r[1], r[2])).collect())
 }

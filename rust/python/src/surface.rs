@@ -3,7 +3,6 @@
 use crate::errors::IntoPy;
 use numpy::ndarray::Array2;
 use numpy::{IntoPyArray, PyArray1, PyArray2, PyArray3, PyReadonlyArray1, PyReadonlyArray2};
-use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use std::sync::{Arc, Mutex};
 use vdtex_core::gpu::GpuMesh;
@@ -27,7 +26,7 @@ impl PySurface {
     }
 
     pub fn gpu_mesh(&self) -> PyResult<Arc<GpuMesh>> {
-        let mut g = self.gpu.lock().map_err(|_| PyValueError::new_err("surface lock poisoned"))?;
+        let mut g = self.gpu.lock().map_err(|_| crate::errors::input_err("surface lock poisoned"))?;
         if let Some(m) = g.as_ref() {
             return Ok(m.clone());
         }
@@ -63,7 +62,7 @@ impl PySurface {
     ) -> PyResult<Self> {
         let v = vertices.as_array();
         if v.ncols() != 3 {
-            return Err(PyValueError::new_err(format!("vertices must have shape (n, 3), got {:?}", v.shape())));
+            return Err(crate::errors::input_err(format!("vertices must have shape (n, 3), got {:?}", v.shape())));
         }
         let positions: Vec<glam::Vec3> =
             v.rows().into_iter().map(|r| glam::DVec3::new(r[0], r[1], r[2]).as_vec3()).collect();
@@ -72,7 +71,7 @@ impl PySurface {
                 .iter()
                 .map(|&x| {
                     u32::try_from(x).map_err(|_| {
-                        PyValueError::new_err(format!("{source}: {what} contains {x}; expected indices in 0..2^32"))
+                        crate::errors::input_err(format!("{source}: {what} contains {x}; expected indices in 0..2^32"))
                     })
                 })
                 .collect()
@@ -111,7 +110,7 @@ impl PySurface {
     }
     fn num_cells(&self, k: u32) -> PyResult<u64> {
         if k > self.inner.layers() {
-            return Err(PyValueError::new_err(format!("layer must be in 0..={}, got {k}", self.inner.layers())));
+            return Err(crate::errors::input_err(format!("layer must be in 0..={}, got {k}", self.inner.layers())));
         }
         Ok(self.inner.num_cells(k))
     }
@@ -201,7 +200,7 @@ impl PySurface {
     ) -> PyResult<Bound<'py, PyArray3<f32>>> {
         let (c, uv) = (cells.as_array(), uv.as_array());
         if uv.ncols() != 2 || uv.nrows() != c.len() {
-            return Err(PyValueError::new_err(format!(
+            return Err(crate::errors::input_err(format!(
                 "uv must have shape ({}, 2) to match cells, got {:?}",
                 c.len(),
                 uv.shape()
@@ -209,7 +208,7 @@ impl PySurface {
         }
         let n = self.inner.num_base_cells() as i64;
         if let Some(bad) = c.iter().find(|&&x| x < 0 || x >= n) {
-            return Err(PyValueError::new_err(format!(
+            return Err(crate::errors::input_err(format!(
                 "cells contains {bad}; expected layer-0 cell indices in 0..{n}"
             )));
         }
@@ -233,11 +232,11 @@ impl PySurface {
         uv: PyReadonlyArray2<'_, f32>,
     ) -> PyResult<Bound<'py, PyArray1<i64>>> {
         if k > self.inner.layers() {
-            return Err(PyValueError::new_err(format!("layer must be in 0..={}, got {k}", self.inner.layers())));
+            return Err(crate::errors::input_err(format!("layer must be in 0..={}, got {k}", self.inner.layers())));
         }
         let (c, uv) = (cells.as_array(), uv.as_array());
         if uv.ncols() != 2 || uv.nrows() != c.len() {
-            return Err(PyValueError::new_err(format!("uv must have shape ({}, 2), got {:?}", c.len(), uv.shape())));
+            return Err(crate::errors::input_err(format!("uv must have shape ({}, 2), got {:?}", c.len(), uv.shape())));
         }
         let keys: Vec<i64> = c
             .iter()

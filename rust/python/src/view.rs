@@ -5,7 +5,6 @@ use crate::errors::IntoPy;
 use crate::surface::PySurface;
 use numpy::ndarray::Array2;
 use numpy::{IntoPyArray, PyArray1, PyArray2, PyReadonlyArray3};
-use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use std::sync::{Arc, RwLock};
 use vdtex_core::view::{Image, View, ViewKind};
@@ -18,7 +17,8 @@ pub struct PyView {
 
 /// (H, W, 4) uint8 or float32 RGBA (alpha = mask) → a core image; uint8 stays 8-bit.
 fn image_of(a: &Bound<'_, PyAny>) -> PyResult<Image> {
-    let shape_err = |shape: &[usize]| PyValueError::new_err(format!("image must have shape (H, W, 4), got {shape:?}"));
+    let shape_err =
+        |shape: &[usize]| crate::errors::input_err(format!("image must have shape (H, W, 4), got {shape:?}"));
     if let Ok(a) = a.extract::<PyReadonlyArray3<'_, u8>>() {
         let v = a.as_array();
         if v.shape()[2] != 4 {
@@ -49,7 +49,7 @@ fn kind_of(kind: &str) -> PyResult<ViewKind> {
         "independent" => Ok(ViewKind::Independent),
         "dependent" => Ok(ViewKind::Dependent),
         "both" => Ok(ViewKind::Both),
-        other => Err(PyValueError::new_err(format!(
+        other => Err(crate::errors::input_err(format!(
             "kind must be \"independent\", \"dependent\" or \"both\", got {other:?}"
         ))),
     }
@@ -57,7 +57,7 @@ fn kind_of(kind: &str) -> PyResult<ViewKind> {
 
 impl PyView {
     fn read(&self) -> PyResult<std::sync::RwLockReadGuard<'_, View>> {
-        self.inner.read().map_err(|_| PyValueError::new_err("view lock poisoned"))
+        self.inner.read().map_err(|_| crate::errors::input_err("view lock poisoned"))
     }
 }
 
@@ -118,14 +118,14 @@ impl PyView {
         let img = v.image();
         let data: Vec<f32> = (0..img.len()).flat_map(|i| img.rgba(i)).collect();
         let a = numpy::ndarray::Array3::from_shape_vec((img.height as usize, img.width as usize, 4), data)
-            .map_err(|e| PyValueError::new_err(e.to_string()))?;
+            .map_err(|e| crate::errors::input_err(e.to_string()))?;
         Ok(a.into_pyarray(py))
     }
     /// Replaces the image; colours come from the cache without rasterising again.
     fn set_image(&self, py: Python<'_>, image: &Bound<'_, PyAny>) -> PyResult<()> {
         let image = image_of(image)?;
         py.detach(|| {
-            self.inner.write().map_err(|_| PyValueError::new_err("view lock poisoned"))?.set_image(image).py_err()
+            self.inner.write().map_err(|_| crate::errors::input_err("view lock poisoned"))?.set_image(image).py_err()
         })
     }
     /// (cell_keys (m,) int64, rgb (m, 3) float32, mask (m,) float32) of the cells seen at layer k.

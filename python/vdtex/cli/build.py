@@ -1,0 +1,76 @@
+"""``vdtex build``: build a model file from calibrated photos and a mesh."""
+
+from __future__ import annotations
+
+import argparse
+import time
+from pathlib import Path
+
+from ..errors import FileError, InputError
+from .args import Command, add_capture_args, add_model_args, int_at_least, model_options
+from .common import Say, dependent_spec, human_bytes, read_capture
+
+
+def add(command: Command) -> None:
+    """The ``vdtex build`` subcommand."""
+    b = command(
+        "build",
+        "build a model file from calibrated photos and a mesh",
+        "Build a model file (.vdt) from calibrated photos and a mesh.\n\n"
+        "examples:\n"
+        "  vdtex build --colmap scan/sparse --images scan/images --mesh scan/mesh.obj -o scan.vdt\n"
+        "  vdtex build --transforms lego/transforms_train.json --mesh lego.obj --dependent all -o lego.vdt",
+    )
+    add_capture_args(b)
+    b.add_argument("-o", "--output", required=True, metavar="MODEL.vdt", help="model file to write")
+    add_model_args(b)
+    b.add_argument(
+        "--holdout",
+        type=int_at_least(0),
+        default=0,
+        metavar="K",
+        help="leave out the views with index %% K == 0 (0, K, 2K, ...; 0-based, in the capture's order) and "
+        "print their names, for evaluating elsewhere; 0 (default) uses every view",
+    )
+    b.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> None:
+    from ..capture import capture_model
+    from ..eval import dependent_indices, held_out
+
+    say = Say(args.quiet)
+    out = Path(args.output)
+    if out.is_dir():
+        raise FileError(f"-o {out} is a folder; expected the model file to write, such as model.vdt")
+    spec = dependent_spec(args.dependent)
+    t_start = time.perf_counter()
+    records = read_capture(args)
+    names = [r.name for r in records]
+    dep = dependent_indices(names, spec)
+    held = set(held_out(len(records), args.holdout))
+    use = [i for i in range(len(records)) if i not in held]
+    if not use:
+        raise InputError(f"--holdout {args.holdout} leaves none of the {len(records)} views to build from")
+    if held:
+        shown = ", ".join(names[i] for i in sorted(held))
+        print(f"held out {len(held)} of {len(records)} views (index % {args.holdout} == 0): {shown}")
+    out.parent.mkdir(parents=True, exist_ok=True)
+    bar = say.bar()
+    model = capture_model(
+        [records[i] for i in use],
+        args.mesh,
+        dependent={j for j, i in enumerate(use) if i in dep},
+        progress=bar,
+        **model_options(args),
+    )
+    surface = model.surface
+    say(f"mesh {args.mesh}: {surface.num_base_cells} layer-0 cells, layers 0..{surface.layers}")
+    if model.layers_note:
+        say(model.layers_note)
+    model.save(out, names=[names[i] for i in use])
+    n_dep = sum(1 for i in use if i in dep)
+    say(
+        f"wrote {out} ({human_bytes(out.stat().st_size)}): {len(use)} views ({len(use) - n_dep} independent, "
+        f"{n_dep} dependent), layers 0..{surface.layers}, {time.perf_counter() - t_start:.1f} s"
+    )
