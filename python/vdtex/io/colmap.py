@@ -26,6 +26,7 @@ import numpy as np
 from ..camera import Camera
 from ..errors import CameraError, FormatError, InputError, MissingFileError
 from ._record import ViewRecord, find_mask
+from ._text import read_text
 from .undistort import Distortion
 
 __all__ = ["ViewRecord", "read_colmap", "read_colmap_cameras"]
@@ -323,13 +324,7 @@ def _check_points2d(line: int, text: str, path: Path, image_line: int) -> None:
 
 def _lines(path: Path) -> list[tuple[int, str]]:
     """(1-based line number, stripped text) of every line of a text file."""
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise MissingFileError(f"COLMAP model file not found: {path}") from None
-    except UnicodeDecodeError as err:
-        raise FormatError(f"{path}: not a UTF-8 text file ({err})") from None
-    lines = text.split("\n")
+    lines = read_text(path, "COLMAP model file").split("\n")
     if lines[-1] == "":  # the newline ending the last line does not start another
         lines.pop()
     return [(n, s.strip()) for n, s in enumerate(lines, start=1)]

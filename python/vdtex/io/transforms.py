@@ -39,6 +39,7 @@ from ..camera import Camera
 from ..errors import CameraError, FormatError, MissingFileError
 from ..image import read_image
 from ._record import ViewRecord, find_mask
+from ._text import read_text
 from .undistort import Distortion
 
 __all__ = ["MissingImageWarning", "read_transforms"]
@@ -160,12 +161,7 @@ def read_transforms(
 
 def _load(path: Path) -> dict[str, Any]:
     """The top-level JSON object of `path`."""
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise MissingFileError(f"transforms.json not found: {path}") from None
-    except UnicodeDecodeError as err:
-        raise FormatError(f"{path}: not a UTF-8 text file ({err})") from None
+    text = read_text(path, "transforms.json")
     try:
         top = json.loads(text)
     except json.JSONDecodeError as err:

@@ -19,7 +19,7 @@ pub const SUPERSAMPLE_RANGE: std::ops::RangeInclusive<u32> = 1..=4;
 /// Largest tile drawn at once: 2048² Rgba32Uint is 64 MiB on the GPU and as much to read back.
 pub const DEFAULT_MAX_TILE: u32 = 2048;
 
-const DEPTH_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Depth32Float;
+use super::DEPTH_FORMAT;
 
 /// What each id pixel records.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
@@ -132,14 +132,7 @@ fn create_pipeline(gpu: &Gpu, geometry: Geometry, output: Output) -> Pipeline {
         },
         // No culling: open meshes are seen from both sides, and orientation may be inconsistent.
         primitive: wgpu::PrimitiveState { cull_mode: None, ..Default::default() },
-        depth_stencil: Some(wgpu::DepthStencilState {
-            format: DEPTH_FORMAT,
-            depth_write_enabled: Some(true),
-            // Reversed z (depth = near / z): larger is closer, precise at every distance.
-            depth_compare: Some(wgpu::CompareFunction::Greater),
-            stencil: Default::default(),
-            bias: Default::default(),
-        }),
+        depth_stencil: Some(super::reversed_z_depth()),
         multisample: Default::default(),
         fragment: Some(wgpu::FragmentState {
             module: &module,

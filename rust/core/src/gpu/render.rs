@@ -13,7 +13,7 @@ use glam::DVec3;
 use std::sync::OnceLock;
 
 const COLOR_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba32Float;
-const DEPTH_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Depth32Float;
+use super::DEPTH_FORMAT;
 
 struct Pipeline {
     pipeline: wgpu::RenderPipeline,
@@ -81,13 +81,7 @@ fn create_pipeline(gpu: &Gpu) -> Pipeline {
         },
         // No culling: open meshes are seen from both sides.
         primitive: wgpu::PrimitiveState { cull_mode: None, ..Default::default() },
-        depth_stencil: Some(wgpu::DepthStencilState {
-            format: DEPTH_FORMAT,
-            depth_write_enabled: Some(true),
-            depth_compare: Some(wgpu::CompareFunction::Greater),
-            stencil: Default::default(),
-            bias: Default::default(),
-        }),
+        depth_stencil: Some(super::reversed_z_depth()),
         multisample: Default::default(),
         fragment: Some(wgpu::FragmentState {
             module: &module,
