@@ -18,8 +18,6 @@ import vdtex
 from vdtex.cli import main
 from vdtex.progress import StageBars, progress_callback
 
-HAS_FILES = hasattr(vdtex.Model, "save") and hasattr(vdtex.Model, "load")
-needs_files = pytest.mark.skipif(not HAS_FILES, reason="vdtex.Model.save/load (model files) not available")
 COMMANDS = ("demo", "build", "render", "export", "eval", "info", "gpu")
 
 
@@ -50,8 +48,6 @@ def capture_args(scene: dict[str, Path], masks: bool = True) -> list[str]:
 
 @pytest.fixture(scope="module")
 def model_file(scene: dict[str, Path], tmp_path_factory: pytest.TempPathFactory) -> Path:
-    if not HAS_FILES:
-        pytest.skip("vdtex.Model.save/load (model files) not available")
     path = tmp_path_factory.mktemp("cli_model") / "sub" / "sphere.vdt"
     code = main(["-q", "build", *capture_args(scene), "--layers", "3", "--dependent", "2,005.png", "-o", str(path)])
     assert code == 0
@@ -274,7 +270,6 @@ def test_gpu(capsys: pytest.CaptureFixture[str]) -> None:
     assert code == 0 and out.startswith("name: ")
 
 
-@needs_files
 def test_build_prints_held_out_views_and_is_quiet_with_q(
     capsys: pytest.CaptureFixture[str], scene: dict[str, Path], tmp_path: Path
 ) -> None:
@@ -289,7 +284,6 @@ def test_build_prints_held_out_views_and_is_quiet_with_q(
     assert code == 0 and out == "" and err == ""
 
 
-@needs_files
 def test_info(capsys: pytest.CaptureFixture[str], model_file: Path) -> None:
     code, out, err = run(capsys, "info", model_file)
     assert code == 0, err
@@ -303,7 +297,6 @@ def test_info(capsys: pytest.CaptureFixture[str], model_file: Path) -> None:
         assert sum(float(x.rstrip("%")) for x in r[2:]) == pytest.approx(100.0, abs=0.5)
 
 
-@needs_files
 def test_render_orbit_and_colmap(
     capsys: pytest.CaptureFixture[str], scene: dict[str, Path], model_file: Path, tmp_path: Path, monkeypatch
 ) -> None:
@@ -334,7 +327,6 @@ def test_render_orbit_and_colmap(
     assert vdtex.read_image(colmap_dir / "003.png").shape == (36, 48, 4)
 
 
-@needs_files
 def test_render_orbit_gif(capsys: pytest.CaptureFixture[str], model_file: Path, tmp_path: Path) -> None:
     from PIL import Image as pil
 
@@ -344,7 +336,6 @@ def test_render_orbit_gif(capsys: pytest.CaptureFixture[str], model_file: Path, 
         assert gif.n_frames == 3 and gif.size == (32, 24)
 
 
-@needs_files
 def test_export_obj_and_glb(
     capsys: pytest.CaptureFixture[str], scene: dict[str, Path], model_file: Path, tmp_path: Path
 ) -> None:
