@@ -18,6 +18,7 @@ import numpy.typing as npt
 
 from . import _vdtex
 from .errors import InputError, MissingExtraError
+from .image import to_float_rgb
 
 __all__ = ["save_animation", "video_available"]
 
@@ -76,7 +77,6 @@ def save_animation(
 def _composited(frames: Sequence[npt.ArrayLike], background: tuple[float, float, float]) -> list[npt.NDArray[np.uint8]]:
     if len(frames) == 0:
         raise InputError("an animation needs at least one frame")
-    bg = np.asarray(background, np.float32).reshape(3)
     out: list[npt.NDArray[np.uint8]] = []
     for i, f in enumerate(frames):
         a = np.asarray(f, np.float32)
@@ -84,7 +84,7 @@ def _composited(frames: Sequence[npt.ArrayLike], background: tuple[float, float,
             raise InputError(f"frame {i} must have shape (H, W, 3) or (H, W, 4), got {a.shape}")
         if out and a.shape[:2] != out[0].shape[:2]:
             raise InputError(f"frame {i} is {a.shape[1]}×{a.shape[0]}, frame 0 {out[0].shape[1]}×{out[0].shape[0]}")
-        rgb = a[..., :3] if a.shape[2] == 3 else a[..., :3] * a[..., 3:4] + bg * (1.0 - a[..., 3:4])
+        rgb = to_float_rgb(a, background)
         out.append((np.clip(np.nan_to_num(rgb), 0.0, 1.0) * 255.0 + 0.5).astype(np.uint8))
     return out
 

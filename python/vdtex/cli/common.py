@@ -10,7 +10,6 @@ import numpy as np
 import numpy.typing as npt
 
 from ..errors import InputError, VdtexError
-from ..eval import file_stem
 from ..progress import StageBars
 
 if TYPE_CHECKING:
@@ -19,7 +18,7 @@ if TYPE_CHECKING:
     from ..io import ViewRecord
     from ..model import Model
 
-__all__ = ["Say", "bounds", "dependent_spec", "file_stem", "human_bytes", "pick_camera", "read_capture", "some"]
+__all__ = ["Say", "bounds", "dependent_spec", "human_bytes", "pick_camera", "read_capture", "some"]
 
 
 class Say:

@@ -9,9 +9,10 @@ from typing import TYPE_CHECKING
 
 from ..animation import save_animation, video_available
 from ..errors import InputError
+from ..eval import file_stem
 from ..io import read_colmap_cameras
 from .args import MODES, Command, direction_arg, finite, int_at_least, positive, size_arg
-from .common import Say, bounds, file_stem, views_up
+from .common import Say, bounds, views_up
 
 if TYPE_CHECKING:
     from ..camera import Camera
