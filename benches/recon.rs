@@ -101,10 +101,12 @@ fn benches(c: &mut Criterion) {
     g.sample_size(10).measurement_time(Duration::from_secs(5));
     let m = scene::model(&big, Some(14), 9, 4, (512, 512));
     let out = scene::ring_camera(2, 13, 3.2, (1024, 1024));
-    let tex = m.texture(&out, Mode::Full, None, None).expect("texture");
-    let atlas = m.atlas().expect("atlas");
-    g.bench_function("1024² textured render (1 MT atlas, 8192 triangles)", |b| {
-        b.iter(|| black_box(vdtex_core::gpu::render::render(&big, &atlas, &tex.rgba, &out, None).expect("render")))
+    m.refill(&out, Mode::Full, None, None).expect("refill");
+    g.bench_function("1024² draw of the last texture (1 MT atlas, 8192 triangles)", |b| {
+        b.iter(|| black_box(m.draw(&out, None, None).expect("draw")))
+    });
+    g.bench_function("texture refill, uploaded (1 MT atlas)", |b| {
+        b.iter(|| black_box(m.refill(&out, Mode::Full, None, None).expect("refill")))
     });
     g.bench_function("1024² texture update + render", |b| {
         b.iter(|| black_box(m.render(&out, Mode::Full, None, None, None).expect("render")))

@@ -330,6 +330,48 @@ def test_render_size_and_atlas_settings(sphere) -> None:
         m.render(cam, size=(0, 10))
 
 
+def test_a_render_is_a_refill_then_a_draw(sphere) -> None:
+    """render = refill_texture + draw, bit for bit; draw keeps the last texture for any camera;
+    a refill on one thread and draws on another share the model (the viewer's drag)."""
+    import threading
+
+    m = vdtex.Model(sphere, texels_per_cell=4)  # an atlas whose rows need padding for the upload
+    assert (m.atlas_size * 16) % 256 != 0
+    cams = around(4, radius=3.0)
+    for i, cam in enumerate(cams):
+        m.add_view(np.full((SIZE[1], SIZE[0], 3), 0.2 + 0.2 * i, np.float32), cam)
+    m.add_view(np.full((SIZE[1], SIZE[0], 3), 0.9, np.float32), cams[1], kind="dependent")
+    with pytest.raises(vdtex.InputError, match="no texture to draw yet"):
+        m.draw(cams[0])
+    for mode in ("full", "independent", "coverage"):
+        depth = m.refill_texture(cams[1], mode)
+        assert depth == pytest.approx(m.camera_depth(cams[1]))
+        np.testing.assert_array_equal(m.draw(cams[1]), m.render(cams[1], mode))
+    # Drawing from another camera keeps the last texture (camera 1's coverage colours): not
+    # camera 2's render, but its shape.
+    m.refill_texture(cams[1], "coverage")
+    stale, fresh = m.draw(cams[2], size=(80, 60)), m.render(cams[2], size=(80, 60))
+    np.testing.assert_array_equal(stale[..., 3], fresh[..., 3])
+    assert np.abs(stale[..., :3] - fresh[..., :3]).max() > 0.05
+    # A texture refilled on another thread while this one draws.
+    errors: list[BaseException] = []
+
+    def refills() -> None:
+        try:
+            for cam in cams * 3:
+                m.refill_texture(cam)
+        except BaseException as e:  # reported below
+            errors.append(e)
+
+    t = threading.Thread(target=refills)
+    t.start()
+    frames = [m.draw(cams[k % 4], size=(40, 40)) for k in range(12)]
+    t.join()
+    assert not errors and all(f.shape == (40, 40, 4) for f in frames)
+    m.refill_texture(cams[3])
+    np.testing.assert_array_equal(m.draw(cams[3]), m.render(cams[3]))
+
+
 def test_a_training_view_of_spot_is_reproduced() -> None:
     """Independent views of the textured spot cow; rendering from a training camera gives its
     image back at PSNR ≥ 30 dB over covered pixels."""

@@ -178,6 +178,19 @@ class Model:
         size: tuple[int, int] | None = None,
         threads: int | None = None,
     ) -> npt.NDArray[np.float32]: ...
+    def refill(
+        self,
+        camera: Camera,
+        mode: str,
+        vertices: npt.NDArray[np.float32] | None = None,
+        threads: int | None = None,
+    ) -> tuple[float, float]: ...
+    def draw(
+        self,
+        camera: Camera,
+        vertices: npt.NDArray[np.float32] | None = None,
+        size: tuple[int, int] | None = None,
+    ) -> npt.NDArray[np.float32]: ...
 
 @final
 class BlendFunction:

@@ -532,11 +532,52 @@ class Model:
         """
         self._ensure_built()
         ensure_runtime_dir()  # the GPU may not have been used yet (a loaded model)
-        if size is not None:
-            if len(size) != 2:
-                raise InputError(f"size must be (width, height), got {size!r}")
-            size = (integer(size[0], "size (width)", 1, MAX_SIZE), integer(size[1], "size (height)", 1, MAX_SIZE))
-        return self._inner.render(camera._inner, _mode(mode), _vertices(vertices), size, _threads(threads))
+        return self._inner.render(camera._inner, _mode(mode), _vertices(vertices), _size(size), _threads(threads))
+
+    def refill_texture(
+        self,
+        camera: Camera,
+        mode: Mode = "full",
+        vertices: npt.ArrayLike | None = None,
+        *,
+        threads: int | None = None,
+    ) -> float:
+        """Refill the texture for ``camera`` and keep it on the GPU for :meth:`draw`.
+
+        :meth:`render` is ``refill_texture`` then ``draw``, and costs mostly the refill; an
+        interactive viewer refills at its own pace (on another thread: the two share the model)
+        and draws every frame of a moving camera with the last texture.
+
+        Returns
+        -------
+        float
+            The camera depth (:meth:`camera_depth`) the texture was refilled for.
+        """
+        self._ensure_built()
+        ensure_runtime_dir()
+        depth, _ = self._inner.refill(camera._inner, _mode(mode), _vertices(vertices), _threads(threads))
+        return float(depth)
+
+    def draw(
+        self,
+        camera: Camera,
+        vertices: npt.ArrayLike | None = None,
+        size: tuple[int, int] | None = None,
+    ) -> npt.NDArray[np.float32]:
+        """Draw the surface from ``camera`` with the texture last refilled — by :meth:`render`
+        or :meth:`refill_texture`, for whichever camera and mode — without refilling it.
+
+        ``render(camera, mode)`` equals ``refill_texture(camera, mode)`` then ``draw(camera)``.
+        Parameters and result as for :meth:`render`.
+
+        Raises
+        ------
+        vdtex.InputError
+            Before any texture was refilled.
+        """
+        self._ensure_built()
+        ensure_runtime_dir()
+        return self._inner.draw(camera._inner, _vertices(vertices), _size(size))
 
     def export_obj(
         self,
@@ -694,6 +735,14 @@ def _saved_view(v: dict[str, Any]) -> SavedView:
     c = v["coverage_color"]
     colour = None if c is None else (float(c[0]), float(c[1]), float(c[2]))
     return SavedView(v["kind"], Camera._wrap(v["camera"]), float(v["depth"]), v["name"], colour)
+
+
+def _size(size: tuple[int, int] | None) -> tuple[int, int] | None:
+    if size is None:
+        return None
+    if len(size) != 2:
+        raise InputError(f"size must be (width, height), got {size!r}")
+    return (integer(size[0], "size (width)", 1, MAX_SIZE), integer(size[1], "size (height)", 1, MAX_SIZE))
 
 
 def _threads(threads: int | None) -> int | None:

@@ -9,7 +9,7 @@ use numpy::{
     IntoPyArray, PyArray1, PyArray2, PyArray3, PyArray4, PyArrayMethods, PyReadonlyArray2, PyUntypedArrayMethods,
 };
 use pyo3::prelude::*;
-use std::sync::{Arc, Mutex};
+use std::sync::{Arc, RwLock};
 use vdtex_core::fade::FadeCurve;
 use vdtex_core::model::{Extreme, Model, Settings};
 use vdtex_core::pyramid::{Pyramid, upsample};
@@ -60,12 +60,12 @@ pub fn auto_dependent_layers(depths: Vec<f64>) -> u32 {
 
 #[pyclass(module = "vdtex._vdtex", name = "Model", frozen)]
 pub struct PyModel {
-    pub(crate) inner: Mutex<Model>,
+    pub(crate) inner: RwLock<Model>,
 }
 
 impl PyModel {
     pub(crate) fn from_model(model: Model) -> PyModel {
-        PyModel { inner: Mutex::new(model) }
+        PyModel { inner: RwLock::new(model) }
     }
 }
 
@@ -112,12 +112,17 @@ fn extreme_of(e: &Bound<'_, PyAny>) -> PyResult<Extreme> {
 }
 
 impl PyModel {
-    fn lock(&self) -> PyResult<std::sync::MutexGuard<'_, Model>> {
-        self.inner.lock().map_err(|_| crate::errors::input_err("model lock poisoned"))
+    // Readers share the model (a viewer refills a texture on one thread while it draws frames on
+    // another); adding or removing views, building and setting the blend take it alone.
+    fn lock(&self) -> PyResult<std::sync::RwLockReadGuard<'_, Model>> {
+        self.inner.read().map_err(|_| crate::errors::input_err("model lock poisoned"))
+    }
+    fn lock_mut(&self) -> PyResult<std::sync::RwLockWriteGuard<'_, Model>> {
+        self.inner.write().map_err(|_| crate::errors::input_err("model lock poisoned"))
     }
     /// The lock as a core error, for use inside `py.detach`.
-    fn lock_core(&self) -> vdtex_core::Result<std::sync::MutexGuard<'_, Model>> {
-        self.inner.lock().map_err(|_| vdtex_core::Error::Value("model lock poisoned".into()))
+    fn lock_core(&self) -> vdtex_core::Result<std::sync::RwLockReadGuard<'_, Model>> {
+        self.inner.read().map_err(|_| vdtex_core::Error::Value("model lock poisoned".into()))
     }
     fn built(&self) -> PyResult<(Arc<Pyramid>, Arc<vdtex_core::Surface>)> {
         let m = self.lock()?;
@@ -164,15 +169,15 @@ impl PyModel {
             memory_limit,
             partition: partition.parse().py_err()?,
         };
-        Ok(PyModel { inner: Mutex::new(Model::new(surface.inner.clone(), settings).py_err()?) })
+        Ok(PyModel { inner: RwLock::new(Model::new(surface.inner.clone(), settings).py_err()?) })
     }
     /// Adds a view; returns its id in this model.
     fn add_view(&self, view: &PyView, extreme_points: &Bound<'_, PyAny>, fade: &Bound<'_, PyAny>) -> PyResult<u64> {
         let (e, f) = (extreme_of(extreme_points)?, curve_of(fade)?);
-        self.lock()?.add_view(view.inner.clone(), e, f).py_err()
+        self.lock_mut()?.add_view(view.inner.clone(), e, f).py_err()
     }
     fn remove_view(&self, id: u64) -> PyResult<()> {
-        self.lock()?.remove_view(id).py_err()
+        self.lock_mut()?.remove_view(id).py_err()
     }
     fn is_built(&self) -> PyResult<bool> {
         self.lock()?.is_built().py_err()
@@ -182,7 +187,7 @@ impl PyModel {
     fn build(&self, py: Python<'_>, progress: Option<Py<PyAny>>) -> PyResult<()> {
         let mut failed: Option<PyErr> = None;
         let r = py.detach(|| {
-            let mut m = self.inner.lock().map_err(|_| vdtex_core::Error::Value("model lock poisoned".into()))?;
+            let mut m = self.inner.write().map_err(|_| vdtex_core::Error::Value("model lock poisoned".into()))?;
             let mut cb = |stage: &str, done: usize, total: usize| {
                 if let (Some(p), None) = (&progress, &failed) {
                     Python::attach(|py| {
@@ -280,7 +285,7 @@ impl PyModel {
         Ok(self.lock()?.layers_note().map(str::to_owned))
     }
     fn set_layers_note(&self, note: Option<String>) -> PyResult<()> {
-        self.lock()?.set_layers_note(note);
+        self.lock_mut()?.set_layers_note(note);
         Ok(())
     }
 
@@ -293,7 +298,7 @@ impl PyModel {
     #[pyo3(signature = (points, c_v=None, c_p=None))]
     fn set_blend(&self, points: Vec<([f32; 3], [f32; 3], f32)>, c_v: Option<f32>, c_p: Option<f32>) -> PyResult<()> {
         let pts = crate::blend::points_of(points)?;
-        self.lock()?.set_blend(pts, c_v, c_p).py_err()
+        self.lock_mut()?.set_blend(pts, c_v, c_p).py_err()
     }
     /// (c_v, c_p) in use.
     fn blend_falloff(&self) -> PyResult<(f32, f32)> {
@@ -392,9 +397,42 @@ impl PyModel {
         let cam = camera.inner;
         let (w, h, rgba) =
             py.detach(|| self.lock_core()?.render(&cam, mode, verts.as_deref(), size, threads)).py_err()?;
-        let arr = Array3::from_shape_vec((h as usize, w as usize, 4), bytemuck_flat(rgba)).expect("h×w×4");
-        Ok(arr.into_pyarray(py))
+        Ok(image(py, w, h, rgba))
     }
+    /// Refills the texture for `camera` onto the GPU; returns (camera depth, blend value).
+    #[pyo3(signature = (camera, mode, vertices=None, threads=None))]
+    fn refill(
+        &self,
+        py: Python<'_>,
+        camera: &PyCamera,
+        mode: &str,
+        vertices: Option<PyReadonlyArray2<'_, f32>>,
+        threads: Option<usize>,
+    ) -> PyResult<(f64, f32)> {
+        let mode: Mode = mode.parse().py_err()?;
+        let verts = vertices.map(|v| vec3s(&v, "vertices")).transpose()?;
+        let cam = camera.inner;
+        py.detach(|| self.lock_core()?.refill(&cam, mode, verts.as_deref(), threads)).py_err()
+    }
+    /// Draws the last texture refilled from `camera`.
+    #[pyo3(signature = (camera, vertices=None, size=None))]
+    fn draw<'py>(
+        &self,
+        py: Python<'py>,
+        camera: &PyCamera,
+        vertices: Option<PyReadonlyArray2<'py, f32>>,
+        size: Option<(u32, u32)>,
+    ) -> PyResult<Bound<'py, PyArray3<f32>>> {
+        let verts = vertices.map(|v| vec3s(&v, "vertices")).transpose()?;
+        let cam = camera.inner;
+        let (w, h, rgba) = py.detach(|| self.lock_core()?.draw(&cam, verts.as_deref(), size)).py_err()?;
+        Ok(image(py, w, h, rgba))
+    }
+}
+
+fn image(py: Python<'_>, w: u32, h: u32, rgba: Vec<[f32; 4]>) -> Bound<'_, PyArray3<f32>> {
+    let arr = Array3::from_shape_vec((h as usize, w as usize, 4), bytemuck_flat(rgba)).expect("h×w×4");
+    arr.into_pyarray(py)
 }
 
 fn bytemuck_flat(v: Vec<[f32; 4]>) -> Vec<f32> {

@@ -10,8 +10,8 @@ use std::path::PathBuf;
 use vdtex_core::model::Model;
 use vdtex_core::view::ViewKind;
 
-fn locked(model: &PyModel) -> vdtex_core::Result<std::sync::MutexGuard<'_, Model>> {
-    model.inner.lock().map_err(|_| vdtex_core::Error::Value("model lock poisoned".into()))
+fn locked(model: &PyModel) -> vdtex_core::Result<std::sync::RwLockReadGuard<'_, Model>> {
+    model.inner.read().map_err(|_| vdtex_core::Error::Value("model lock poisoned".into()))
 }
 
 /// Writes a built model to `path` atomically; `names` (one per view, in model order, or None)

@@ -329,18 +329,7 @@ fn take_target(gpu: &Gpu, key: (Output, u32, u32)) -> Result<Target> {
     }
     let (output, tw, th) = key;
     gpu.scoped("creating the id buffer", || {
-        let tex = |label, format, usage| {
-            gpu.device.create_texture(&wgpu::TextureDescriptor {
-                label: Some(label),
-                size: wgpu::Extent3d { width: tw, height: th, depth_or_array_layers: 1 },
-                mip_level_count: 1,
-                sample_count: 1,
-                dimension: wgpu::TextureDimension::D2,
-                format,
-                usage,
-                view_formats: &[],
-            })
-        };
+        let tex = |label, format, usage| super::texture_2d(&gpu.device, label, (tw, th), format, usage);
         let id_tex =
             tex("vdtex ids", output.format(), wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::COPY_SRC);
         let depth_tex = tex("vdtex depth", DEPTH_FORMAT, wgpu::TextureUsages::RENDER_ATTACHMENT);

@@ -60,19 +60,24 @@ pub fn read_texture_with<R>(
     );
     gpu.submit_and_wait(enc.finish())?;
     let slice = staging.buffer.slice(..len);
-    let (tx, rx) = std::sync::mpsc::channel();
-    slice.map_async(wgpu::MapMode::Read, move |r| {
-        let _ = tx.send(r);
-    });
-    gpu.wait(None)?;
-    rx.recv()
-        .map_err(|_| Error::Gpu("readback: the map callback never ran".into()))?
-        .map_err(|e| Error::Gpu(format!("readback: {e}")))?;
+    map(gpu, &slice, wgpu::MapMode::Read, "readback")?;
     let data = slice.get_mapped_range().map_err(|e| Error::Gpu(format!("readback: {e}")))?;
     let out = f(&data, padded as usize);
     drop(data);
     staging.buffer.unmap();
     Ok(out)
+}
+
+/// Maps `slice` for `mode` and waits until it is mapped; `what` names the step in errors.
+pub fn map(gpu: &Gpu, slice: &wgpu::BufferSlice<'_>, mode: wgpu::MapMode, what: &str) -> Result<()> {
+    let (tx, rx) = std::sync::mpsc::channel();
+    slice.map_async(mode, move |r| {
+        let _ = tx.send(r);
+    });
+    gpu.wait(None)?;
+    rx.recv()
+        .map_err(|_| Error::Gpu(format!("{what}: the map callback never ran")))?
+        .map_err(|e| Error::Gpu(format!("{what}: {e}")))
 }
 
 /// Reads back a whole 2-D texture of `bytes_per_texel`, returning tightly packed rows.

@@ -4,7 +4,7 @@
 
 use super::context::{Gpu, gpu};
 use super::raster::clip_from_world;
-use super::readback::read_texture;
+use super::readback::{map, read_texture};
 use crate::atlas::Atlas;
 use crate::camera::Camera;
 use crate::error::{Error, Result};
@@ -13,7 +13,7 @@ use glam::DVec3;
 use std::sync::OnceLock;
 
 const COLOR_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba32Float;
-use super::DEPTH_FORMAT;
+use super::{DEPTH_FORMAT, texture_2d};
 
 struct Pipeline {
     pipeline: wgpu::RenderPipeline,
@@ -99,21 +99,23 @@ fn create_pipeline(gpu: &Gpu) -> Pipeline {
     Pipeline { pipeline, layout }
 }
 
-/// Corner vertices (position relative to `origin`, atlas texel coordinates) and triangle indices
-/// of every layer-0 cell, triangles (P00, P10, P11) and (P00, P11, P01) as in the parameterisation.
-fn vertices(surface: &Surface, atlas: &Atlas, origin: DVec3) -> (Vec<[f32; 5]>, Vec<u32>) {
+/// Corner vertices (position relative to `origin`, atlas texel coordinates) of every layer-0
+/// cell, in the order [`indices`] draws them.
+fn vertices(surface: &Surface, atlas: &Atlas, origin: DVec3) -> Vec<[f32; 5]> {
     let mut v = Vec::with_capacity(surface.num_base_cells() * 4);
-    let mut idx = Vec::with_capacity(surface.num_base_cells() * 6);
     for (c, corners) in surface.cells().iter().enumerate() {
-        let base = v.len() as u32;
         for (k, &vi) in corners.iter().enumerate() {
             let p = (surface.positions()[vi as usize].as_dvec3() - origin).as_vec3();
             let uv = atlas.atlas_uv(c as u32, CORNER_UV[k]);
             v.push([p.x, p.y, p.z, uv.x, uv.y]);
         }
-        idx.extend([0, 1, 2, 0, 2, 3].map(|i| base + i));
     }
-    (v, idx)
+    v
+}
+
+/// Triangles (P00, P10, P11) and (P00, P11, P01) of each cell, as in the parameterisation.
+fn indices(cells: usize) -> Vec<u32> {
+    (0..cells as u32).flat_map(|c| [0, 1, 2, 0, 2, 3].map(|i| 4 * c + i)).collect()
 }
 
 /// Refuses a render whose image would not fit before anything is made for it: the float RGBA
@@ -135,134 +137,214 @@ fn check_render_memory(w: u32, h: u32, max_buffer: u64) -> Result<()> {
     crate::memory::check_new(&format!("rendering {w}×{h}"), &items, "render a smaller size")
 }
 
-/// Renders `surface` textured with `rgba` (the atlas, size² texels, row-major) from `camera` into
-/// a (w, h) RGBA float32 image; `size` defaults to the camera's image size (the camera is scaled
-/// to it otherwise).
-pub fn render(
-    surface: &Surface,
-    atlas: &Atlas,
-    rgba: &[[f32; 4]],
-    camera: &Camera,
-    size: Option<(u32, u32)>,
-) -> Result<(u32, u32, Vec<[f32; 4]>)> {
-    let camera = match size {
-        Some(s) => camera.resized(s)?,
-        None => *camera,
-    };
-    let (w, h) = camera.size();
-    let a = atlas.size();
-    if rgba.len() != (a * a) as usize {
-        return Err(Error::Value(format!("atlas has {} texels, expected {a}×{a}", rgba.len())));
-    }
-    let gpu = gpu()?;
-    check_render_memory(w, h, gpu.limits.max_buffer_size)?;
-    let max = gpu.limits.max_texture_dimension_2d;
-    if w > max || h > max || a > max {
-        return Err(Error::Gpu(format!(
-            "rendering {w}×{h} with a {a}×{a} atlas: the adapter allows textures up to {max}×{max}"
-        )));
-    }
-    let p = pipeline(gpu)?;
-    let (lo, hi) = surface.positions().iter().fold((DVec3::splat(f64::MAX), DVec3::splat(f64::MIN)), |(lo, hi), p| {
-        (lo.min(p.as_dvec3()), hi.max(p.as_dvec3()))
-    });
-    let origin = 0.5 * (lo + hi);
-    let near = 1e-5 * (hi - lo).length().max(f64::MIN_POSITIVE);
-    let (verts, idx) = vertices(surface, atlas, origin);
-    let m = clip_from_world(&camera, 1, (origin, near), (0, 0, w, h)).as_mat4();
-    let bytes = gpu.scoped("rendering", || {
-        use wgpu::util::DeviceExt;
-        let d = &gpu.device;
-        let vb = d.create_buffer_init(&wgpu::util::BufferInitDescriptor {
-            label: Some("vdtex render vertices"),
-            contents: bytemuck::cast_slice(&verts),
-            usage: wgpu::BufferUsages::VERTEX,
-        });
-        let ib = d.create_buffer_init(&wgpu::util::BufferInitDescriptor {
-            label: Some("vdtex render indices"),
-            contents: bytemuck::cast_slice(&idx),
-            usage: wgpu::BufferUsages::INDEX,
-        });
-        let ub = d.create_buffer_init(&wgpu::util::BufferInitDescriptor {
-            label: Some("vdtex render uniforms"),
-            contents: bytemuck::cast_slice(&m.to_cols_array()),
-            usage: wgpu::BufferUsages::UNIFORM,
-        });
-        let tex = |label, w, h, format, usage| {
-            d.create_texture(&wgpu::TextureDescriptor {
-                label: Some(label),
-                size: wgpu::Extent3d { width: w, height: h, depth_or_array_layers: 1 },
-                mip_level_count: 1,
-                sample_count: 1,
-                dimension: wgpu::TextureDimension::D2,
-                format,
-                usage,
-                view_formats: &[],
-            })
-        };
-        let atlas_tex = tex(
-            "vdtex atlas",
-            a,
-            a,
-            COLOR_FORMAT,
-            wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::COPY_DST,
-        );
-        gpu.queue.write_texture(
-            atlas_tex.as_image_copy(),
-            bytemuck::cast_slice(rgba),
-            wgpu::TexelCopyBufferLayout { offset: 0, bytes_per_row: Some(a * 16), rows_per_image: Some(a) },
-            wgpu::Extent3d { width: a, height: a, depth_or_array_layers: 1 },
-        );
-        let color = tex(
-            "vdtex render target",
-            w,
-            h,
-            COLOR_FORMAT,
-            wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::COPY_SRC,
-        );
-        let depth = tex("vdtex render depth", w, h, DEPTH_FORMAT, wgpu::TextureUsages::RENDER_ATTACHMENT);
-        let atlas_view = atlas_tex.create_view(&Default::default());
-        let bind = d.create_bind_group(&wgpu::BindGroupDescriptor {
-            label: Some("vdtex render"),
-            layout: &p.layout,
-            entries: &[
-                wgpu::BindGroupEntry { binding: 0, resource: ub.as_entire_binding() },
-                wgpu::BindGroupEntry { binding: 1, resource: wgpu::BindingResource::TextureView(&atlas_view) },
-            ],
-        });
-        let (color_view, depth_view) = (color.create_view(&Default::default()), depth.create_view(&Default::default()));
-        let mut enc = d.create_command_encoder(&Default::default());
-        {
-            let mut pass = enc.begin_render_pass(&wgpu::RenderPassDescriptor {
-                label: Some("vdtex render"),
-                color_attachments: &[Some(wgpu::RenderPassColorAttachment {
-                    view: &color_view,
-                    depth_slice: None,
-                    resolve_target: None,
-                    ops: wgpu::Operations {
-                        load: wgpu::LoadOp::Clear(wgpu::Color::TRANSPARENT),
-                        store: wgpu::StoreOp::Store,
-                    },
-                })],
-                depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
-                    view: &depth_view,
-                    depth_ops: Some(wgpu::Operations { load: wgpu::LoadOp::Clear(0.0), store: wgpu::StoreOp::Discard }),
-                    stencil_ops: None,
-                }),
-                timestamp_writes: None,
-                occlusion_query_set: None,
-                multiview_mask: None,
-            });
-            pass.set_pipeline(&p.pipeline);
-            pass.set_bind_group(0, &bind, &[]);
-            pass.set_vertex_buffer(0, vb.slice(..));
-            pass.set_index_buffer(ib.slice(..), wgpu::IndexFormat::Uint32);
-            pass.draw_indexed(0..idx.len() as u32, 0, 0..1);
+/// What the GPU keeps of a model between renders: the surface's corner vertices and triangles and
+/// the atlas texture, refilled in place frame after frame. Building them for every frame (and
+/// uploading the vertices again) cost 180 ms of a 220 ms render of a 135,000-cell model.
+pub struct Scene {
+    vertices: wgpu::Buffer,
+    indices: wgpu::Buffer,
+    count: u32,
+    atlas: wgpu::Texture,
+    atlas_view: wgpu::TextureView,
+    /// Mapped and refilled for each upload: `write_texture` took a fresh staging buffer each
+    /// time, and faulting in its 54 MiB (a 1840² atlas) cost more than the copies.
+    upload: wgpu::Buffer,
+    /// The vertices are relative to the bounding box's centre (f32 precision far from the origin).
+    origin: DVec3,
+    near: f64,
+    /// Whether the atlas texture holds a texture yet.
+    filled: bool,
+}
+
+impl Scene {
+    /// Uploads the (undeformed) surface's vertices and makes an empty atlas texture.
+    pub fn new(surface: &Surface, atlas: &Atlas) -> Result<Scene> {
+        let gpu = gpu()?;
+        let a = atlas.size();
+        let max = gpu.limits.max_texture_dimension_2d;
+        if a > max {
+            return Err(Error::Gpu(format!("a {a}×{a} atlas: the adapter allows textures up to {max}×{max}")));
         }
-        gpu.submit_and_wait(enc.finish())?;
-        read_texture(gpu, &color, 16)
-    })?;
-    Ok((w, h, bytemuck::cast_slice(&bytes).to_vec()))
+        let cells = surface.num_base_cells() as u64;
+        let items = [
+            ("atlas texture", u64::from(a).pow(2) * 16),
+            ("atlas upload", u64::from(a).pow(2) * 16),
+            ("vertices", cells * 80),
+            ("triangles", cells * 24),
+        ];
+        crate::memory::check_new("the render's GPU copy of the model", &items, "use a smaller texels_per_cell")?;
+        let (lo, hi) =
+            surface.positions().iter().fold((DVec3::splat(f64::MAX), DVec3::splat(f64::MIN)), |(lo, hi), p| {
+                (lo.min(p.as_dvec3()), hi.max(p.as_dvec3()))
+            });
+        let origin = 0.5 * (lo + hi);
+        let near = 1e-5 * (hi - lo).length().max(f64::MIN_POSITIVE);
+        let idx = indices(surface.num_base_cells());
+        gpu.scoped("uploading the model for rendering", || {
+            use wgpu::util::DeviceExt;
+            let d = &gpu.device;
+            let vertices = d.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+                label: Some("vdtex render vertices"),
+                contents: bytemuck::cast_slice(&vertices(surface, atlas, origin)),
+                usage: wgpu::BufferUsages::VERTEX,
+            });
+            let indices = d.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+                label: Some("vdtex render indices"),
+                contents: bytemuck::cast_slice(&idx),
+                usage: wgpu::BufferUsages::INDEX,
+            });
+            let atlas = texture_2d(
+                d,
+                "vdtex atlas",
+                (a, a),
+                COLOR_FORMAT,
+                wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::COPY_DST,
+            );
+            let atlas_view = atlas.create_view(&Default::default());
+            let upload = d.create_buffer(&wgpu::BufferDescriptor {
+                label: Some("vdtex atlas upload"),
+                size: u64::from(wgpu::util::align_to(a * 16, wgpu::COPY_BYTES_PER_ROW_ALIGNMENT)) * u64::from(a),
+                usage: wgpu::BufferUsages::MAP_WRITE | wgpu::BufferUsages::COPY_SRC,
+                mapped_at_creation: false,
+            });
+            let count = idx.len() as u32;
+            Ok(Scene { vertices, indices, count, atlas, atlas_view, upload, origin, near, filled: false })
+        })
+    }
+
+    /// Replaces the atlas texture's texels with `rgba` (size², row-major).
+    pub fn upload(&mut self, rgba: &[[f32; 4]]) -> Result<()> {
+        let a = self.atlas.width();
+        if rgba.len() != (a * a) as usize {
+            return Err(Error::Value(format!("atlas has {} texels, expected {a}×{a}", rgba.len())));
+        }
+        let gpu = gpu()?;
+        let padded = wgpu::util::align_to(a * 16, wgpu::COPY_BYTES_PER_ROW_ALIGNMENT);
+        gpu.scoped("uploading the texture", || {
+            let slice = self.upload.slice(..);
+            map(gpu, &slice, wgpu::MapMode::Write, "upload")?;
+            {
+                let mut mapped = slice.get_mapped_range_mut().map_err(|e| Error::Gpu(format!("upload: {e}")))?;
+                let bytes = bytemuck::cast_slice::<_, u8>(rgba);
+                let row = a as usize * 16;
+                let padded = padded as usize;
+                for (y, src) in bytes.chunks_exact(row).enumerate() {
+                    mapped.slice(y * padded..y * padded + row).copy_from_slice(src);
+                }
+            }
+            self.upload.unmap();
+            let mut enc = gpu.device.create_command_encoder(&Default::default());
+            enc.copy_buffer_to_texture(
+                wgpu::TexelCopyBufferInfo {
+                    buffer: &self.upload,
+                    layout: wgpu::TexelCopyBufferLayout {
+                        offset: 0,
+                        bytes_per_row: Some(padded),
+                        rows_per_image: Some(a),
+                    },
+                },
+                self.atlas.as_image_copy(),
+                wgpu::Extent3d { width: a, height: a, depth_or_array_layers: 1 },
+            );
+            gpu.submit_and_wait(enc.finish())
+        })?;
+        self.filled = true;
+        Ok(())
+    }
+
+    /// Whether [`Scene::upload`] has put a texture into the atlas yet.
+    pub fn is_filled(&self) -> bool {
+        self.filled
+    }
+
+    /// Draws the surface with the atlas texture from `camera` into a (w, h) RGBA float32 image,
+    /// `size` defaulting to the camera's (the camera is scaled to it otherwise). `deformed`
+    /// (the same cells, moved) is drawn instead of the uploaded vertices.
+    pub fn draw(
+        &self,
+        camera: &Camera,
+        size: Option<(u32, u32)>,
+        deformed: Option<(&Surface, &Atlas)>,
+    ) -> Result<(u32, u32, Vec<[f32; 4]>)> {
+        let camera = match size {
+            Some(s) => camera.resized(s)?,
+            None => *camera,
+        };
+        let (w, h) = camera.size();
+        let gpu = gpu()?;
+        check_render_memory(w, h, gpu.limits.max_buffer_size)?;
+        let max = gpu.limits.max_texture_dimension_2d;
+        if w > max || h > max {
+            return Err(Error::Gpu(format!("rendering {w}×{h}: the adapter allows textures up to {max}×{max}")));
+        }
+        let p = pipeline(gpu)?;
+        let moved = deformed.map(|(s, a)| vertices(s, a, self.origin));
+        let m = clip_from_world(&camera, 1, (self.origin, self.near), (0, 0, w, h)).as_mat4();
+        let bytes = gpu.scoped("rendering", || {
+            use wgpu::util::DeviceExt;
+            let d = &gpu.device;
+            let moved = moved.as_ref().map(|v| {
+                d.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+                    label: Some("vdtex render moved vertices"),
+                    contents: bytemuck::cast_slice(v),
+                    usage: wgpu::BufferUsages::VERTEX,
+                })
+            });
+            let ub = d.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+                label: Some("vdtex render uniforms"),
+                contents: bytemuck::cast_slice(&m.to_cols_array()),
+                usage: wgpu::BufferUsages::UNIFORM,
+            });
+            let usage = wgpu::TextureUsages::RENDER_ATTACHMENT;
+            let color =
+                texture_2d(d, "vdtex render target", (w, h), COLOR_FORMAT, usage | wgpu::TextureUsages::COPY_SRC);
+            let depth = texture_2d(d, "vdtex render depth", (w, h), DEPTH_FORMAT, usage);
+            let bind = d.create_bind_group(&wgpu::BindGroupDescriptor {
+                label: Some("vdtex render"),
+                layout: &p.layout,
+                entries: &[
+                    wgpu::BindGroupEntry { binding: 0, resource: ub.as_entire_binding() },
+                    wgpu::BindGroupEntry { binding: 1, resource: wgpu::BindingResource::TextureView(&self.atlas_view) },
+                ],
+            });
+            let (color_view, depth_view) =
+                (color.create_view(&Default::default()), depth.create_view(&Default::default()));
+            let mut enc = d.create_command_encoder(&Default::default());
+            {
+                let mut pass = enc.begin_render_pass(&wgpu::RenderPassDescriptor {
+                    label: Some("vdtex render"),
+                    color_attachments: &[Some(wgpu::RenderPassColorAttachment {
+                        view: &color_view,
+                        depth_slice: None,
+                        resolve_target: None,
+                        ops: wgpu::Operations {
+                            load: wgpu::LoadOp::Clear(wgpu::Color::TRANSPARENT),
+                            store: wgpu::StoreOp::Store,
+                        },
+                    })],
+                    depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
+                        view: &depth_view,
+                        depth_ops: Some(wgpu::Operations {
+                            load: wgpu::LoadOp::Clear(0.0),
+                            store: wgpu::StoreOp::Discard,
+                        }),
+                        stencil_ops: None,
+                    }),
+                    timestamp_writes: None,
+                    occlusion_query_set: None,
+                    multiview_mask: None,
+                });
+                pass.set_pipeline(&p.pipeline);
+                pass.set_bind_group(0, &bind, &[]);
+                pass.set_vertex_buffer(0, moved.as_ref().unwrap_or(&self.vertices).slice(..));
+                pass.set_index_buffer(self.indices.slice(..), wgpu::IndexFormat::Uint32);
+                pass.draw_indexed(0..self.count, 0, 0..1);
+            }
+            gpu.submit_and_wait(enc.finish())?;
+            read_texture(gpu, &color, 16)
+        })?;
+        Ok((w, h, bytemuck::cast_slice(&bytes).to_vec()))
+    }
 }
 
 #[cfg(test)]

@@ -8,6 +8,7 @@ use crate::blend::{BlendFunction, BlendPoint};
 use crate::camera::Camera;
 use crate::error::{Error, Result};
 use crate::export::{self, AtlasImage, TexturedMesh};
+use crate::gpu::render::Scene;
 use crate::pyramid::Pyramid;
 use crate::pyramid::fill;
 use crate::recon::{self, Mode, Request, Resolved};
@@ -20,8 +21,11 @@ pub(super) struct RenderState {
     atlas: OnceLock<Arc<Atlas>>,
     resolved: Mutex<Option<Arc<Resolved>>>,
     coverage: Mutex<Option<(Arc<Pyramid>, Arc<Resolved>)>>,
-    /// The atlas buffer [`Model::render`] refills frame after frame.
+    /// The atlas buffer [`Model::render`] refills frame after frame. Its lock is held from a
+    /// refill to the upload (and the draw, in `render`): two refills never interleave.
     scratch: Mutex<Vec<[f32; 4]>>,
+    /// The GPU's copy of the surface and of the last texture refilled (made on first use).
+    scene: Mutex<Option<Scene>>,
     blend: BlendFunction,
     /// The c_v, c_p passed to `set_blend` (None: the default), kept for saving.
     falloff: (Option<f32>, Option<f32>),
@@ -41,6 +45,7 @@ impl RenderState {
             resolved: Mutex::new(None),
             coverage: Mutex::new(None),
             scratch: Mutex::new(Vec::new()),
+            scene: Mutex::new(None),
             blend,
             falloff: (None, None),
             centre,
@@ -289,7 +294,8 @@ impl Model {
     }
 
     /// Renders the textured surface from `camera` (see [`Model::texture`]) into a (w, h) RGBA
-    /// float32 image, `size` defaulting to the camera's.
+    /// float32 image, `size` defaulting to the camera's: [`Model::refill`] then [`Model::draw`],
+    /// with no other refill in between.
     pub fn render(
         &self,
         camera: &Camera,
@@ -298,15 +304,59 @@ impl Model {
         size: Option<(u32, u32)>,
         threads: Option<usize>,
     ) -> Result<(u32, u32, Vec<[f32; 4]>)> {
-        // The atlas buffer is kept between renders (a concurrent render makes its own).
-        let mut rgba = std::mem::take(&mut *lock(&self.render.scratch)?);
+        let mut scratch = lock(&self.render.scratch)?;
+        self.refill_locked(&mut scratch, camera, mode, vertices, threads)?;
+        self.draw(camera, vertices, size)
+    }
+
+    /// Refills the texture for `camera` and puts it on the GPU, where [`Model::draw`] draws it
+    /// (the slow half of a render: an interactive viewer refills at its own pace while it draws
+    /// frames of a moving camera). Returns the camera depth and blend value.
+    pub fn refill(
+        &self,
+        camera: &Camera,
+        mode: Mode,
+        vertices: Option<&[Vec3]>,
+        threads: Option<usize>,
+    ) -> Result<(f64, f32)> {
+        let mut scratch = lock(&self.render.scratch)?;
+        self.refill_locked(&mut scratch, camera, mode, vertices, threads)
+    }
+
+    fn refill_locked(
+        &self,
+        rgba: &mut Vec<[f32; 4]>,
+        camera: &Camera,
+        mode: Mode,
+        vertices: Option<&[Vec3]>,
+        threads: Option<usize>,
+    ) -> Result<(f64, f32)> {
         let atlas = self.atlas()?;
         rgba.resize((atlas.size() as usize).pow(2), [0.0; 4]);
-        self.texture_into(camera, mode, vertices, threads, &mut rgba)?;
+        let out = self.texture_into(camera, mode, vertices, threads, rgba)?;
+        let mut scene = lock(&self.render.scene)?;
+        if scene.is_none() {
+            *scene = Some(Scene::new(&self.surface, &atlas)?);
+        }
+        scene.as_mut().map_or(Ok(()), |s| s.upload(rgba))?;
+        Ok(out)
+    }
+
+    /// Draws the surface from `camera` with the texture last refilled — by [`Model::render`] or
+    /// [`Model::refill`], for whichever camera and mode — into a (w, h) RGBA float32 image.
+    /// `vertices` move the surface as for [`Model::texture`].
+    pub fn draw(
+        &self,
+        camera: &Camera,
+        vertices: Option<&[Vec3]>,
+        size: Option<(u32, u32)>,
+    ) -> Result<(u32, u32, Vec<[f32; 4]>)> {
         let deformed = vertices.map(|v| self.surface.deformed(v)).transpose()?;
-        let surface = deformed.as_ref().unwrap_or(&self.surface);
-        let image = crate::gpu::render::render(surface, &atlas, &rgba, camera, size);
-        *lock(&self.render.scratch)? = rgba;
-        image
+        let atlas = self.atlas()?;
+        let scene = lock(&self.render.scene)?;
+        match scene.as_ref() {
+            Some(s) if s.is_filled() => s.draw(camera, size, deformed.as_ref().map(|d| (d, &*atlas))),
+            _ => Err(Error::Value("no texture to draw yet: refill one first (or render)".into())),
+        }
     }
 }
