@@ -1,6 +1,6 @@
 """The package's layout rules (ARCHITECTURE.md): the import graph of vdtex has no cycle, counting
 imports inside functions too (not those for type checkers only), and library modules never import
-the command line or the demo."""
+the command line, the viewer or the demo (but the package re-exports the viewer)."""
 
 from __future__ import annotations
 
@@ -11,7 +11,9 @@ from pathlib import Path
 import vdtex
 
 PACKAGE = Path(vdtex.__file__).parent
-APPLICATIONS = ("vdtex.cli", "vdtex.demo", "vdtex.__main__")
+APPLICATIONS = ("vdtex.cli", "vdtex.demo", "vdtex.viewer", "vdtex.__main__")
+#: Applications a library module may import: the package re-exports vdtex.view and Viewer.
+REEXPORTS = {"vdtex": {"vdtex.viewer"}}
 
 
 def is_application(m: str) -> bool:
@@ -84,7 +86,11 @@ def test_the_import_graph_has_no_cycle() -> None:
 
 def test_library_modules_never_import_the_command_line_or_the_demo() -> None:
     g = graph()
-    bad = {m: sorted(filter(is_application, deps)) for m, deps in g.items() if not is_application(m)}
+    bad = {
+        m: sorted(d for d in deps if is_application(d) and d not in REEXPORTS.get(m, set()))
+        for m, deps in g.items()
+        if not is_application(m)
+    }
     bad = {m: deps for m, deps in bad.items() if deps}
     assert not bad, bad
 

@@ -179,11 +179,15 @@ def test_a_flipped_byte_is_a_checksum_mismatch(saved, tmp_path) -> None:
 
 
 def test_another_format_version_says_which(saved, tmp_path) -> None:
-    b = bytearray(saved.read_bytes())
-    b[8:12] = struct.pack("<I", 3)
-    b[12:16] = struct.pack("<I", zlib.crc32(bytes(b[:12]) + bytes(b[16:24])))
-    with pytest.raises(vdtex.FormatError, match="format version 3, this vdtex reads 2; upgrade vdtex"):
-        vdtex.Model.load(damaged(saved, tmp_path, bytes(b)))
+    for version, says in (
+        (4, "format version 4, this vdtex reads 2 to 3; upgrade vdtex"),
+        (1, "format version 1, this vdtex reads 2 to 3$"),
+    ):
+        b = bytearray(saved.read_bytes())
+        b[8:12] = struct.pack("<I", version)
+        b[12:16] = struct.pack("<I", zlib.crc32(bytes(b[:12]) + bytes(b[16:24])))
+        with pytest.raises(vdtex.FormatError, match=says):
+            vdtex.Model.load(damaged(saved, tmp_path, bytes(b)))
 
 
 def test_foreign_and_missing_files(saved, tmp_path) -> None:
@@ -321,3 +325,61 @@ def test_non_finite_values_are_format_errors_even_with_a_valid_checksum(saved, t
         img = m.render(cam(10, size=(32, 24)))
         assert np.isfinite(img).all(), at
     assert refused >= 100, refused
+
+
+def as_version_2(data: bytes) -> bytes:
+    """A format-version-3 file rewritten as version 2 would have written it: the view summaries
+    without extreme-point counts (every view here has none)."""
+    payload, out, at = data[24:-4], b"", 0
+    while at < len(payload):
+        tag, n = payload[at : at + 4], struct.unpack_from("<Q", payload, at + 4)[0]
+        body = payload[at + 12 : at + 12 + n]
+        if tag == b"VIEW":
+            views, old, i = struct.unpack_from("<Q", body)[0], body[:8], 8
+            for _ in range(views):
+                start = i
+                i += 1 + 21 * 8 + 8 + 8  # kind, K R t, size, depth
+                has_name = body[i]
+                i += 1 + (8 + struct.unpack_from("<Q", body, i + 1)[0] if has_name else 0)
+                old += body[start:i]
+                assert struct.unpack_from("<Q", body, i)[0] == 0, "a view with extreme points"
+                i += 8
+            body = old
+        out += tag + struct.pack("<Q", len(body)) + body
+        at += 12 + n
+    header = bytearray(data[:24])
+    header[8:12] = struct.pack("<I", 2)
+    header[16:24] = struct.pack("<Q", len(out))
+    header[12:16] = struct.pack("<I", zlib.crc32(bytes(header[:12]) + bytes(header[16:24])))
+    return bytes(header) + out + struct.pack("<I", zlib.crc32(out))
+
+
+def test_extreme_points_are_kept_and_version_2_files_still_load(surface, model, loaded, saved, tmp_path) -> None:
+    eye = cam(40).position
+    d = eye / np.linalg.norm(eye)
+    a = np.cross(d, [0.0, 1.0, 0.0])
+    a /= np.linalg.norm(a)
+    b = np.cross(d, a)
+    phi = np.linspace(0, 2 * np.pi, 6)[:-1, None]
+    ring = np.linalg.norm(eye) * (np.cos(0.4) * d + np.sin(0.4) * (np.cos(phi) * a + np.sin(phi) * b))
+    m = vdtex.Model(surface, hemisphere=4)
+    m.add_view(flat(RED), cam(0))
+    m.add_view(flat(WHITE), cam(40), kind="dependent", extreme_points=ring)
+    m.add_view(flat(BLUE), cam(80), kind="dependent", extreme_points="nearest")
+    m.add_view(flat(GREEN), cam(120), kind="dependent")  # "auto": partitioned, no polygon
+    back = vdtex.Model.load(m.save(tmp_path / "extremes.vdt"))
+    kept = [v.extreme_points for v in back.saved_views]
+    assert kept[0] is None and kept[3] is None
+    np.testing.assert_array_equal(kept[1], ring)
+    assert kept[2] is not None and kept[2].shape == (8, 3)
+    for a, b in zip(kept, (v.extreme_points for v in m.saved_views)):
+        assert (a is None and b is None) or np.array_equal(a, b)
+    # A file of the previous format version: everything but the extreme points.
+    v2 = damaged(saved, tmp_path, as_version_2(saved.read_bytes()), "v2.vdt")
+    old = vdtex.Model.load(v2)
+    assert [(v.kind, v.name, v.depth) for v in old.saved_views] == [
+        (v.kind, v.name, v.depth) for v in loaded.saved_views
+    ]
+    assert all(v.extreme_points is None for v in old.saved_views)
+    c = cam(15)
+    np.testing.assert_array_equal(old.render(c), loaded.render(c))

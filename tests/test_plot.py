@@ -159,4 +159,7 @@ def test_plot_of_a_loaded_model_shows_its_saved_cameras(model, plt, tmp_path) ->
     ax = vdtex.plot_views(loaded)
     eyes = [segments(lc)[0, 0] for lc in frusta(ax)]
     np.testing.assert_allclose(eyes, [v.camera.position for v in model.views], atol=1e-6)
-    assert len(ax.lines) == 0  # a model file keeps no extreme points
+    rings = [v.extreme_points for v in loaded.saved_views if v.extreme_points is not None]
+    assert len(rings) >= 1 and len(ax.lines) == len(rings)  # a model file keeps its extreme points
+    for line, ring in zip(ax.lines, rings):
+        np.testing.assert_allclose(np.asarray(line.get_data_3d()).T[:-1], ring, atol=1e-6)

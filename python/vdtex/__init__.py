@@ -36,7 +36,8 @@ from .paint import paint_template
 from .plot import contact_sheet, plot_views
 from .raster import Raster, rasterize
 from .surface import Surface
-from .view import View
+from .viewer import Viewer, view
+from .views import View
 
 __all__ = [
     "DEFAULT_LOD_BIAS",
@@ -64,6 +65,7 @@ __all__ = [
     "VdtexError",
     "View",
     "ViewWarning",
+    "Viewer",
     "__version__",
     "auto_layers",
     "capture_model",
@@ -76,4 +78,5 @@ __all__ = [
     "read_image",
     "save_animation",
     "save_image",
+    "view",
 ]

@@ -185,6 +185,7 @@ class Model:
         vertices: npt.NDArray[np.float32] | None = None,
         threads: int | None = None,
     ) -> tuple[float, float]: ...
+    def prepare(self, mode: str, threads: int | None = None) -> None: ...
     def draw(
         self,
         camera: Camera,

@@ -18,7 +18,7 @@ import numpy.typing as npt
 
 from . import _vdtex
 from .errors import InputError, MissingExtraError
-from .image import to_float_rgb
+from .image import to_uint8_rgb
 
 __all__ = ["save_animation", "video_available"]
 
@@ -84,8 +84,7 @@ def _composited(frames: Sequence[npt.ArrayLike], background: tuple[float, float,
             raise InputError(f"frame {i} must have shape (H, W, 3) or (H, W, 4), got {a.shape}")
         if out and a.shape[:2] != out[0].shape[:2]:
             raise InputError(f"frame {i} is {a.shape[1]}×{a.shape[0]}, frame 0 {out[0].shape[1]}×{out[0].shape[0]}")
-        rgb = to_float_rgb(a, background)
-        out.append((np.clip(np.nan_to_num(rgb), 0.0, 1.0) * 255.0 + 0.5).astype(np.uint8))
+        out.append(to_uint8_rgb(a, background))
     return out
 
 

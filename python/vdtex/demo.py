@@ -38,7 +38,7 @@ from .model import Model
 from .plot import contact_sheet, plot_views
 from .raster import rasterize
 from .surface import Surface
-from .view import View
+from .views import View
 
 F32 = npt.NDArray[np.float32]
 F64 = npt.NDArray[np.float64]
@@ -237,6 +237,53 @@ class DemoResult:
     shares: dict[str, dict[str, float]] = field(default_factory=dict)
 
 
+def demo_model(surface: Surface | None = None) -> tuple[Model, list[tuple[str, View]]]:
+    """The demo's model, not yet built: 8 independent terracotta views around the vase and four
+    dependent side views (painted stripes near, sage far), with their names.
+
+    ``surface`` defaults to the demo's vase (:func:`vase_mesh`, layers 0..LAYERS).
+    """
+    if surface is None:
+        surface = Surface(*vase_mesh(), layers=LAYERS)
+    model = Model(surface, hemisphere=8)
+    views: list[tuple[str, View]] = []
+    for i, cam in enumerate(orbit(8, TARGET, 3.2, elevation_deg=25.0, fov_y_deg=40.0, size=(320, 240), start_deg=22.5)):
+        views.append((f"independent_{i}", model.add_view(paint(surface, cam, terracotta), cam)))
+
+    # Dependent views along the side direction, their sizes chosen for their depths: just
+    # under a whole layer k puts nearly all of a view's weight into layer k (a depth just above
+    # k would leave a quarter in layer k + 1), and a depth clamped at L puts all of it into L.
+    def side(distance: float) -> Callable[[int], Camera]:
+        return lambda w: camera_at(SIDE_AZIMUTH, SIDE_ELEVATION, distance, (w, max(1, w * 3 // 4)))
+
+    def ring(distance: float) -> F64:
+        """8 extreme points EXTREME_ANGLE around the side direction, at ``distance``."""
+        d = camera_at(SIDE_AZIMUTH, SIDE_ELEVATION, 1.0, (8, 6)).position - np.asarray(TARGET)
+        d /= np.linalg.norm(d)
+        a = np.cross(d, [0.0, 1.0, 0.0])
+        a /= np.linalg.norm(a)
+        b = np.cross(a, d)
+        g = math.radians(EXTREME_ANGLE)
+        phis = np.arange(8) * (2 * math.pi / 8)
+        dirs = math.cos(g) * d + math.sin(g) * (np.cos(phis)[:, None] * a + np.sin(phis)[:, None] * b)
+        out_: F64 = np.asarray(TARGET) + distance * dirs
+        return out_
+
+    # (name, camera distance, colour, which widths are acceptable, search range)
+    plan: list[tuple[str, float, Painter, Callable[[float], bool], int, int]] = [
+        ("stripes_fine", 2.4, stripes, lambda d: d < LAYERS, 64, 2048),  # + 1 below: clamped at L
+        ("stripes", 2.4, stripes, lambda d: d < LAYERS - 1, 16, 2048),
+        ("coarse", 4.0, sage, lambda d: d < 2, 4, 512),
+        ("coarse_far", 4.0, sage, lambda d: d < 1, 4, 512),
+    ]
+    for name, dist, colour, ok, lo, hi in plan:
+        w, _ = _width_for(surface, side(dist), ok, lo, hi)
+        cam = side(dist)(w + 1 if name == "stripes_fine" else w)
+        view = model.add_view(paint(surface, cam, colour), cam, kind="dependent", extreme_points=ring(dist), fade=FADE)
+        views.append((name, view))
+    return model, views
+
+
 def run(out: Path, *, quiet: bool = False, quick: bool = False) -> DemoResult:
     """Run the demo, writing its images to ``out`` (created if missing).
 
@@ -285,44 +332,8 @@ def run(out: Path, *, quiet: bool = False, quick: bool = False) -> DemoResult:
     say(f"rasterised {ids.cell.shape[1]}×{ids.cell.shape[0]} id pixels, {float((ids.cell >= 0).mean()):.1%} covered")
     step("surface")
 
-    model = Model(surface, hemisphere=8)
-    views: list[tuple[str, View]] = []
-    for i, cam in enumerate(orbit(8, TARGET, 3.2, elevation_deg=25.0, fov_y_deg=40.0, size=(320, 240), start_deg=22.5)):
-        views.append((f"independent_{i}", model.add_view(paint(surface, cam, terracotta), cam)))
-    step("independent views")
-
-    # Dependent views along the side direction, their sizes chosen for their depths: just
-    # under a whole layer k puts nearly all of a view's weight into layer k (a depth just above
-    # k would leave a quarter in layer k + 1), and a depth clamped at L puts all of it into L.
-    def side(distance: float) -> Callable[[int], Camera]:
-        return lambda w: camera_at(SIDE_AZIMUTH, SIDE_ELEVATION, distance, (w, max(1, w * 3 // 4)))
-
-    def ring(distance: float) -> F64:
-        """8 extreme points EXTREME_ANGLE around the side direction, at ``distance``."""
-        d = camera_at(SIDE_AZIMUTH, SIDE_ELEVATION, 1.0, (8, 6)).position - np.asarray(TARGET)
-        d /= np.linalg.norm(d)
-        a = np.cross(d, [0.0, 1.0, 0.0])
-        a /= np.linalg.norm(a)
-        b = np.cross(a, d)
-        g = math.radians(EXTREME_ANGLE)
-        phis = np.arange(8) * (2 * math.pi / 8)
-        dirs = math.cos(g) * d + math.sin(g) * (np.cos(phis)[:, None] * a + np.sin(phis)[:, None] * b)
-        out_: F64 = np.asarray(TARGET) + distance * dirs
-        return out_
-
-    # (name, camera distance, colour, which widths are acceptable, search range)
-    plan: list[tuple[str, float, Painter, Callable[[float], bool], int, int]] = [
-        ("stripes_fine", 2.4, stripes, lambda d: d < LAYERS, 64, 2048),  # + 1 below: clamped at L
-        ("stripes", 2.4, stripes, lambda d: d < LAYERS - 1, 16, 2048),
-        ("coarse", 4.0, sage, lambda d: d < 2, 4, 512),
-        ("coarse_far", 4.0, sage, lambda d: d < 1, 4, 512),
-    ]
-    for name, dist, colour, ok, lo, hi in plan:
-        w, _ = _width_for(surface, side(dist), ok, lo, hi)
-        cam = side(dist)(w + 1 if name == "stripes_fine" else w)
-        view = model.add_view(paint(surface, cam, colour), cam, kind="dependent", extreme_points=ring(dist), fade=FADE)
-        views.append((name, view))
-    step("dependent views")
+    model, views = demo_model(surface)
+    step("views")
     for name, view in views:
         res.depths[name] = view.depth
     dep = [(n, vw) for n, vw in views if vw.kind == "dependent"]
@@ -335,6 +346,9 @@ def run(out: Path, *, quiet: bool = False, quick: bool = False) -> DemoResult:
     model.build()
     step("build")
     say(f"built: {model.nbytes / 1e6:.1f} MB of intermediate data, atlas {model.atlas_size}²")
+    res.files["model"] = model.save(out / "demo.vdt", names=[n for n, _ in views])
+    say(f"saved {res.files['model']} (orbit it in a browser: vdtex view {res.files['model']})")
+    step("save")
 
     size = (200, 150) if quick else (400, 300)
     frames = []

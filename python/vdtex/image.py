@@ -212,3 +212,11 @@ def to_float_rgb(
         al = np.clip(f[..., 3:4], 0.0, 1.0)
         return (f[..., :3] * al + np.asarray(background, np.float32) * (1.0 - al)).astype(np.float32)
     return np.ascontiguousarray(f[..., :3])
+
+
+def to_uint8_rgb(
+    image: npt.ArrayLike, background: tuple[float, float, float] = (1.0, 1.0, 1.0)
+) -> npt.NDArray[np.uint8]:
+    """(H, W, 3) uint8 of :func:`to_float_rgb`, rounded to nearest (NaN as 0): a frame to encode."""
+    rgb = to_float_rgb(image, background)
+    return (np.clip(np.nan_to_num(rgb), 0.0, 1.0) * 255.0 + 0.5).astype(np.uint8)

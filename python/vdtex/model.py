@@ -40,7 +40,7 @@ from .gpu import ensure_runtime_dir
 from .paint import paint_template
 from .progress import ProgressCallback, progress_callback
 from .surface import Surface
-from .view import Kind, View
+from .views import Kind, View
 
 if TYPE_CHECKING:
     from .io import ViewRecord
@@ -558,6 +558,18 @@ class Model:
         depth, _ = self._inner.refill(camera._inner, _mode(mode), _vertices(vertices), _threads(threads))
         return float(depth)
 
+    def prepare(self, mode: Mode = "full", *, threads: int | None = None) -> None:
+        """Do now what the first texture at each depth would: resolve the pyramid at the atlas's
+        texels on every layer (for ``mode="coverage"`` the coverage pyramid, else the model's).
+
+        A texture needs the two layers its camera's depth picks, and the first one for a layer
+        resolves it (1.5–3 s for a 135,000-cell model on 2 cores): an interactive dolly or an
+        animation that zooms would stall at each new layer. It holds every layer's values at
+        once: about 1.8 GiB for the 135,000-cell DTU model (peak RSS 2.0 GiB, 9 s here).
+        """
+        self._ensure_built()
+        self._inner.prepare(_mode(mode), _threads(threads))
+
     def draw(
         self,
         camera: Camera,
@@ -729,12 +741,16 @@ class SavedView(NamedTuple):
     name: str | None
     #: Its colour in ``mode="coverage"`` images (independent views), else None.
     coverage_color: tuple[float, float, float] | None
+    #: (k, 3) float64 extreme points the build used (a dependent view given points or
+    #: ``"nearest"``), else None; also None in files written before format version 3.
+    extreme_points: npt.NDArray[np.float64] | None = None
 
 
 def _saved_view(v: dict[str, Any]) -> SavedView:
     c = v["coverage_color"]
     colour = None if c is None else (float(c[0]), float(c[1]), float(c[2]))
-    return SavedView(v["kind"], Camera._wrap(v["camera"]), float(v["depth"]), v["name"], colour)
+    e = np.asarray(v["extreme"], np.float64).reshape(-1, 3)
+    return SavedView(v["kind"], Camera._wrap(v["camera"]), float(v["depth"]), v["name"], colour, e if len(e) else None)
 
 
 def _size(size: tuple[int, int] | None) -> tuple[int, int] | None:

@@ -25,7 +25,7 @@ from .raster import rasterize
 
 if TYPE_CHECKING:
     from .model import Model
-    from .view import View
+    from .views import View
 
 F32 = npt.NDArray[np.float32]
 F64 = npt.NDArray[np.float64]
@@ -112,10 +112,10 @@ class _Shown(NamedTuple):
 
 def _shown(model: Model) -> list[_Shown]:
     """The views to draw: the model's views, or for a model loaded from a file (which has none)
-    the cameras of its saved view summaries (it keeps no extreme points)."""
+    the cameras and extreme points of its saved view summaries."""
     if model.views:
         return [_Shown(v.kind, v.camera, extreme_positions(model, v)) for v in model.views]
-    return [_Shown(v.kind, v.camera, None) for v in model.saved_views]
+    return [_Shown(v.kind, v.camera, v.extreme_points) for v in model.saved_views]
 
 
 def _frustum(camera: Camera, length: float) -> F64:
@@ -150,8 +150,9 @@ def plot_views(
     them, evenly chosen, so a big mesh stays quick). Each view's camera is a dot and its frustum
     (lines to the image corners), coloured by kind (:data:`KIND_COLORS`); a dependent view's
     extreme points are dots joined in their order into a closed polygon (``"auto"`` points placed
-    as the model places them). A model loaded from a file shows the cameras of its saved views
-    (it keeps no extreme points). The axes are equal, and the vertical axis is the one the
+    as the model places them). A model loaded from a file shows the cameras and extreme points
+    of its saved views (none for files before format version 3). The axes are equal, and the
+    vertical axis is the one the
     views' image-up directions share most.
 
     Parameters

@@ -4,10 +4,10 @@ from __future__ import annotations
 
 import argparse
 
-from . import build, demo, eval, export, gpu, info, render
+from . import build, demo, eval, export, gpu, info, render, view
 from .args import Parser
 
-COMMANDS = (demo, build, render, export, eval, info, gpu)
+COMMANDS = (demo, build, render, export, eval, info, view, gpu)
 
 
 def build_parser() -> argparse.ArgumentParser:

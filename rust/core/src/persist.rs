@@ -27,8 +27,11 @@ use std::io::{self, BufReader, BufWriter, Read, Seek, SeekFrom, Write};
 use std::path::Path;
 
 pub const MAGIC: [u8; 8] = *b"VDTEXMDL";
-/// The format version this vdtex writes and reads.
-pub const VERSION: u32 = 2;
+/// The format version this vdtex writes; it reads [`OLDEST`]..=VERSION. Version 3 added the
+/// dependent views' extreme points to the view summaries.
+pub const VERSION: u32 = 3;
+/// The oldest format version this vdtex reads.
+pub const OLDEST: u32 = 2;
 pub const HEADER_LEN: u64 = 24;
 pub const TRAILER_LEN: u64 = 4;
 const BUFFER: usize = 1 << 20;
@@ -103,9 +106,9 @@ fn header_crc(h: &[u8; HEADER_LEN as usize]) -> u32 {
 }
 
 /// Checks the start of a file of `file_len` bytes (`start` holds its first
-/// min(file_len, 24) bytes) and returns the payload length. The errors name the problem:
-/// not a model file, truncated, corrupt header, another format version, trailing data.
-pub fn check_header(path: &Path, start: &[u8], file_len: u64) -> Result<u64> {
+/// min(file_len, 24) bytes) and returns the payload length and format version. The errors name
+/// the problem: not a model file, truncated, corrupt header, another format version, trailing data.
+pub fn check_header(path: &Path, start: &[u8], file_len: u64) -> Result<(u64, u32)> {
     let fail = |what: String| Err(Error::Format(format!("{}: {what}", path.display())));
     if file_len == 0 {
         return fail("not a vdtex model file (the file is empty)".into());
@@ -131,9 +134,9 @@ pub fn check_header(path: &Path, start: &[u8], file_len: u64) -> Result<u64> {
         return fail("corrupt: header checksum mismatch".into());
     }
     let version = u32::from_le_bytes([h[8], h[9], h[10], h[11]]);
-    if version != VERSION {
+    if !(OLDEST..=VERSION).contains(&version) {
         let hint = if version > VERSION { "; upgrade vdtex to read it" } else { "" };
-        return fail(format!("format version {version}, this vdtex reads {VERSION}{hint}"));
+        return fail(format!("format version {version}, this vdtex reads {OLDEST} to {VERSION}{hint}"));
     }
     let payload = u64::from_le_bytes([h[16], h[17], h[18], h[19], h[20], h[21], h[22], h[23]]);
     let Some(expected) = payload.checked_add(min) else {
@@ -145,7 +148,7 @@ pub fn check_header(path: &Path, start: &[u8], file_len: u64) -> Result<u64> {
     if file_len > expected {
         return fail(format!("corrupt: expected {expected} bytes, found {file_len} (data after the end)"));
     }
-    Ok(payload)
+    Ok((payload, version))
 }
 
 fn escaped(b: &[u8]) -> String {
@@ -298,12 +301,18 @@ pub struct Decoder<'a> {
     input: &'a mut dyn Read,
     remaining: u64,
     path: &'a Path,
+    version: u32,
 }
 
 impl<'a> Decoder<'a> {
     /// A decoder of the next `len` bytes of `input`; `path` names the file in errors.
     pub fn new(input: &'a mut dyn Read, len: u64, path: &'a Path) -> Decoder<'a> {
-        Decoder { input, remaining: len, path }
+        Decoder { input, remaining: len, path, version: VERSION }
+    }
+
+    /// The format version of the file being read.
+    pub fn version(&self) -> u32 {
+        self.version
     }
     /// Bytes left to decode (in the current section).
     pub fn remaining(&self) -> u64 {
@@ -445,7 +454,7 @@ pub fn read_file<T>(path: &Path, payload: impl FnOnce(&mut Decoder<'_>) -> Resul
     let file_len = meta.len();
     let mut start = Vec::with_capacity(HEADER_LEN as usize);
     (&mut file).take(HEADER_LEN).read_to_end(&mut start).map_err(io_err)?;
-    let len = check_header(path, &start, file_len)?;
+    let (len, version) = check_header(path, &start, file_len)?;
     // Checksum pass.
     let mut reader = BufReader::with_capacity(BUFFER, file);
     let mut crc = crc32fast::Hasher::new();
@@ -477,6 +486,7 @@ pub fn read_file<T>(path: &Path, payload: impl FnOnce(&mut Decoder<'_>) -> Resul
     // Decoding pass.
     reader.seek(SeekFrom::Start(HEADER_LEN)).map_err(io_err)?;
     let mut d = Decoder::new(&mut reader, len, path);
+    d.version = version;
     let out = payload(&mut d)?;
     if d.remaining() != 0 {
         return Err(d.corrupt(format!("{} bytes after the last section", d.remaining())));
@@ -614,7 +624,7 @@ mod tests {
         let mut h = header(VERSION + 1, 0).to_vec();
         h.extend_from_slice(&crc32fast::hash(&[]).to_le_bytes());
         std::fs::write(&p, &h).unwrap();
-        let want = format!("format version {}, this vdtex reads {VERSION}", VERSION + 1);
+        let want = format!("format version {}, this vdtex reads {OLDEST} to {VERSION}", VERSION + 1);
         assert!(format_error(read_file(&p, read_sample)).contains(&want));
         let missing = read_file(&dir.join("missing.vdt"), read_sample).unwrap_err();
         assert!(matches!(&missing, Error::Io { source, .. } if source.kind() == io::ErrorKind::NotFound));

@@ -414,6 +414,12 @@ impl PyModel {
         let cam = camera.inner;
         py.detach(|| self.lock_core()?.refill(&cam, mode, verts.as_deref(), threads)).py_err()
     }
+    /// Resolves every layer for `mode` now.
+    #[pyo3(signature = (mode, threads=None))]
+    fn prepare(&self, py: Python<'_>, mode: &str, threads: Option<usize>) -> PyResult<()> {
+        let mode: Mode = mode.parse().py_err()?;
+        py.detach(|| self.lock_core()?.prepare(mode, threads)).py_err()
+    }
     /// Draws the last texture refilled from `camera`.
     #[pyo3(signature = (camera, vertices=None, size=None))]
     fn draw<'py>(

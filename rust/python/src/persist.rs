@@ -35,7 +35,7 @@ pub fn load_model(py: Python<'_>, path: PathBuf) -> PyResult<(PyModel, PySurface
 /// file a model was loaded from, else None), `hemisphere`, `supersample`, `unseen_color`,
 /// `texels_per_cell` (None = default), `blend_points` [(position, direction, value)], `c_v`,
 /// `c_p` (the overrides, None = default) and `views` [{kind, camera, depth, name,
-/// coverage_color}].
+/// coverage_color, extreme}].
 #[pyfunction]
 pub fn saved_info<'py>(py: Python<'py>, model: &PyModel) -> PyResult<Bound<'py, PyDict>> {
     let m = locked(model).py_err()?;
@@ -91,6 +91,7 @@ pub fn saved_info<'py>(py: Python<'py>, model: &PyModel) -> PyResult<Bound<'py, 
         e.set_item("depth", v.depth)?;
         e.set_item("name", v.name)?;
         e.set_item("coverage_color", v.coverage_color.map(|c| (c[0], c[1], c[2])))?;
+        e.set_item("extreme", v.extreme.iter().map(|p| p.to_array()).collect::<Vec<_>>())?;
         views.append(e)?;
     }
     d.set_item("views", views)?;

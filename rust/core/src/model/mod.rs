@@ -46,7 +46,7 @@ pub enum Extreme {
 
 /// How a dependent view's extreme points resolve for a build.
 #[derive(Clone, Debug, PartialEq)]
-enum Resolved {
+pub(super) enum Resolved {
     Whole,
     Partition,
     Polygon(Vec<DVec3>),
@@ -320,7 +320,7 @@ impl Model {
 
     /// Where each view is valid for a build (`Nearest` resolved against the other dependent
     /// views); `None` for views that are not dependent.
-    fn resolve_extremes(&self) -> Result<Vec<Option<Resolved>>> {
+    pub(super) fn resolve_extremes(&self) -> Result<Vec<Option<Resolved>>> {
         let mut dep: Vec<(DVec3, DVec3)> = Vec::new(); // (camera, at) of dependent views
         for mv in &self.views {
             let v = read(&mv.view)?;

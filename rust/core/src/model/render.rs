@@ -237,6 +237,23 @@ impl Model {
         Ok((depth, blend))
     }
 
+    /// Resolves the pyramid at the atlas's texels on every layer now, for `mode`'s pyramid (the
+    /// coverage pyramid, or the model's for the other modes). The first texture at each new
+    /// depth otherwise pays for its layers: 1.5–3 s each for a 135,000-cell model here, a stall
+    /// in the middle of an interactive dolly.
+    pub fn prepare(&self, mode: Mode, threads: Option<usize>) -> Result<()> {
+        let atlas = self.atlas()?;
+        let (pyramid, resolved) = match mode {
+            Mode::Coverage => self.coverage()?,
+            _ => (self.current()?, self.resolved()?),
+        };
+        crate::threads::install(threads, || {
+            for k in 0..=self.surface.layers() {
+                resolved.layer(&atlas, &self.surface, &pyramid, k);
+            }
+        })
+    }
+
     /// The surface as an exportable mesh: four corners per layer-0 cell with smooth normals and
     /// atlas coordinates (origin top-left).
     pub fn textured_mesh(&self, vertices: Option<&[Vec3]>) -> Result<TexturedMesh> {

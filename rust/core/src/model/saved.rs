@@ -18,9 +18,10 @@
 //! * `COVR` the coverage pyramid (`mode="coverage"`), encoded like `PYRM` with no dependent layers.
 //! * `BLND` the blend points and the c_v / c_p overrides (u8 flag + f32 each; points: count, then
 //!   position 3 f32, unit direction 3 f32, value f32).
-//! * `VIEW` a summary of each source view, for `vdtex info`: kind (u8: 0 independent, 1
-//!   dependent, 2 both), K and R (9 f64 each, row-major), t (3 f64), size (2 u32), depth (f64), name (u8
-//!   flag, then count + UTF-8 bytes).
+//! * `VIEW` a summary of each source view, for `vdtex info` and the viewer: kind (u8: 0
+//!   independent, 1 dependent, 2 both), K and R (9 f64 each, row-major), t (3 f64), size (2 u32),
+//!   depth (f64), name (u8 flag, then count + UTF-8 bytes), and from format version 3 the extreme
+//!   points the build used (count, then 3 f64 each; 0 for views valid everywhere or partitioned).
 //!
 //! A loaded model is render-only: it has no views, `build` does nothing, adding or removing
 //! views is an error.
@@ -37,7 +38,7 @@ use crate::pyramid::splat::Strength;
 use crate::pyramid::{DependentLayer, IndependentLayer, Pyramid, provenance};
 use crate::surface::Surface;
 use crate::view::ViewKind;
-use glam::Vec3;
+use glam::{DVec3, Vec3};
 use std::io;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
@@ -52,6 +53,9 @@ pub struct SavedView {
     pub name: Option<String>,
     /// Its colour in coverage images (independent views; not stored, it follows from their order).
     pub coverage_color: Option<[f32; 3]>,
+    /// The polygon of extreme points where the view is valid (dependent views given points or
+    /// `Nearest`; empty otherwise, and in files of format version 2).
+    pub extreme: Vec<DVec3>,
 }
 
 /// Where a loaded model came from.
@@ -166,15 +170,22 @@ impl Model {
             return Ok(l.views.clone());
         }
         let mut independent = 0;
+        let extremes = self.resolve_extremes()?;
         self.views
             .iter()
-            .map(|mv| {
+            .zip(extremes)
+            .map(|(mv, extreme)| {
                 let v = read(&mv.view)?;
                 let coverage_color = v.kind().independent().then(|| {
                     independent += 1;
                     super::render::coverage_color(independent - 1)
                 });
-                Ok(SavedView { kind: v.kind(), camera: *v.camera(), depth: v.depth(), name: None, coverage_color })
+                let extreme = match extreme {
+                    Some(super::Resolved::Polygon(p)) => p,
+                    _ => Vec::new(),
+                };
+                let (kind, camera, depth) = (v.kind(), *v.camera(), v.depth());
+                Ok(SavedView { kind, camera, depth, name: None, coverage_color, extreme })
             })
             .collect()
     }
@@ -445,6 +456,10 @@ fn write_views(e: &mut Encoder<'_>, views: &[SavedView]) -> io::Result<()> {
         if let Some(n) = &v.name {
             e.str(n)?;
         }
+        e.len(v.extreme.len())?;
+        for p in &v.extreme {
+            e.slice(&p.to_array())?;
+        }
     }
     Ok(())
 }
@@ -479,7 +494,13 @@ fn read_views(d: &mut Decoder<'_>) -> Result<Vec<SavedView>> {
             independent += 1;
             super::render::coverage_color(independent - 1)
         });
-        views.push(SavedView { kind, camera, depth, name, coverage_color });
+        let mut extreme = Vec::new();
+        if d.version() >= 3 {
+            let n = d.len(&w, 24)?;
+            let xyz = d.slice::<f64>(3 * n, &w)?;
+            extreme = xyz.chunks_exact(3).map(|p| DVec3::new(p[0], p[1], p[2])).collect();
+        }
+        views.push(SavedView { kind, camera, depth, name, coverage_color, extreme });
     }
     Ok(views)
 }
