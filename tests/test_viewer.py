@@ -212,6 +212,28 @@ def test_view_returns_a_handle_that_frees_its_port(model_file) -> None:
         vdtex.view(model_file.parent / "missing.vdt", open_browser=False)
 
 
+def test_the_page_opens_in_the_browser_where_there_is_one(model_file, monkeypatch) -> None:
+    import webbrowser
+
+    opened: list[str] = []
+
+    class Browser(webbrowser.BaseBrowser):
+        def open(self, url: str, new: int = 0, autoraise: bool = True) -> bool:
+            opened.append(url)
+            return True
+
+    monkeypatch.setattr(webbrowser, "get", lambda using=None: Browser())
+    with vdtex.view(model_file) as v:
+        assert opened == [v.url]
+
+    def none(using=None):
+        raise webbrowser.Error("could not locate runnable browser")
+
+    monkeypatch.setattr(webbrowser, "get", none)
+    with vdtex.view(model_file) as v:  # a headless server: no browser, no error
+        assert get(v.url)[0] == 200
+
+
 def test_a_port_in_use_says_so_and_suggests_another(model_file) -> None:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
@@ -226,6 +248,10 @@ def test_a_port_in_use_says_so_and_suggests_another(model_file) -> None:
     assert r.stderr.strip().splitlines() == [
         f"vdtex view: error: port {port} on 127.0.0.1 is in use; choose another port (--port N, or 0 for any free one)"
     ]
+    with pytest.raises(vdtex.InputError, match=r"cannot serve on 256\.1\.1\.1:0"):
+        vdtex.view(model_file, port=0, open_browser=False, host="256.1.1.1")
+    r = cli("view", str(model_file), "--port", "70000", "--no-browser")
+    assert r.returncode == 1 and "--port must be in 0..=65535, got 70000" in r.stderr
 
 
 def cli(*args: str, timeout: float = 120) -> subprocess.CompletedProcess[str]:
@@ -357,6 +383,15 @@ def test_in_a_browser_the_wheel_pan_and_double_click_move_the_camera(page, viewe
     panned = reported_camera(page)
     np.testing.assert_allclose(panned.R, out.R, atol=1e-12)  # a pan turns nothing
     assert np.linalg.norm(panned.position - out.position) > 0.05
+    page.mouse("mousePressed", w / 2, h / 2, button="right")  # the right button pans too
+    for i in range(1, 11):
+        page.mouse("mouseMoved", w / 2, h / 2 + 5 * i, button="right")
+    page.mouse("mouseReleased", w / 2, h / 2 + 50, button="right")
+    page.wait_for("window.vdtexViewer.idle()", 120)
+    lowered = reported_camera(page)
+    np.testing.assert_allclose(lowered.R, out.R, atol=1e-12)
+    moved = lowered.position - panned.position
+    assert moved @ lowered.R[1] < -0.05 and abs(moved @ lowered.R[0]) < 1e-9  # dragged down: the camera rises
     page.call("Input.dispatchMouseEvent", type="mousePressed", x=w / 2, y=h / 2, button="left", clickCount=2)
     page.call("Input.dispatchMouseEvent", type="mouseReleased", x=w / 2, y=h / 2, button="left", clickCount=2)
     page.wait_for("window.vdtexViewer.idle()", 120)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+from pathlib import Path
 
 from .args import Command
 
@@ -41,7 +42,7 @@ def run(args: argparse.Namespace) -> None:
     if not 0 <= args.port <= 65535:
         raise InputError(f"--port must be in 0..=65535, got {args.port}")
     model = Model.load(args.model)  # a bad file fails here, before anything is served
-    viewer = Viewer(model, args.host, args.port, title=args.model.rsplit("/", 1)[-1])
+    viewer = Viewer(model, args.host, args.port, title=Path(args.model).name)
     print(f"vdtex view: serving {args.model} at {viewer.url} (Ctrl-C stops)", flush=True)
     if not args.no_browser:
         launch_browser(viewer.url)

@@ -215,11 +215,12 @@ class Frames:
                 self._state.wait_for(lambda: self._closed, timeout=pause)
 
     def close(self) -> None:
-        """Stop the refill thread (a refill under way finishes first)."""
+        """Stop the refill thread. A refill or the preparation under way (seconds for a big
+        model) finishes on its own: waiting for it would hold up Ctrl-C."""
         with self._state:
             self._closed = True
             self._state.notify_all()
-        self._refiller.join(timeout=30)
+        self._refiller.join(timeout=1.0)
 
 
 def _encode(rgb: np.ndarray, *, lossless: bool) -> tuple[bytes, str]:
