@@ -195,6 +195,27 @@ def test_no_request_reaches_the_file_system_and_malformed_ones_are_400(viewer) -
     assert get(viewer.url)[0] == 200
 
 
+def test_only_requests_for_localhost_are_answered(viewer) -> None:
+    """A page elsewhere whose domain an attacker rebinds to 127.0.0.1 gets nothing (any port is
+    fine: SSH may forward another)."""
+    port = viewer.url.rstrip("/").rsplit(":", 1)[1]
+    for host, status in [
+        ("evil.example:" + port, 403),
+        ("127.0.0.1.evil.example", 403),
+        ("localhost:9000", 200),
+        ("127.0.0.1", 200),
+        ("[::1]:8765", 200),
+        ("app.localhost", 200),
+    ]:
+        req = urllib.request.Request(viewer.url + "model.json", headers={"Host": host})
+        try:
+            with urllib.request.urlopen(req, timeout=30) as r:
+                got = r.status
+        except urllib.error.HTTPError as e:
+            got = e.code
+        assert got == status, host
+
+
 def test_view_returns_a_handle_that_frees_its_port(model_file) -> None:
     model = vdtex.Model.load(model_file)
     v = vdtex.view(model, open_browser=False)
@@ -298,7 +319,7 @@ def test_ctrl_c_stops_the_command_cleanly(model_file) -> None:
     finally:
         p.kill()
     assert p.returncode == 0, err
-    assert err.strip().splitlines()[-1] == "vdtex view: stopped" and "Traceback" not in err
+    assert err.strip().splitlines() == ["vdtex view: stopped"]
     with pytest.raises(OSError):
         urllib.request.urlopen(url, timeout=5)
 

@@ -5,6 +5,7 @@ request names a file."""
 from __future__ import annotations
 
 import errno
+import ipaddress
 import json
 import os
 import threading
@@ -39,7 +40,9 @@ class Viewer:
         files["/model.json"] = (json.dumps(describe(model, title)).encode(), "application/json")
         self._frames = Frames(model)
         try:
-            self._server = _Server((host, port), _handler(files, self._frames))
+            self._server = _Server(
+                (host, port), _handler(files, self._frames, _is_loopback_ip(host) or host == "localhost")
+            )
         except OSError as e:
             self._frames.close()
             if e.errno == errno.EADDRINUSE:
@@ -160,7 +163,21 @@ class _Server(ThreadingHTTPServer):
     allow_reuse_address = True
 
 
-def _handler(files: dict[str, tuple[bytes, str]], frames: Frames) -> type[BaseHTTPRequestHandler]:
+def _loopback_host(host: str) -> bool:
+    """Whether a Host header names this machine's loopback (any port: SSH may forward another)."""
+    name = host.rsplit(":", 1)[0] if host.count(":") <= 1 else host.rsplit("]", 1)[0] + "]"
+    name = name.strip().lower()
+    return name in ("localhost", "[::1]") or name.endswith(".localhost") or _is_loopback_ip(name)
+
+
+def _is_loopback_ip(name: str) -> bool:
+    try:
+        return ipaddress.ip_address(name.strip("[]")).is_loopback
+    except ValueError:
+        return False
+
+
+def _handler(files: dict[str, tuple[bytes, str]], frames: Frames, loopback_only: bool) -> type[BaseHTTPRequestHandler]:
     class Handler(BaseHTTPRequestHandler):
         server_version = "vdtex-viewer"
         protocol_version = "HTTP/1.1"
@@ -171,6 +188,10 @@ def _handler(files: dict[str, tuple[bytes, str]], frames: Frames) -> type[BaseHT
                 url = urlsplit(self.path)
             except ValueError:
                 self._send_error(HTTPStatus.BAD_REQUEST, "malformed URL")
+                return
+            if loopback_only and not _loopback_host(self.headers.get("Host", "")):
+                # A page elsewhere whose name was rebound to 127.0.0.1 must not read the model.
+                self._send_error(HTTPStatus.FORBIDDEN, "this viewer answers requests for localhost only")
                 return
             if url.path in files:
                 body, kind = files[url.path]
