@@ -124,6 +124,18 @@ def test_a_frame_at_rest_is_the_render_of_its_camera(viewer) -> None:
     assert headers["X-Vdtex-Layers"] == f"{lower},{min(lower + 1, 4)}"
 
 
+def test_every_layer_is_prepared_in_the_background_after_the_first_frame(model_file) -> None:
+    with vdtex.view(model_file, open_browser=False) as v:
+        assert not v.wait_prepared(0.5)  # nothing before the first frame asks for it
+        for mode in ("full", "coverage"):
+            assert get(v.url + "frame?" + frame_query(page_camera(), mode=mode))[0] == 200
+        assert v.wait_prepared(120)
+        deadline = time.monotonic() + 120
+        while "coverage" not in v._frames._prepared and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert "coverage" in v._frames._prepared
+
+
 def test_a_drag_frame_is_the_last_texture_drawn_at_a_reduced_size(viewer) -> None:
     cam = page_camera((321, 241))
     get(viewer.url + "frame?" + frame_query(cam, seq=10))  # a texture to draw

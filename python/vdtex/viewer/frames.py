@@ -123,6 +123,10 @@ class Frames:
         self._state = threading.Condition()
         self._newest: dict[str, int] = {}
         self._wanted: tuple[Camera, str] | None = None  # the texture a drag wants refilled
+        # Pyramids whose layers are resolved (or under way): "full" after the first frame, the
+        # coverage pyramid once a page first shows it.
+        self._prepared: set[str] = set()
+        self._to_prepare: list[str] = ["full"]
         self._textured = False
         self._closed = False
         self.refill_error: BaseException | None = None
@@ -161,8 +165,11 @@ class Frames:
                     self._wanted = None  # the mouse stopped: no refill for an older camera now
                 image = self.model.render(r.camera, cast(Mode, r.mode))
                 exact = True
+                pyramid = "coverage" if r.mode == "coverage" else "full"
                 with self._state:
                     self._textured = True
+                    if pyramid not in self._prepared and pyramid not in self._to_prepare:
+                        self._to_prepare.append(pyramid)
                     self._state.notify_all()
             ms = 1e3 * (time.perf_counter() - start)
             depth = self.model.camera_depth(r.camera)
@@ -183,23 +190,30 @@ class Frames:
         return Frame(body, kind, headers)
 
     def _refills(self) -> None:
-        """After the first frame, resolve every layer (a dolly then never stalls at a new one);
-        then refill the texture for the newest drag camera whenever it moved on, on one thread."""
+        """After the first frame, resolve every layer (a dolly then never stalls at a new one),
+        and the coverage pyramid's once it is shown; refill the texture for the newest drag camera
+        whenever it moved on; all on one thread."""
         with self._state:
             self._state.wait_for(lambda: self._textured or self._closed, timeout=30)
-        try:
-            if not self._closed:
-                self.model.prepare("full", threads=1)
-        except BaseException as e:
-            self.refill_error = e
-        self.prepared.set()
         while True:
             with self._state:
-                while self._wanted is None and not self._closed:
-                    self._state.wait()
+                self._state.wait_for(lambda: self._wanted is not None or self._to_prepare or self._closed)
                 if self._closed:
                     return
-                assert self._wanted is not None
+                pyramid = self._to_prepare.pop(0) if self._to_prepare else None
+                if pyramid is not None:
+                    self._prepared.add(pyramid)
+            if pyramid is not None:
+                try:
+                    self.model.prepare(cast(Mode, pyramid), threads=1)
+                except BaseException as e:
+                    self.refill_error = e
+                if pyramid == "full":
+                    self.prepared.set()
+                continue
+            with self._state:
+                if self._wanted is None:
+                    continue
                 camera, mode = self._wanted
                 self._wanted = None
             start = time.perf_counter()
