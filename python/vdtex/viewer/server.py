@@ -228,7 +228,7 @@ def _handler(files: dict[str, tuple[bytes, str]], frames: Frames, loopback_only:
             for k, v in headers.items():
                 self.send_header(k, v)
             self.end_headers()
-            if body and self.command != "HEAD":
+            if body:
                 self.wfile.write(body)
 
         def log_message(self, format: str, *args: Any) -> None:
