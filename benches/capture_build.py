@@ -41,7 +41,7 @@ def main() -> None:
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     print(
         f"{args.scene}: {len(records)} photos, every one view-dependent (kind both), layers 0..{model.surface.layers}, "
-        f"hemisphere {model.hemisphere_size}×{model.hemisphere_size}; {model.layers_note}"
+        f"hemisphere {model.hemisphere}×{model.hemisphere}; {model.layers_note}"
     )
     print(f"decode + rasterise {t_views:.1f} s, build {t_build:.1f} s, in all {t_views + t_build:.1f} s")
     print(f"stored {model.nbytes / 2**20:.0f} MiB; peak RSS {peak:.0f} MiB")

@@ -83,7 +83,7 @@ def one(n: int, size: int) -> dict:
     return {
         "views": n,
         "layers": surface.layers,
-        "dependent_layers": model.dependent_layers,
+        "dependent_layers": model.settings.dependent_layers,
         "add_s": t_add,
         "build_s": t_build,
         "peak_rss": peak,

@@ -13,10 +13,11 @@ use scene::image;
 use std::hint::black_box;
 use std::sync::{Arc, RwLock};
 use std::time::Duration;
-use vdtex_core::fade::FadeCurve;
+use vdtex_core::directions::fade::FadeCurve;
 use vdtex_core::gpu::GpuMesh;
-use vdtex_core::model::{Extreme, Model, Settings};
+use vdtex_core::model::{Extreme, Model};
 use vdtex_core::pyramid::{fill, filter, flood};
+use vdtex_core::settings::Settings;
 use vdtex_core::{Camera, Mesh, Surface, View, ViewKind};
 
 const LAYERS: u32 = 5;

@@ -15,7 +15,7 @@ use criterion::{BenchmarkId, Criterion, Throughput, criterion_group, criterion_m
 use std::hint::black_box;
 use std::sync::Arc;
 use std::time::Duration;
-use vdtex_core::recon::Mode;
+use vdtex_core::texture::recon::Mode;
 
 fn benches(c: &mut Criterion) {
     let mut g = c.benchmark_group("texture update");

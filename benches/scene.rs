@@ -4,9 +4,10 @@
 
 use glam::{DMat3, DVec3, Vec3};
 use std::sync::{Arc, RwLock};
-use vdtex_core::fade::FadeCurve;
+use vdtex_core::directions::fade::FadeCurve;
 use vdtex_core::gpu::GpuMesh;
-use vdtex_core::model::{Extreme, Model, Settings};
+use vdtex_core::model::{Extreme, Model};
+use vdtex_core::settings::Settings;
 use vdtex_core::view::Image;
 use vdtex_core::{Camera, Mesh, Surface, View, ViewKind};
 

@@ -301,5 +301,5 @@ def test_supersample_auto_gives_small_photos_finer_id_pixels() -> None:
         assert s == 2 or w * h * s * s <= vdtex.capture.AUTO_ID_PIXELS
     mesh = data_dir("spot") / "spot_triangulated.obj"
     m = vdtex.capture_model(spot[:2], mesh, layers=2, build=False)
-    assert m.supersample == 4
-    assert vdtex.capture_model(spot[:2], mesh, layers=2, supersample=1, build=False).supersample == 1
+    assert m.settings.supersample == 4
+    assert vdtex.capture_model(spot[:2], mesh, layers=2, supersample=1, build=False).settings.supersample == 1

@@ -3,6 +3,8 @@ without the source images; damaged, foreign and newer files are clear errors; wr
 
 from __future__ import annotations
 
+import hashlib
+import importlib.util
 import struct
 import zlib
 from pathlib import Path
@@ -88,8 +90,8 @@ def test_layers_settings_and_blend_survive(model, loaded) -> None:
             assert np.array_equal(getattr(a, field), getattr(b, field)), (k, field)
         assert model.provenance_counts(k) == loaded.provenance_counts(k)
     assert loaded.nbytes == model.nbytes
-    assert (loaded.hemisphere, loaded.supersample) == (4, 2)
-    assert np.array_equal(np.float32(loaded.unseen_color), np.float32(model.unseen_color))  # float32 in the model
+    assert (loaded.hemisphere, loaded.settings.supersample) == (4, 2)
+    assert loaded.settings == model.settings  # every field, as the core holds it
     assert (loaded.atlas_size, loaded.texels_per_cell) == (model.atlas_size, model.texels_per_cell)
     assert loaded.blend_falloff == model.blend_falloff
     assert loaded._blend_falloff == (None, 2.5)
@@ -383,3 +385,32 @@ def test_extreme_points_are_kept_and_version_2_files_still_load(surface, model, 
     assert all(v.extreme_points is None for v in old.saved_views)
     c = cam(15)
     np.testing.assert_array_equal(old.render(c), loaded.render(c))
+
+
+# ----- files of earlier versions -------------------------------------------------------------
+
+FIXTURES = Path(__file__).resolve().parent / "data"
+
+
+def test_a_version_3_file_loads_and_renders_bit_for_bit() -> None:
+    """``tests/data/format3.vdt`` was written by vdtex at ff35820, before the settings type and the
+    core's regrouping, with its renders and its textures' SHA-256 (``tests/data/make_format3.py``):
+    the same file renders the same pixels and refills the same atlas, bit for bit."""
+    spec = importlib.util.spec_from_file_location("make_format3", FIXTURES / "make_format3.py")
+    assert spec is not None and spec.loader is not None
+    made = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(made)
+    m = vdtex.Model.load(FIXTURES / "format3.vdt")
+    assert m.settings == vdtex.Settings(hemisphere=4, unseen_color=(0.1, 0.2, 0.3), lod_bias=1.0, partition="delaunay")
+    want = np.load(FIXTURES / "format3_renders.npz")
+    # Renders were made on lavapipe; another GPU rasterises within a level of a byte.
+    exact = vdtex.gpu_info()["device_type"] == "cpu"
+    for i, c in enumerate(made.cameras()):
+        for mode in made.MODES:
+            digest = hashlib.sha256(m.texture(c, mode, threads=2).tobytes()).digest()
+            assert digest == want[f"texture_{i}_{mode}"].tobytes(), (i, mode)
+            got, ref = m.render(c, mode), want[f"render_{i}_{mode}"]
+            if exact:
+                assert np.array_equal(got, ref), (i, mode, float(np.abs(got - ref).max()))
+            else:
+                assert np.abs(got - ref).max() <= 1 / 255, (i, mode)

@@ -28,7 +28,14 @@ CASES = {
     "supersample": (lambda s, c, m: vdtex.Model(s, supersample=-1), r"supersample must be in 1..=4"),
     "texels_per_cell": (lambda s, c, m: vdtex.Model(s, texels_per_cell=2**40), r"texels_per_cell must be in 1..="),
     "memory_limit": (lambda s, c, m: vdtex.Model(s, memory_limit=-1), r"memory_limit \(bytes\) must be in 1..="),
-    "dependent_layers": (lambda s, c, m: vdtex.Model(s, dependent_layers=-1), r"dependent_layers must be in 0..=2"),
+    "dependent_layers": (
+        lambda s, c, m: vdtex.Model(s, dependent_layers=-1),
+        r"dependent_layers must be in 0..=12, got -1",
+    ),
+    "dependent_layers above L": (
+        lambda s, c, m: vdtex.Model(s, dependent_layers=3),
+        r"dependent_layers must be in 0..=2 \(the surface's layers\), got 3",
+    ),
     "threads -1": (lambda s, c, m: m.render(c, threads=-1), r"threads must be in 1..=4096, got -1"),
     "threads 2**70": (lambda s, c, m: m.texture(c, threads=2**70), r"threads must be in 1..=4096"),
     "size": (lambda s, c, m: m.render(c, size=(2**33, 4)), r"size \(width\) must be in 1..=1048576, got 8589934592"),

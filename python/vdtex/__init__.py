@@ -35,9 +35,10 @@ from .model import DEFAULT_LOD_BIAS, REPORT_RULES, Layer, Model, Provenance
 from .paint import paint_template
 from .plot import contact_sheet, plot_views
 from .raster import Raster, rasterize
+from .settings import Settings
 from .surface import Surface
+from .view import View
 from .viewer import Viewer, view
-from .views import View
 
 __all__ = [
     "DEFAULT_LOD_BIAS",
@@ -61,6 +62,7 @@ __all__ = [
     "Model",
     "Provenance",
     "Raster",
+    "Settings",
     "Surface",
     "VdtexError",
     "View",

@@ -8,7 +8,6 @@ import numpy as np
 import numpy.typing as npt
 
 __all__ = [
-    "DEFAULT_LOD_BIAS",
     "DEPENDENT_LAYERS_BELOW_DEPTH",
     "BlendFunction",
     "Camera",
@@ -18,13 +17,16 @@ __all__ = [
     "__version__",
     "auto_dependent_layers",
     "auto_layers",
+    "check_settings",
     "gpu_info",
     "load_model",
     "rasterize",
     "read_exr",
     "read_image",
+    "report_settings",
     "save_model",
     "saved_info",
+    "settings_fields",
     "write_bytes",
     "write_exr",
     "write_png",
@@ -32,7 +34,6 @@ __all__ = [
 
 __version__: str
 DEPENDENT_LAYERS_BELOW_DEPTH: int
-DEFAULT_LOD_BIAS: float
 
 @final
 class Surface:
@@ -112,20 +113,8 @@ class View:
 
 @final
 class Model:
-    def __new__(
-        cls,
-        surface: Surface,
-        hemisphere: int,
-        supersample: int,
-        unseen_color: tuple[float, float, float],
-        texels_per_cell: int | None = None,
-        lod_bias: float | None = None,
-        dependent_strength: str = "normalised",
-        weighting: str = "footprint",
-        dependent_layers: int | None = None,
-        memory_limit: int | None = None,
-        partition: str = "nearest",
-    ) -> Model: ...
+    def __new__(cls, surface: Surface, settings: dict[str, Any]) -> Model: ...
+    def settings(self) -> dict[str, Any]: ...
     def add_view(self, view: View, extreme_points: Any, fade: Any) -> int: ...
     def remove_view(self, id: int) -> None: ...
     def is_built(self) -> bool: ...
@@ -208,16 +197,11 @@ class BlendFunction:
     def c_p(self) -> float: ...
 
 def auto_layers(
-    surface: Surface,
-    cameras: Sequence[Camera],
-    supersample: int,
-    lod_bias: float,
-    hemisphere: int,
-    dependent: bool,
-    dependent_layers: int | None = None,
-    memory_limit: int | None = None,
-    texels_per_cell: int | None = None,
+    surface: Surface, cameras: Sequence[Camera], settings: dict[str, Any], dependent: bool
 ) -> tuple[int, int, list[float], str]: ...
+def settings_fields() -> list[dict[str, Any]]: ...
+def check_settings(values: dict[str, Any]) -> dict[str, Any]: ...
+def report_settings() -> dict[str, Any]: ...
 def auto_dependent_layers(depths: Sequence[float]) -> int: ...
 def gpu_info() -> dict[str, Any]: ...
 def rasterize(

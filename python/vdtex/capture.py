@@ -12,6 +12,7 @@ from . import _vdtex
 from .layers import DEPENDENT_LAYERS_BELOW_DEPTH, auto_layers
 from .model import Model
 from .progress import ProgressCallback, progress_callback
+from .settings import Settings, settings_of
 from .surface import Surface
 
 if TYPE_CHECKING:
@@ -37,21 +38,14 @@ def auto_supersample(records: Sequence[ViewRecord]) -> int:
 def capture_model(
     records: Sequence[ViewRecord],
     mesh: str | os.PathLike[str] | Surface,
+    settings: Settings | None = None,
     *,
     layers: Layers = "auto",
     dependent: Collection[int] = (),
     kind: Literal["both", "dependent"] = "both",
-    hemisphere: int | Literal["auto"] = "auto",
-    supersample: int | Literal["auto"] = "auto",
-    texels_per_cell: int | None = None,
-    lod_bias: float | None = None,
-    dependent_strength: Literal["normalised", "report"] = "normalised",
-    weighting: Literal["footprint", "uniform"] = "footprint",
-    dependent_layers: Layers | None = "auto",
-    memory_limit: int | None = None,
-    partition: Literal["nearest", "ulr", "delaunay"] = "nearest",
     progress: ProgressCallback | bool | None = None,
     build: bool = True,
+    **overrides: Any,
 ) -> Model:
     """A model of the photos ``records`` on ``mesh``, built.
 
@@ -61,45 +55,44 @@ def capture_model(
         The photos, decoded one at a time.
     mesh : str, PathLike or Surface
         An OBJ file, read with ``layers``, or a surface (its own layers are used).
+    settings : Settings, optional
+        Default :meth:`Settings.capture`: as ``Settings()`` but with the hemisphere's n,
+        ``supersample`` and ``dependent_layers`` "auto" (below).
     layers : int or "auto"
         Highest layer L; "auto": :func:`vdtex.auto_layers` from the cameras (the reason is kept
         in :attr:`Model.layers_note`).
     dependent : collection of int
         Indices into ``records`` of the view-dependent photos (``kind``, ``extreme_points="auto"``).
-    dependent_layers : int, "auto" or None
-        As for :class:`vdtex.Model`; "auto": :data:`vdtex.layers.DEPENDENT_LAYERS_BELOW_DEPTH`
-        layers below the shallowest view-dependent photo's depth (None: L).
-    supersample : int or "auto"
-        As for :class:`vdtex.Model`; "auto": :func:`auto_supersample` from the photos' size.
-    hemisphere, texels_per_cell, lod_bias, dependent_strength, weighting, memory_limit, partition
-        As for :class:`vdtex.Model`.
+    kind : {"both", "dependent"}
+        What the view-dependent photos are; "both" also feeds them into the independent base coat.
     progress : callable(stage, done, total), True for bars on stderr, or None
         See :mod:`vdtex.progress`.
     build : bool
         Build before returning.
+    **overrides
+        Fields of :class:`vdtex.Settings` to change. ``supersample="auto"``:
+        :func:`auto_supersample` from the photos' size; ``dependent_layers="auto"``:
+        :data:`vdtex.layers.DEPENDENT_LAYERS_BELOW_DEPTH` layers below the shallowest
+        view-dependent photo's depth (None: L).
     """
+    s = settings_of(settings, overrides, base=Settings.capture())
     dep = set(dependent)
-    if supersample == "auto":
-        supersample = auto_supersample(records)
-    fixed_top = None if dependent_layers is None or dependent_layers == "auto" else int(dependent_layers)
-    auto_top = dependent_layers == "auto" and bool(dep)
+    if s.supersample == "auto":
+        s = s.replace(supersample=auto_supersample(records))
+    auto_top = s.dependent_layers == "auto" and bool(dep)
+    if s.dependent_layers == "auto":
+        s = s.replace(dependent_layers=None)
     note = None
     if isinstance(mesh, Surface):
         surface: Surface | None = mesh
     else:
         surface = None if layers == "auto" else Surface.from_obj(mesh, layers=int(layers))
-    top = fixed_top
     if surface is None or auto_top:
         choice = auto_layers(
             surface if surface is not None else Surface.from_obj(mesh, layers=0),  # type: ignore[arg-type]
             records,
-            supersample=supersample,
-            lod_bias=lod_bias,
-            hemisphere=8 if hemisphere == "auto" else int(hemisphere),
+            s,
             dependent=bool(dep),
-            dependent_layers=fixed_top,
-            memory_limit=memory_limit,
-            texels_per_cell=texels_per_cell,
         )
         if surface is None:
             surface = Surface.from_obj(mesh, layers=choice.layers)  # type: ignore[arg-type]
@@ -108,22 +101,12 @@ def capture_model(
             depths = [choice.depths[i] for i in sorted(dep)]
             # The rule for the view-dependent photos, and no higher than memory allows.
             top = min(surface.layers, choice.dependent_layers, _vdtex.auto_dependent_layers(depths))
+            s = s.replace(dependent_layers=top)
             note = (note + "; " if note else "") + (
                 f"hemisphere arrays up to layer {top}, {DEPENDENT_LAYERS_BELOW_DEPTH} below the shallowest "
                 f"view-dependent photo's depth {min(depths):.2f}"
             )
-    kwargs: dict[str, Any] = {
-        "hemisphere": hemisphere,
-        "supersample": supersample,
-        "texels_per_cell": texels_per_cell,
-        "lod_bias": lod_bias,
-        "dependent_strength": dependent_strength,
-        "weighting": weighting,
-        "dependent_layers": top,
-        "memory_limit": memory_limit,
-        "partition": partition,
-    }
-    model = Model(surface, **kwargs)
+    model = Model(surface, s)
     model.layers_note = note
     bars = progress_callback(progress)
     model.add_records(records, dependent=dep, kind=kind, progress=bars)

@@ -38,7 +38,7 @@ from .model import Model
 from .plot import contact_sheet, plot_views
 from .raster import rasterize
 from .surface import Surface
-from .views import View
+from .view import View
 
 F32 = npt.NDArray[np.float32]
 F64 = npt.NDArray[np.float64]

@@ -22,7 +22,7 @@ import time
 from collections.abc import Collection, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Literal, Union
+from typing import TYPE_CHECKING, Any, Literal, Union
 
 import numpy as np
 import numpy.typing as npt
@@ -31,6 +31,7 @@ from .errors import InputError, InputTypeError
 from .image import resize, save_image
 from .model import Mode
 from .progress import ProgressCallback, progress_callback
+from .settings import Settings, settings_of
 from .surface import Surface
 
 if TYPE_CHECKING:
@@ -424,23 +425,16 @@ def evaluate(
     mesh: str | os.PathLike[str] | Surface,
     holdout: int = 8,
     layers: int | Literal["auto"] = "auto",
+    settings: Settings | None = None,
     *,
     heldout: Sequence[ViewRecord] | None = None,
-    hemisphere: int | Literal["auto"] = "auto",
-    supersample: int | Literal["auto"] = "auto",
-    texels_per_cell: int | None = None,
-    lod_bias: float | None = None,
-    dependent_strength: Literal["normalised", "report"] = "normalised",
-    weighting: Literal["footprint", "uniform"] = "footprint",
-    dependent_layers: int | Literal["auto"] | None = "auto",
-    memory_limit: int | None = None,
-    partition: Literal["nearest", "ulr", "delaunay"] = "nearest",
     dependent: DependentSpec = "none",
     kind: Literal["both", "dependent"] = "both",
     mode: Mode = "full",
     out: str | os.PathLike[str] | None = None,
     preview_width: int = 1024,
     progress: ProgressCallback | bool | None = None,
+    **overrides: Any,
 ) -> list[ViewScore]:
     """Build a model from all views but every ``holdout``-th (or from all of them, scored on a
     separate ``heldout`` set), render the held-out views and score them.
@@ -461,10 +455,9 @@ def evaluate(
     heldout : sequence of ViewRecord, optional
         A separate held-out set (as ``spot_glossy/heldout``): every record is built from and
         these are scored; a :class:`ViewScore`'s index is then its place in this list.
-    hemisphere, supersample, texels_per_cell, lod_bias, dependent_strength, weighting, memory_limit, partition
-        As for :class:`vdtex.Model`.
-    dependent_layers : int, "auto" or None
-        As for :func:`vdtex.capture.capture_model`.
+    settings : Settings, optional
+        As for :func:`vdtex.capture_model` (default :meth:`Settings.capture`), with ``overrides``
+        (fields of :class:`vdtex.Settings` as keywords).
     dependent : "none", "all" or a collection of names / indices
         Which of the views used for building are view-dependent (:func:`dependent_indices`;
         indices count among all records). They get ``kind`` and ``extreme_points="auto"``.
@@ -520,16 +513,8 @@ def evaluate(
         mesh,
         layers=layers,
         dependent={j for j, i in enumerate(train) if i in dep},
+        settings=settings_of(settings, overrides, base=Settings.capture()),
         kind=kind,
-        hemisphere=hemisphere,
-        supersample=supersample,
-        texels_per_cell=texels_per_cell,
-        lod_bias=lod_bias,
-        dependent_strength=dependent_strength,
-        weighting=weighting,
-        dependent_layers=dependent_layers,
-        memory_limit=memory_limit,
-        partition=partition,
         progress=cb,
     )
     folder = None if out is None else Path(out)

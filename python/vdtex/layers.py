@@ -5,10 +5,11 @@ from __future__ import annotations
 
 import os
 from collections.abc import Sequence
-from typing import TYPE_CHECKING, NamedTuple
+from typing import TYPE_CHECKING, Any, NamedTuple
 
 from . import _vdtex
 from .camera import Camera
+from .settings import Settings, settings_of
 from .surface import Surface
 
 if TYPE_CHECKING:
@@ -32,14 +33,10 @@ class LayerChoice(NamedTuple):
 def auto_layers(
     mesh: str | os.PathLike[str] | Surface,
     cameras: Sequence[Camera | ViewRecord],
+    settings: Settings | None = None,
     *,
-    supersample: int = 2,
-    lod_bias: float | None = None,
-    hemisphere: int = 8,
     dependent: bool = False,
-    dependent_layers: int | None = None,
-    memory_limit: int | None = None,
-    texels_per_cell: int | None = None,
+    **overrides: Any,
 ) -> LayerChoice:
     """The layers a model of these views needs.
 
@@ -53,30 +50,20 @@ def auto_layers(
     mesh : str, PathLike or Surface
         The object (its layer-0 cells are what counts).
     cameras : sequence of Camera or ViewRecord
-    supersample, lod_bias, hemisphere, memory_limit, texels_per_cell
-        As for :class:`vdtex.Model` (``texels_per_cell`` None: the default atlas's).
+    settings : Settings, optional
+        The model's settings (default ``Settings()``), with ``overrides``. What counts:
+        ``supersample``, ``lod_bias``, ``hemisphere`` ("auto" counts as 8), ``memory_limit``,
+        ``texels_per_cell`` (None: the default atlas's) and ``dependent_layers`` (None:
+        ``dependent_layers="auto"``, ⌊min depth⌋ − :data:`DEPENDENT_LAYERS_BELOW_DEPTH`, at
+        least 0).
     dependent : bool
         Whether the views are view-dependent (their hemisphere arrays count).
-    dependent_layers : int, optional
-        The highest layer with hemisphere arrays; None: ``dependent_layers="auto"``, ⌊min depth⌋ −
-        :data:`DEPENDENT_LAYERS_BELOW_DEPTH`, at least 0.
     """
-    from .model import DEFAULT_LOD_BIAS
-
+    s = settings_of(settings, overrides)
     surface = mesh if isinstance(mesh, Surface) else Surface.from_obj(mesh, layers=0)
     cams = [c if isinstance(c, Camera) else c.camera for c in cameras]
-    bias = DEFAULT_LOD_BIAS if lod_bias is None else float(lod_bias)
-    layers, top, depths, reason = _vdtex.auto_layers(
-        surface._inner,
-        [c._inner for c in cams],
-        int(supersample),
-        bias,
-        int(hemisphere),
-        bool(dependent),
-        None if dependent_layers is None else int(dependent_layers),
-        None if memory_limit is None else int(memory_limit),
-        None if texels_per_cell is None else int(texels_per_cell),
-    )
+    cores = [c._inner for c in cams]
+    layers, top, depths, reason = _vdtex.auto_layers(surface._inner, cores, s._core(), bool(dependent))
     return LayerChoice(int(layers), int(top), [float(d) for d in depths], reason)
 
 

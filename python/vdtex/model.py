@@ -39,19 +39,20 @@ from .errors import InputError, ViewWarning, integer
 from .gpu import ensure_runtime_dir
 from .paint import paint_template
 from .progress import ProgressCallback, progress_callback
+from .settings import Settings, settings_of
 from .surface import Surface
-from .views import Kind, View
+from .view import Kind, View
 
 if TYPE_CHECKING:
     from .io import ViewRecord
 
 
-#: The report's rules throughout, for ``Model(surface, **REPORT_RULES)``: no level-of-detail bias,
-#: α = Σ depth share × mask × fade, every view weighted alike.
-REPORT_RULES: dict[str, Any] = {"lod_bias": 0.0, "dependent_strength": "report", "weighting": "uniform"}
+#: The report's rules throughout, for ``Model(surface, **REPORT_RULES)`` (the fields in which
+#: :meth:`Settings.report` differs from the defaults).
+REPORT_RULES: dict[str, Any] = Settings.report().changed()
 
 #: The default level-of-detail bias of the independent pyramid (layers); see benches/README.md.
-DEFAULT_LOD_BIAS: float = _vdtex.DEFAULT_LOD_BIAS
+DEFAULT_LOD_BIAS: float = Settings().lod_bias
 
 
 class Provenance(IntEnum):
@@ -102,109 +103,36 @@ class Model:
     Parameters
     ----------
     surface : Surface
-    hemisphere : int or "auto"
-        n of the n×n hemisphere arrays (2–32). "auto": from the angular spacing of the views
-        with ``extreme_points="auto"`` at each build (about five elements per radian of the
-        typical angle between neighbouring views, 4–32; 8 without such views).
-    supersample : int
-        Id pixels per image pixel along each axis for the views (1–4).
-    unseen_color : (3,) float
-        Colour of cells no view reached.
-    texels_per_cell : int, optional
-        Side T of each layer-0 cell's tile in the texture atlas (plus a 1-texel border). None:
-        2^L, capped so the atlas holds about 4 M texels.
-    lod_bias : float, optional
-        Level-of-detail bias of the independent pyramid, in layers (−4 to 4): views fill, and
-        cameras read, its layers bracketing their depth plus this many, so cells finer than a
-        pixel — each the average of many views — keep the photos' detail through the resampling.
-        None: :data:`DEFAULT_LOD_BIAS` (chosen by held-out scores, benches/README.md); 0 is the
-        report's rule. Renders read no finer than the atlas holds (log2 ``texels_per_cell``, or
-        the depth itself where that is finer): finer cells would alias. Dependent data always
-        sits at the layers of the depth itself.
-    dependent_strength : {"normalised", "report"}
-        α of §6.1, the weight a dependent view's colour has over the independent one.
-        "normalised": masks × fades, the depth shares normalised across the two bracketing
-        layers, so a dependent view shows at full strength from its own camera at any depth.
-        "report": Σ depth share × mask × fade, so a view halfway between two layers shows at half
-        strength on each (add it at two distances for full strength).
-    weighting : {"footprint", "uniform"}
-        How a view's cells count against other views' in the independent pyramid: "footprint"
-        by its pixels per unit of surface there (cos θ · r / z³: sharper, more frontal views count
-        more, as in ULR and mvs-texturing), "uniform" by depth share × mask alone (the report).
-    dependent_layers : int, optional
-        The highest layer that holds hemisphere arrays; views at finer layers put their dependent
-        colours there, and cameras at finer layers see its dependent offset on their own layers'
-        independent colours. None: L (the report). Lower saves memory, 4× per layer.
-    memory_limit : int, optional
-        Largest peak memory in bytes a build may take; a build that would need more raises
-        :class:`MemoryLimitError` (a :class:`VdtexError`) before allocating, saying which setting
-        lowers it. None: the memory the system has available.
-    partition : {"nearest", "ulr", "delaunay"}
-        How the views with ``extreme_points="auto"`` share each direction of a cell's hemisphere
-        (each a partition of unity within their directions' hull, fading out one view spacing
-        beyond; a cell only one of several views sees holds it within half a spacing): "nearest"
-        (default, the best held-out scores) the three nearest views with Unstructured Lumigraph
-        Rendering's weights 1 − d/d₄ made epipole consistent (divided by d + 0.01·d₄, so a view
-        owns its own direction); "ulr" those weights as Buehler et al. give them (a view keeps
-        only 40–60 % of its own direction between two others); "delaunay" the hat functions of
-        the directions' Delaunay triangulation, exact at each view.
+    settings : Settings, optional
+        The build settings (:class:`vdtex.Settings`); default ``Settings()``.
+    **overrides
+        Fields of :class:`vdtex.Settings` to change, e.g. ``Model(surface, hemisphere=4)``:
+        ``hemisphere``, ``supersample``, ``unseen_color``, ``texels_per_cell``, ``lod_bias``,
+        ``dependent_strength``, ``weighting``, ``dependent_layers``, ``memory_limit``,
+        ``partition``. Each is checked (type and range) here.
+
+    Attributes
+    ----------
+    surface : Surface
+    settings : Settings
+        As given (``Model.load``: as saved).
     """
 
-    def __init__(
-        self,
-        surface: Surface,
-        *,
-        hemisphere: int | Literal["auto"] = 8,
-        supersample: int = 2,
-        unseen_color: tuple[float, float, float] = (0.5, 0.5, 0.5),
-        texels_per_cell: int | None = None,
-        lod_bias: float | None = None,
-        dependent_strength: Literal["normalised", "report"] = "normalised",
-        weighting: Literal["footprint", "uniform"] = "footprint",
-        dependent_layers: int | None = None,
-        memory_limit: int | None = None,
-        partition: Literal["nearest", "ulr", "delaunay"] = "nearest",
-    ) -> None:
-        c = tuple(float(x) for x in unseen_color)
-        if len(c) != 3:
-            raise InputError(f"unseen_color must be (r, g, b), got {unseen_color!r}")
-        if isinstance(hemisphere, str) and hemisphere != "auto":
-            raise InputError(f'hemisphere must be an integer in 2..=32 or "auto", got {hemisphere!r}')
-        n = 0 if hemisphere == "auto" else integer(hemisphere, "hemisphere", 2, 32)
-        supersample = integer(supersample, "supersample", 1, 4)
-        if texels_per_cell is not None:
-            texels_per_cell = integer(texels_per_cell, "texels_per_cell", 1, 1 << 16)
-        if dependent_layers is not None:
-            dependent_layers = integer(dependent_layers, "dependent_layers", 0, surface.layers)
-        if memory_limit is not None:
-            memory_limit = integer(memory_limit, "memory_limit (bytes)", 1, (1 << 64) - 1)
+    def __init__(self, surface: Surface, settings: Settings | None = None, **overrides: Any) -> None:
+        s = settings_of(settings, overrides)
         self.surface = surface
-        self._inner = _vdtex.Model(
-            surface._inner,
-            n,
-            int(supersample),
-            c,
-            None if texels_per_cell is None else int(texels_per_cell),
-            None if lod_bias is None else float(lod_bias),
-            dependent_strength,
-            weighting,
-            None if dependent_layers is None else int(dependent_layers),
-            None if memory_limit is None else int(memory_limit),
-            partition,
-        )
+        self._inner = _vdtex.Model(surface._inner, s._core())
+        self._settings = s
         self._blend_points: list[BlendPoint] = []
         self._blend_falloff: tuple[float | None, float | None] = (None, None)
         self._views: dict[int, View] = {}
         self._extremes: dict[int, Literal["auto", "nearest"] | npt.NDArray[np.float64] | None] = {}
         self._ids: dict[int, int] = {}  # (Model.load sets this state without __init__: keep it in step)
-        self.hemisphere: int | Literal["auto"] = "auto" if n == 0 else n
-        self.supersample = int(supersample)
-        self.unseen_color = c
-        self.lod_bias = DEFAULT_LOD_BIAS if lod_bias is None else float(lod_bias)
-        self.dependent_strength = dependent_strength
-        self.weighting = weighting
-        self.dependent_layers = None if dependent_layers is None else int(dependent_layers)
-        self.partition = partition
+
+    @property
+    def settings(self) -> Settings:
+        """The build settings (:class:`vdtex.Settings`)."""
+        return self._settings
 
     def add_view(
         self,
@@ -252,7 +180,7 @@ class Model:
             extreme_points = np.ascontiguousarray(extreme_points, np.float64)
         if not isinstance(fade, str):
             fade = np.ascontiguousarray(fade, np.float32)
-        view = View(self.surface, image, camera, kind=kind, mask=mask, supersample=self.supersample)
+        view = View(self.surface, image, camera, kind=kind, mask=mask, supersample=int(self._settings.supersample))
         if view.num_samples == 0:
             pos = ", ".join(f"{x + 0.0:.4g}" for x in camera.position)  # + 0.0: no "-0"
             warnings.warn(
@@ -397,9 +325,9 @@ class Model:
         return dict(self._inner.memory_estimate())
 
     @property
-    def hemisphere_size(self) -> int:
-        """n of the n×n hemisphere arrays: the setting, or what "auto" picks from the views (a
-        loaded model: what its build picked)."""
+    def hemisphere(self) -> int:
+        """n of the n×n hemisphere arrays in use: ``settings.hemisphere``, or what "auto" picks
+        from the views (a loaded model: what its build picked)."""
         return self._inner.hemisphere()
 
     @property
@@ -683,12 +611,7 @@ class Model:
         m._blend_points = [BlendPoint(tuple(q), tuple(d), float(v)) for q, d, v in info["blend_points"]]
         m._blend_falloff = (info["c_v"], info["c_p"])
         m._views, m._extremes, m._ids = {}, {}, {}
-        m.hemisphere = "auto" if int(info["hemisphere"]) == 0 else int(info["hemisphere"])
-        m.supersample = int(info["supersample"])
-        m.lod_bias, m.dependent_strength = float(info["lod_bias"]), info["dependent_strength"]
-        m.weighting, m.dependent_layers = info["weighting"], info["dependent_layers"]
-        m.partition = info["partition"]
-        m.unseen_color = tuple(info["unseen_color"])
+        m._settings = Settings(**info["settings"])
         m._source = p
         m._saved_views = tuple(_saved_view(v) for v in info["views"])
         return m

@@ -10,7 +10,7 @@ view's cells.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import TYPE_CHECKING, Literal
+from typing import Literal, Protocol
 
 import numpy as np
 import numpy.typing as npt
@@ -20,8 +20,17 @@ from .errors import InputError
 from .raster import Raster, rasterize
 from .surface import Surface
 
-if TYPE_CHECKING:
-    from .model import Model
+
+class Renders(Protocol):
+    """What a template is made from: a :class:`vdtex.Model` (this module needs no more of it,
+    and so does not import it)."""
+
+    surface: Surface
+
+    def render(
+        self, camera: Camera, mode: Literal["full"], vertices: None = None, size: tuple[int, int] | None = None
+    ) -> npt.NDArray[np.float32]: ...
+
 
 Style = Literal["shaded", "current"]
 
@@ -73,7 +82,7 @@ def shade(
 
 
 def paint_template(
-    model: Model,
+    model: Renders,
     camera: Camera,
     style: Style = "shaded",
     size: Sequence[int] | None = None,

@@ -25,7 +25,7 @@ from .raster import rasterize
 
 if TYPE_CHECKING:
     from .model import Model
-    from .views import View
+    from .view import View
 
 F32 = npt.NDArray[np.float32]
 F64 = npt.NDArray[np.float64]

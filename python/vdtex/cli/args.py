@@ -8,6 +8,7 @@ from collections.abc import Callable
 from typing import Any, NoReturn
 
 from ..errors import InputError
+from ..settings import CAPTURE_AUTO, FIELDS, Settings
 
 #: A function making one subcommand's parser: ``command(name, help, description=None)``.
 Command = Callable[..., argparse.ArgumentParser]
@@ -133,7 +134,64 @@ def bytes_arg(text: str) -> int:
     return int(value)
 
 
+def setting_arg(name: str) -> Callable[[str], Any]:
+    """The parser of the option for setting ``name``, from the core's description of its type and
+    range (``"auto"`` where the field or a capture allows it)."""
+    f = FIELDS[name]
+    auto = "auto" in f["names"] or name in CAPTURE_AUTO
+    if f["unit"] == "bytes":
+        number: Callable[[str], Any] = bytes_arg
+    elif f["expected"].startswith("an integer"):
+        lo, hi = f["range"]
+        number = int_at_least(int(lo), int(hi))
+    elif f["expected"] == "a number":
+        lo, hi = f["range"]
+
+        def number(text: str) -> float:
+            value = finite(text)
+            if not lo <= value <= hi:
+                raise argparse.ArgumentTypeError(f"expected a number in {lo:g}..{hi:g}, got {text!r}")
+            return value
+
+    elif f["expected"] == "(r, g, b)":
+        number = vec3_arg
+    else:  # an enum: argparse's choices check it
+        return str
+
+    def parse(text: str) -> Any:
+        return "auto" if auto and text == "auto" else number(text)
+
+    return parse
+
+
+def _metavar(name: str) -> str | None:
+    f = FIELDS[name]
+    if f["names"] and "auto" not in f["names"]:
+        return None  # choices are shown
+    base = {"bytes": "SIZE"}.get(f["unit"] or "") or {"an integer": "N", "a number": "X", "(r, g, b)": "R,G,B"}.get(
+        f["expected"].split(" or ")[0], "VALUE"
+    )
+    return base + ("|auto" if "auto" in f["names"] or name in CAPTURE_AUTO else "")
+
+
+def _help(name: str, default: Any) -> str:
+    f = FIELDS[name]
+    span = ""
+    if f["range"] is not None and f["unit"] != "bytes":
+        lo, hi = f["range"]
+        span = f"{lo:g}..{hi:g}" + (f" {f['unit']}" if f["unit"] else "")
+    shown = (
+        "none" if default is None else ",".join(f"{x:g}" for x in default) if isinstance(default, tuple) else default
+    )
+    extra = "; auto: chosen from the photos" if name in CAPTURE_AUTO or "auto" in f["names"] else ""
+    text = f["doc"].rstrip(".").replace("%", "%%")
+    return f"{text} ({span + '; ' if span else ''}default {shown}{extra})"
+
+
 def add_model_args(p: argparse.ArgumentParser) -> None:
+    """The capture's layers and view-dependent photos, and one option per field of
+    :class:`vdtex.Settings` (``--lod-bias`` for ``lod_bias``), made from the fields, with a
+    capture's defaults (:meth:`Settings.capture`)."""
     p.add_argument(
         "--layers",
         type=auto_or_int(0, 12),
@@ -142,93 +200,30 @@ def add_model_args(p: argparse.ArgumentParser) -> None:
         help="highest layer L (default auto: the deepest view's depth plus --lod-bias, rounded up, capped by memory)",
     )
     p.add_argument(
-        "--hemisphere",
-        type=auto_or_int(2, 32),
-        default="auto",
-        metavar="N|auto",
-        help="n of the n×n hemisphere arrays of view-dependent photos (default auto: about five elements "
-        "per radian of the views' spacing, 4-32)",
-    )
-    p.add_argument(
-        "--supersample",
-        type=auto_or_int(1, 4),
-        default="auto",
-        metavar="S|auto",
-        help="id pixels per image pixel along each axis, 1-4 (default auto: 2-4, as many as keep the "
-        "largest photo within about 2.5 M id pixels)",
-    )
-    p.add_argument(
-        "--texels-per-cell",
-        type=int_at_least(1),
-        default=None,
-        metavar="T",
-        help="side of each layer-0 cell's atlas tile (default 2^L, capped near 4 M atlas texels)",
-    )
-    p.add_argument(
         "--dependent",
         default="none",
         metavar="all|none|LIST",
         help="which photos are view-dependent (specular surfaces): none (default; all independent), all, or a "
         "comma-separated list of image names and 0-based indices; they also feed the independent base coat",
     )
-    p.add_argument(
-        "--lod-bias",
-        type=finite,
-        default=None,
-        metavar="B",
-        help="layers finer than their depth that views fill and renders read in the independent pyramid "
-        "(default 1.75; 0: the report's rule)",
-    )
-    p.add_argument(
-        "--dependent-layers",
-        type=auto_or_int(0, 12),
-        default="auto",
-        metavar="N|auto",
-        help="highest layer with hemisphere arrays (default auto: one below the shallowest view-dependent "
-        "photo's depth)",
-    )
-    p.add_argument(
-        "--dependent-strength",
-        choices=("normalised", "report"),
-        default="normalised",
-        help="α of view-dependent photos: normalised (default; full strength from their own cameras) or the "
-        "report's depth-share rule",
-    )
-    p.add_argument(
-        "--weighting",
-        choices=("footprint", "uniform"),
-        default="footprint",
-        help="how photos count against each other in the independent pyramid (default footprint)",
-    )
-    p.add_argument(
-        "--partition",
-        choices=("nearest", "ulr", "delaunay"),
-        default="nearest",
-        help="how view-dependent photos share each direction: nearest (default; the three nearest with "
-        "ULR's weights, made epipole consistent so a photo owns its own direction), ulr (ULR's weights as "
-        "published) or delaunay (hat functions of their directions' triangulation)",
-    )
-    p.add_argument(
-        "--memory-limit",
-        type=bytes_arg,
-        default=None,
-        metavar="SIZE",
-        help="refuse builds that would need more than this (8G, 512M; default: the memory available)",
-    )
+    base = Settings.capture()
+    group = p.add_argument_group("model settings (the fields of vdtex.Settings)")
+    for name, f in FIELDS.items():
+        default = getattr(base, name)
+        names = [n for n in f["names"] if n != "auto"]
+        group.add_argument(
+            "--" + name.replace("_", "-"),
+            dest=name,
+            type=setting_arg(name),
+            choices=names or None,
+            default=default,
+            metavar=_metavar(name),
+            help=_help(name, default),
+        )
 
 
 def model_options(args: argparse.Namespace) -> dict[str, Any]:
-    """The model settings of parsed ``vdtex build`` / ``vdtex eval`` arguments, as keyword
-    arguments of :func:`vdtex.capture.capture_model` and :func:`vdtex.eval.evaluate`."""
-    return {
-        "layers": args.layers,
-        "hemisphere": args.hemisphere,
-        "supersample": args.supersample,
-        "texels_per_cell": args.texels_per_cell,
-        "lod_bias": args.lod_bias,
-        "dependent_layers": args.dependent_layers,
-        "dependent_strength": args.dependent_strength,
-        "weighting": args.weighting,
-        "memory_limit": args.memory_limit,
-        "partition": args.partition,
-    }
+    """``layers`` and the :class:`vdtex.Settings` of parsed ``vdtex build`` / ``vdtex eval``
+    arguments, as keyword arguments of :func:`vdtex.capture.capture_model` and
+    :func:`vdtex.eval.evaluate`."""
+    return {"layers": args.layers, "settings": Settings(**{name: getattr(args, name) for name in FIELDS})}

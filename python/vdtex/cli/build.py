@@ -8,7 +8,7 @@ from pathlib import Path
 
 from ..errors import FileError, InputError
 from .args import Command, add_capture_args, add_model_args, int_at_least, model_options
-from .common import Say, dependent_spec, human_bytes, read_capture
+from .common import Say, dependent_spec, human_bytes, read_capture, views_summary
 
 
 def add(command: Command) -> None:
@@ -69,8 +69,8 @@ def run(args: argparse.Namespace) -> None:
     if model.layers_note:
         say(model.layers_note)
     model.save(out, names=[names[i] for i in use])
-    n_dep = sum(1 for i in use if i in dep)
+    kinds = [v.kind for v in model.saved_views]
     say(
-        f"wrote {out} ({human_bytes(out.stat().st_size)}): {len(use)} views ({len(use) - n_dep} independent, "
-        f"{n_dep} dependent), layers 0..{surface.layers}, {time.perf_counter() - t_start:.1f} s"
+        f"wrote {out} ({human_bytes(out.stat().st_size)}): {views_summary(kinds)}, layers 0..{surface.layers}, "
+        f"{time.perf_counter() - t_start:.1f} s"
     )

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+from collections.abc import Sequence
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -115,3 +116,29 @@ def human_bytes(n: float) -> str:
             return f"{n:.0f} {unit}" if unit == "B" else f"{n:.1f} {unit}"
         n /= 1000
     return f"{n:.1f} GB"
+
+
+def views_summary(kinds: Sequence[str]) -> str:
+    """``49 views (49 both)``: how many views of each kind a model has, as every command says it."""
+    by_kind = ", ".join(f"{kinds.count(k)} {k}" for k in ("independent", "dependent", "both") if k in kinds)
+    return f"{len(kinds)} view{'' if len(kinds) == 1 else 's'} ({by_kind or 'none'})"
+
+
+def settings_summary(model: Model) -> str:
+    """Every field of the model's settings, ``name value``, the hemisphere with the n in use."""
+    parts = []
+    for name, value in model.settings.items():
+        if name == "hemisphere" and value == "auto":
+            shown = f"auto ({model.hemisphere}×{model.hemisphere})"
+        elif name == "hemisphere":
+            shown = f"{value}×{value}"
+        elif value is None:
+            shown = "none"
+        elif isinstance(value, tuple):
+            shown = ",".join(f"{x:g}" for x in value)
+        elif isinstance(value, float):
+            shown = f"{value:g}"
+        else:
+            shown = str(value)
+        parts.append(f"{name} {shown}")
+    return ", ".join(parts)

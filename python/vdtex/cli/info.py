@@ -6,7 +6,7 @@ import argparse
 from pathlib import Path
 
 from .args import Command
-from .common import human_bytes
+from .common import human_bytes, settings_summary, views_summary
 
 
 def add(command: Command) -> None:
@@ -26,15 +26,13 @@ def run(args: argparse.Namespace) -> None:
         f"model     {path} ({human_bytes(path.stat().st_size)} on disk)",
         f"surface   {s.num_base_cells} layer-0 cells, layers 0..{s.layers}",
         f"memory    {human_bytes(model.nbytes)} of intermediate data (model.nbytes)",
-        f"settings  hemisphere {model.hemisphere}×{model.hemisphere}, supersample {model.supersample}, "
-        f"atlas {model.atlas_size}² texels ({model.texels_per_cell}² per layer-0 cell)",
+        f"settings  {settings_summary(model)}",
+        f"atlas     {model.atlas_size}² texels ({model.texels_per_cell}² per layer-0 cell)",
     ]
     if model.layers_note:
         lines.append(f"layers    {model.layers_note}")
     views = model.saved_views
-    kinds = [v.kind for v in views]
-    by_kind = ", ".join(f"{kinds.count(k)} {k}" for k in ("independent", "dependent", "both") if k in kinds)
-    lines.append(f"views     {len(views)} ({by_kind or 'none'})")
+    lines.append(f"views     {views_summary([v.kind for v in views])}")
     for i, v in enumerate(views):
         lines.append(f"  {i:>4}  {v.kind:<11}  depth {v.depth:5.2f}  {v.name or ''}")
     names = [p.name.lower() for p in Provenance]

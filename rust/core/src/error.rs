@@ -19,6 +19,9 @@ pub enum Error {
     /// An argument has the wrong shape, size or value.
     #[error("{0}")]
     Value(String),
+    /// An argument has the wrong type (a number where a name was expected, a bool for an integer).
+    #[error("{0}")]
+    Type(String),
     /// A file is truncated, corrupt or not in the expected format.
     #[error("{0}")]
     Format(String),

@@ -3,13 +3,13 @@
 //! pixel under it. Every layer's cells are contiguous runs of that array, so cell colours at any
 //! layer, the view's depth and a re-imaged view's colours all come from it without rasterising again.
 
-use crate::camera::Camera;
-use crate::cells;
 use crate::error::{Error, Result};
+use crate::geometry::camera::Camera;
+use crate::geometry::cells;
+use crate::geometry::surface::Surface;
 use crate::gpu::raster::{DEFAULT_MAX_TILE, decode_compact};
 use crate::gpu::{GpuMesh, rasterize_tiles};
 use crate::gpu::{Ids, Output};
-use crate::surface::Surface;
 use rayon::prelude::*;
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -21,6 +21,12 @@ pub enum ViewKind {
     /// Both: a photo of a capture is a dependent view that also feeds the view-independent base
     /// coat (DESIGN.md §4, "Captures").
     Both,
+}
+
+impl crate::names::Named for ViewKind {
+    const PARAMETER: &'static str = "kind";
+    const NAMES: &'static [(&'static str, ViewKind)] =
+        &[("independent", ViewKind::Independent), ("dependent", ViewKind::Dependent), ("both", ViewKind::Both)];
 }
 
 impl ViewKind {

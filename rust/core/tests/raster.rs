@@ -2,7 +2,7 @@
 #![allow(clippy::unwrap_used)] // test code: a failed setup should panic
 
 use glam::{DVec3, Vec2, Vec3};
-use vdtex_core::camera::Camera;
+use vdtex_core::geometry::camera::Camera;
 use vdtex_core::gpu::{GpuMesh, gpu, rasterize};
 use vdtex_core::{Mesh, Surface};
 

@@ -7,11 +7,12 @@ mod scene;
 use glam::{DVec3, Vec3};
 use std::collections::HashSet;
 use std::sync::{Arc, RwLock};
-use vdtex_core::atlas::Atlas;
-use vdtex_core::fade::FadeCurve;
+use vdtex_core::directions::fade::FadeCurve;
+use vdtex_core::geometry::atlas::Atlas;
 use vdtex_core::gpu::GpuMesh;
-use vdtex_core::model::{Extreme, Model, Settings};
-use vdtex_core::recon::Mode;
+use vdtex_core::model::{Extreme, Model};
+use vdtex_core::settings::Settings;
+use vdtex_core::texture::recon::Mode;
 use vdtex_core::view::Image;
 use vdtex_core::{Camera, Surface, View, ViewKind};
 
@@ -124,7 +125,11 @@ fn a_plain_capture_textures_its_colour_wherever_it_was_seen() {
 #[test]
 fn a_dependent_view_wins_from_its_own_camera() {
     let s = scene();
-    let mut m = Model::new(s.surface.clone(), Settings { hemisphere: 8, ..Settings::default() }).expect("model");
+    let mut m = Model::new(
+        s.surface.clone(),
+        Settings { hemisphere: vdtex_core::settings::HemisphereSize::Fixed(8), ..Settings::default() },
+    )
+    .expect("model");
     for c in cameras() {
         add(&mut m, &s, c, [0.1, 0.1, 0.9], ViewKind::Independent, Extreme::None);
     }

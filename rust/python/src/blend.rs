@@ -3,7 +3,7 @@
 use crate::errors::IntoPy;
 use glam::Vec3;
 use pyo3::prelude::*;
-use vdtex_core::blend::{BlendFunction, BlendPoint};
+use vdtex_core::texture::blend::{BlendFunction, BlendPoint};
 
 /// [(position, direction, value)] → checked blend points.
 pub fn points_of(points: Vec<([f32; 3], [f32; 3], f32)>) -> PyResult<Vec<BlendPoint>> {

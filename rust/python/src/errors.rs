@@ -33,6 +33,7 @@ pub fn to_py(e: Error) -> PyErr {
     let msg = e.to_string();
     match e {
         Error::Value(_) => InputError::new_err(msg),
+        Error::Type(_) => InputTypeError::new_err(msg),
         Error::Mesh(_) => MeshError::new_err(msg),
         Error::Camera(_) => CameraError::new_err(msg),
         Error::Gpu(_) => GpuError::new_err(msg),

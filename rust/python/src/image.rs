@@ -5,12 +5,12 @@ use crate::errors::IntoPy;
 use numpy::ndarray::{Array2, Array3};
 use numpy::{IntoPyArray, PyArray3, PyArrayDyn, PyArrayMethods, PyUntypedArrayMethods};
 use pyo3::prelude::*;
-use vdtex_core::image::Pixels;
+use vdtex_core::files::image::Pixels;
 
 /// Decodes a PNG or JPEG: (H, W) for gray, else (H, W, C); uint8 or uint16.
 #[pyfunction]
 pub fn read_image(py: Python<'_>, path: std::path::PathBuf) -> PyResult<Py<PyAny>> {
-    let d = py.detach(move || vdtex_core::image::read_image(&path)).py_err()?;
+    let d = py.detach(move || vdtex_core::files::image::read_image(&path)).py_err()?;
     let (h, w, c) = (d.height as usize, d.width as usize, d.channels as usize);
     Ok(match d.pixels {
         Pixels::U8(p) if c == 1 => Array2::from_shape_vec((h, w), p).expect("h×w").into_pyarray(py).into_any().unbind(),
@@ -41,15 +41,15 @@ pub fn write_png(py: Python<'_>, path: std::path::PathBuf, array: &Bound<'_, PyA
     } else {
         return Err(crate::errors::type_err("write_png takes a uint8 or uint16 numpy array"));
     };
-    py.detach(move || vdtex_core::image::write_png(&path, dims.0, dims.1, dims.2, &pixels)).py_err()
+    py.detach(move || vdtex_core::files::image::write_png(&path, dims.0, dims.1, dims.2, &pixels)).py_err()
 }
 
-/// Writes `data` to `path` as every vdtex writer does (`vdtex_core::safe_write`): the whole file
+/// Writes `data` to `path` as every vdtex writer does (`vdtex_core::files::safe_write`): the whole file
 /// or nothing, through an exclusively created temporary, refusing anything but a regular file.
 #[pyfunction]
 pub fn write_bytes(py: Python<'_>, path: std::path::PathBuf, data: Vec<u8>) -> PyResult<()> {
     py.detach(move || {
-        vdtex_core::safe_write::write_atomically(&path, |f| {
+        vdtex_core::files::safe_write::write_atomically(&path, |f| {
             std::io::Write::write_all(f, &data).map_err(vdtex_core::Error::io(&path))
         })
     })
@@ -81,13 +81,13 @@ pub fn write_exr(py: Python<'_>, path: std::path::PathBuf, array: &Bound<'_, PyA
     } else {
         flat.chunks_exact(3).map(|p| [p[0], p[1], p[2], 1.0]).collect()
     };
-    py.detach(move || vdtex_core::image::write_exr(&path, width, height, &rgba)).py_err()
+    py.detach(move || vdtex_core::files::image::write_exr(&path, width, height, &rgba)).py_err()
 }
 
 /// Reads an OpenEXR file's first RGB(A) layer as (H, W, 4) float32; a missing alpha reads as 1.
 #[pyfunction]
 pub fn read_exr(py: Python<'_>, path: std::path::PathBuf) -> PyResult<Bound<'_, PyArray3<f32>>> {
-    let (w, h, rgba) = py.detach(move || vdtex_core::image::read_exr(&path)).py_err()?;
+    let (w, h, rgba) = py.detach(move || vdtex_core::files::image::read_exr(&path)).py_err()?;
     let flat = rgba.into_flattened();
     Ok(Array3::from_shape_vec((h as usize, w as usize, 4), flat).expect("h×w×4").into_pyarray(py))
 }

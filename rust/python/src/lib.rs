@@ -13,6 +13,7 @@ mod gpu;
 mod image;
 mod model;
 mod persist;
+mod settings;
 mod surface;
 mod view;
 
@@ -35,8 +36,10 @@ fn _vdtex(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(persist::save_model, m)?)?;
     m.add_function(wrap_pyfunction!(persist::load_model, m)?)?;
     m.add_function(wrap_pyfunction!(persist::saved_info, m)?)?;
+    m.add_function(wrap_pyfunction!(settings::settings_fields, m)?)?;
+    m.add_function(wrap_pyfunction!(settings::check_settings, m)?)?;
+    m.add_function(wrap_pyfunction!(settings::report_settings, m)?)?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     m.add("DEPENDENT_LAYERS_BELOW_DEPTH", vdtex_core::model::DEPENDENT_LAYERS_BELOW_DEPTH)?;
-    m.add("DEFAULT_LOD_BIAS", vdtex_core::model::DEFAULT_LOD_BIAS)?;
     Ok(())
 }

@@ -9,46 +9,29 @@ use numpy::{
     IntoPyArray, PyArray1, PyArray2, PyArray3, PyArray4, PyArrayMethods, PyReadonlyArray2, PyUntypedArrayMethods,
 };
 use pyo3::prelude::*;
+use pyo3::types::PyDict;
 use std::sync::{Arc, RwLock};
-use vdtex_core::fade::FadeCurve;
-use vdtex_core::model::{Extreme, Model, Settings};
+use vdtex_core::directions::fade::FadeCurve;
+use vdtex_core::model::{Extreme, Model};
+use vdtex_core::names::Named;
 use vdtex_core::pyramid::{Pyramid, upsample};
-use vdtex_core::recon::Mode;
+use vdtex_core::texture::recon::Mode;
 
-/// The layers a capture needs (`layers="auto"`): (layers, highest dependent layer, each camera's
-/// depth, why).
+/// The layers a capture needs (`layers="auto"`) with `settings` (name → value; "auto"
+/// hemisphere counts as the default n): (layers, highest dependent layer, each camera's depth,
+/// why).
 #[pyfunction]
-#[pyo3(signature = (surface, cameras, supersample, lod_bias, hemisphere, dependent, dependent_layers=None, memory_limit=None, texels_per_cell=None))]
-#[allow(clippy::too_many_arguments)]
 pub fn auto_layers(
     py: Python<'_>,
     surface: &PySurface,
     cameras: Vec<PyRef<'_, PyCamera>>,
-    supersample: u32,
-    lod_bias: f32,
-    hemisphere: u32,
+    settings: &Bound<'_, PyDict>,
     dependent: bool,
-    dependent_layers: Option<u32>,
-    memory_limit: Option<u64>,
-    texels_per_cell: Option<u32>,
 ) -> PyResult<(u32, u32, Vec<f64>, String)> {
     let cams: Vec<vdtex_core::Camera> = cameras.iter().map(|c| c.inner).collect();
+    let settings = crate::settings::from_dict(settings)?;
     let s = surface.inner.clone();
-    let c = py
-        .detach(|| {
-            vdtex_core::model::auto_layers(
-                &s,
-                &cams,
-                supersample,
-                lod_bias,
-                texels_per_cell,
-                hemisphere,
-                dependent,
-                dependent_layers,
-                memory_limit,
-            )
-        })
-        .py_err()?;
+    let c = py.detach(|| vdtex_core::model::auto_layers(&s, &cams, &settings, dependent)).py_err()?;
     Ok((c.layers, c.dependent_layers, c.depths, c.reason))
 }
 
@@ -137,39 +120,15 @@ impl PyModel {
 
 #[pymethods]
 impl PyModel {
+    /// A model of `surface` with `settings` (name → value; missing names keep the defaults).
     #[new]
-    #[pyo3(signature = (
-        surface, hemisphere, supersample, unseen_color, texels_per_cell=None, lod_bias=None,
-        dependent_strength="normalised", weighting="footprint", dependent_layers=None, memory_limit=None,
-        partition="nearest"
-    ))]
-    #[allow(clippy::too_many_arguments)]
-    fn new(
-        surface: &PySurface,
-        hemisphere: u32,
-        supersample: u32,
-        unseen_color: (f32, f32, f32),
-        texels_per_cell: Option<u32>,
-        lod_bias: Option<f32>,
-        dependent_strength: &str,
-        weighting: &str,
-        dependent_layers: Option<u32>,
-        memory_limit: Option<u64>,
-        partition: &str,
-    ) -> PyResult<Self> {
-        let settings = Settings {
-            hemisphere,
-            supersample,
-            unseen_color: [unseen_color.0, unseen_color.1, unseen_color.2],
-            texels_per_cell,
-            lod_bias: lod_bias.unwrap_or(vdtex_core::model::DEFAULT_LOD_BIAS),
-            strength: dependent_strength.parse().py_err()?,
-            weighting: weighting.parse().py_err()?,
-            dependent_layers,
-            memory_limit,
-            partition: partition.parse().py_err()?,
-        };
+    fn new(surface: &PySurface, settings: &Bound<'_, PyDict>) -> PyResult<Self> {
+        let settings = crate::settings::from_dict(settings)?;
         Ok(PyModel { inner: RwLock::new(Model::new(surface.inner.clone(), settings).py_err()?) })
+    }
+    /// The model's settings, name → value.
+    fn settings<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        crate::settings::to_dict(py, self.lock()?.settings())
     }
     /// Adds a view; returns its id in this model.
     fn add_view(&self, view: &PyView, extreme_points: &Bound<'_, PyAny>, fade: &Bound<'_, PyAny>) -> PyResult<u64> {
@@ -321,7 +280,7 @@ impl PyModel {
         threads: Option<usize>,
         out: Option<Bound<'py, PyArray3<f32>>>,
     ) -> PyResult<(Bound<'py, PyArray3<f32>>, f64, f32)> {
-        let mode: Mode = mode.parse().py_err()?;
+        let mode = Mode::parse(mode).py_err()?;
         let verts = vertices.map(|v| vec3s(&v, "vertices")).transpose()?;
         let cam = camera.inner;
         let a = py.detach(|| self.lock_core()?.atlas()).py_err()?.size() as usize;
@@ -349,7 +308,7 @@ impl PyModel {
         mode: &str,
         vertices: Option<PyReadonlyArray2<'_, f32>>,
     ) -> PyResult<Vec<std::path::PathBuf>> {
-        let mode: Mode = mode.parse().py_err()?;
+        let mode = Mode::parse(mode).py_err()?;
         let verts = vertices.map(|v| vec3s(&v, "vertices")).transpose()?;
         let cam = camera.inner;
         py.detach(|| self.lock_core()?.export_obj(&folder, name, &cam, mode, verts.as_deref())).py_err()
@@ -364,7 +323,7 @@ impl PyModel {
         mode: &str,
         vertices: Option<PyReadonlyArray2<'_, f32>>,
     ) -> PyResult<()> {
-        let mode: Mode = mode.parse().py_err()?;
+        let mode = Mode::parse(mode).py_err()?;
         let verts = vertices.map(|v| vec3s(&v, "vertices")).transpose()?;
         let cam = camera.inner;
         py.detach(|| self.lock_core()?.export_glb(&path, &cam, mode, verts.as_deref())).py_err()
@@ -392,7 +351,7 @@ impl PyModel {
         size: Option<(u32, u32)>,
         threads: Option<usize>,
     ) -> PyResult<Bound<'py, PyArray3<f32>>> {
-        let mode: Mode = mode.parse().py_err()?;
+        let mode = Mode::parse(mode).py_err()?;
         let verts = vertices.map(|v| vec3s(&v, "vertices")).transpose()?;
         let cam = camera.inner;
         let (w, h, rgba) =
@@ -409,7 +368,7 @@ impl PyModel {
         vertices: Option<PyReadonlyArray2<'_, f32>>,
         threads: Option<usize>,
     ) -> PyResult<(f64, f32)> {
-        let mode: Mode = mode.parse().py_err()?;
+        let mode = Mode::parse(mode).py_err()?;
         let verts = vertices.map(|v| vec3s(&v, "vertices")).transpose()?;
         let cam = camera.inner;
         py.detach(|| self.lock_core()?.refill(&cam, mode, verts.as_deref(), threads)).py_err()
@@ -417,7 +376,7 @@ impl PyModel {
     /// Resolves every layer for `mode` now.
     #[pyo3(signature = (mode, threads=None))]
     fn prepare(&self, py: Python<'_>, mode: &str, threads: Option<usize>) -> PyResult<()> {
-        let mode: Mode = mode.parse().py_err()?;
+        let mode = Mode::parse(mode).py_err()?;
         py.detach(|| self.lock_core()?.prepare(mode, threads)).py_err()
     }
     /// Draws the last texture refilled from `camera`.

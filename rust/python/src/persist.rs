@@ -8,7 +8,7 @@ use pyo3::prelude::*;
 use pyo3::types::PyDict;
 use std::path::PathBuf;
 use vdtex_core::model::Model;
-use vdtex_core::view::ViewKind;
+use vdtex_core::names::Named;
 
 fn locked(model: &PyModel) -> vdtex_core::Result<std::sync::RwLockReadGuard<'_, Model>> {
     model.inner.read().map_err(|_| vdtex_core::Error::Value("model lock poisoned".into()))
@@ -32,44 +32,15 @@ pub fn load_model(py: Python<'_>, path: PathBuf) -> PyResult<(PyModel, PySurface
 }
 
 /// What a `.vdt` file keeps besides the pyramids, for a saved or a loaded model: `path` (the
-/// file a model was loaded from, else None), `hemisphere`, `supersample`, `unseen_color`,
-/// `texels_per_cell` (None = default), `blend_points` [(position, direction, value)], `c_v`,
-/// `c_p` (the overrides, None = default) and `views` [{kind, camera, depth, name,
-/// coverage_color, extreme}].
+/// file a model was loaded from, else None), `settings` (name → value), `blend_points`
+/// [(position, direction, value)], `c_v`, `c_p` (the overrides, None = default) and `views`
+/// [{kind, camera, depth, name, coverage_color, extreme}].
 #[pyfunction]
 pub fn saved_info<'py>(py: Python<'py>, model: &PyModel) -> PyResult<Bound<'py, PyDict>> {
     let m = locked(model).py_err()?;
     let d = PyDict::new(py);
     d.set_item("path", m.loaded().map(|l| l.path.clone()))?;
-    let s = m.settings();
-    d.set_item("hemisphere", s.hemisphere)?;
-    d.set_item("supersample", s.supersample)?;
-    d.set_item("unseen_color", (s.unseen_color[0], s.unseen_color[1], s.unseen_color[2]))?;
-    d.set_item("texels_per_cell", s.texels_per_cell)?;
-    d.set_item("lod_bias", s.lod_bias)?;
-    d.set_item(
-        "dependent_strength",
-        match s.strength {
-            vdtex_core::pyramid::splat::Strength::Normalised => "normalised",
-            vdtex_core::pyramid::splat::Strength::Report => "report",
-        },
-    )?;
-    d.set_item(
-        "weighting",
-        match s.weighting {
-            vdtex_core::pyramid::fill::Weighting::Uniform => "uniform",
-            vdtex_core::pyramid::fill::Weighting::Footprint => "footprint",
-        },
-    )?;
-    d.set_item("dependent_layers", s.dependent_layers)?;
-    d.set_item(
-        "partition",
-        match s.partition {
-            vdtex_core::partition::Rule::Nearest => "nearest",
-            vdtex_core::partition::Rule::Ulr => "ulr",
-            vdtex_core::partition::Rule::Delaunay => "delaunay",
-        },
-    )?;
+    d.set_item("settings", crate::settings::to_dict(py, m.settings())?)?;
     let points: Vec<_> =
         m.blend().points().iter().map(|b| (b.position.to_array(), b.direction.to_array(), b.value)).collect();
     d.set_item("blend_points", points)?;
@@ -79,14 +50,7 @@ pub fn saved_info<'py>(py: Python<'py>, model: &PyModel) -> PyResult<Bound<'py, 
     let views = pyo3::types::PyList::empty(py);
     for v in m.saved_views().py_err()? {
         let e = PyDict::new(py);
-        e.set_item(
-            "kind",
-            match v.kind {
-                ViewKind::Independent => "independent",
-                ViewKind::Dependent => "dependent",
-                ViewKind::Both => "both",
-            },
-        )?;
+        e.set_item("kind", v.kind.as_str())?;
         e.set_item("camera", PyCamera { inner: v.camera })?;
         e.set_item("depth", v.depth)?;
         e.set_item("name", v.name)?;

@@ -241,7 +241,7 @@ impl PySurface {
         let keys: Vec<i64> = c
             .iter()
             .enumerate()
-            .map(|(i, &cell)| vdtex_core::cells::key_at(cell as u32, uv[[i, 0]], uv[[i, 1]], k) as i64)
+            .map(|(i, &cell)| vdtex_core::geometry::cells::key_at(cell as u32, uv[[i, 0]], uv[[i, 1]], k) as i64)
             .collect();
         Ok(keys.into_pyarray(py))
     }

@@ -7,6 +7,7 @@ use numpy::ndarray::Array2;
 use numpy::{IntoPyArray, PyArray1, PyArray2, PyReadonlyArray3};
 use pyo3::prelude::*;
 use std::sync::{Arc, RwLock};
+use vdtex_core::names::Named;
 use vdtex_core::view::{Image, View, ViewKind};
 
 #[pyclass(module = "vdtex._vdtex", name = "View", frozen)]
@@ -45,14 +46,7 @@ fn image_of(a: &Bound<'_, PyAny>) -> PyResult<Image> {
 }
 
 fn kind_of(kind: &str) -> PyResult<ViewKind> {
-    match kind {
-        "independent" => Ok(ViewKind::Independent),
-        "dependent" => Ok(ViewKind::Dependent),
-        "both" => Ok(ViewKind::Both),
-        other => Err(crate::errors::input_err(format!(
-            "kind must be \"independent\", \"dependent\" or \"both\", got {other:?}"
-        ))),
-    }
+    ViewKind::parse(kind).py_err()
 }
 
 impl PyView {
@@ -96,11 +90,7 @@ impl PyView {
     }
     #[getter]
     fn kind(&self) -> PyResult<&'static str> {
-        Ok(match self.read()?.kind() {
-            ViewKind::Independent => "independent",
-            ViewKind::Dependent => "dependent",
-            ViewKind::Both => "both",
-        })
+        Ok(self.read()?.kind().as_str())
     }
     /// The point the view looks at (its optical axis at the mean depth it sees), (3,) float64.
     #[getter]

@@ -6,9 +6,9 @@
 
 use super::context::{Gpu, gpu};
 use super::readback::{Staging, read_texture_with};
-use crate::camera::Camera;
 use crate::error::{Error, Result};
-use crate::surface::Surface;
+use crate::geometry::camera::Camera;
+use crate::geometry::surface::Surface;
 use glam::{DMat4, DVec3, DVec4, Vec4};
 use std::collections::HashMap;
 use std::sync::{Arc, Mutex, OnceLock};

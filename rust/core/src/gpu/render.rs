@@ -5,10 +5,10 @@
 use super::context::{Gpu, gpu};
 use super::raster::clip_from_world;
 use super::readback::{map, read_texture};
-use crate::atlas::Atlas;
-use crate::camera::Camera;
 use crate::error::{Error, Result};
-use crate::surface::{CORNER_UV, Surface};
+use crate::geometry::atlas::Atlas;
+use crate::geometry::camera::Camera;
+use crate::geometry::surface::{CORNER_UV, Surface};
 use glam::DVec3;
 use std::sync::OnceLock;
 

@@ -3,6 +3,7 @@
 //! independent layers and the dependent arrays, as upper bounds from cell counts.
 
 use super::{Model, read};
+use crate::directions::hemisphere;
 use crate::memory::{Estimate, human};
 use crate::pyramid::{dependent_bytes_per_cell, fill};
 use rayon::prelude::*;
@@ -161,7 +162,7 @@ impl Model {
         let biggest = e.items.iter().max_by_key(|i| i.1).map(|i| i.0.as_str()).unwrap_or("");
         let l = self.surface.layers();
         let top = self.dependent_top();
-        let n = self.hemisphere().unwrap_or(self.settings.hemisphere);
+        let n = self.hemisphere().unwrap_or(hemisphere::DEFAULT_SIZE);
         let general = format!(
             "fewer layers (now {l}; each layer less quarters the finest), a smaller lod_bias (now {}) or \
              supersample (now {}; views' caches grow with its square)",

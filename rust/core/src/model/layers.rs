@@ -1,15 +1,16 @@
 //! Layers from the data (`layers="auto"`): the highest layer any view of a capture reaches, from
 //! the cameras alone (before anything is rasterised), capped by memory.
 
-use crate::atlas::{Atlas, default_texels_per_cell_at};
-use crate::camera::Camera;
-use crate::cells::MAX_LAYERS;
 use crate::error::{Error, Result};
-use crate::lod::Lod;
+use crate::geometry::atlas::{Atlas, default_texels_per_cell_at};
+use crate::geometry::camera::Camera;
+use crate::geometry::cells::MAX_LAYERS;
+use crate::geometry::lod::Lod;
+use crate::geometry::surface::Surface;
 use crate::memory::{available, human};
 use crate::pyramid::dependent_bytes_per_cell;
-use crate::recon::camera_depth_to;
-use crate::surface::Surface;
+use crate::settings::{HemisphereSize, Settings};
+use crate::texture::recon::camera_depth_to;
 use rayon::prelude::*;
 
 /// The layers chosen for a capture and why.
@@ -46,25 +47,19 @@ const SHARE_WORTH_A_LAYER: f64 = 0.25;
 
 /// The highest layer views of `cameras` reach: ⌈max depth + lod_bias − 0.25⌉ (views fill the
 /// independent pyramid that far, no finer than the atlas's texels — `texels_per_cell`, or the
-/// default atlas's — where that is shallower than the bias takes them, see [`crate::lod`];
+/// default atlas's — where that is shallower than the bias takes them, see [`crate::geometry::lod`];
 /// dependent data stays at the depth itself; a layer that would get
 /// less than a quarter of the deepest view is left out), at least 1, at most [`MAX_LAYERS`],
 /// lowered while the pyramids could take more than half the memory available (or than
 /// `memory_limit`) next to the views' caches: every cell of the layer-0 cells some camera faces
 /// at the top layer (flood fill reaches them), and below it those or two per id pixel, whichever
 /// is fewer. `surface` is the mesh at any L.
-#[allow(clippy::too_many_arguments)]
-pub fn auto_layers(
-    surface: &Surface,
-    cameras: &[Camera],
-    supersample: u32,
-    lod_bias: f32,
-    texels_per_cell: Option<u32>,
-    hemisphere: u32,
-    dependent: bool,
-    dependent_layers: Option<u32>,
-    memory_limit: Option<u64>,
-) -> Result<LayerChoice> {
+pub fn auto_layers(surface: &Surface, cameras: &[Camera], settings: &Settings, dependent: bool) -> Result<LayerChoice> {
+    let Settings { supersample, lod_bias, texels_per_cell, dependent_layers, memory_limit, .. } = *settings;
+    let hemisphere = match settings.hemisphere {
+        HemisphereSize::Fixed(n) => n,
+        HemisphereSize::Auto => crate::directions::hemisphere::DEFAULT_SIZE, // what "auto" picks without views
+    };
     if cameras.is_empty() {
         return Err(Error::Value("layers=\"auto\" needs at least one camera".into()));
     }

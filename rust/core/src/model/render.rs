@@ -3,16 +3,16 @@
 //! and textured render built on them. All of it is rebuilt lazily after each `build`.
 
 use super::{Model, read};
-use crate::atlas::Atlas;
-use crate::blend::{BlendFunction, BlendPoint};
-use crate::camera::Camera;
 use crate::error::{Error, Result};
-use crate::export::{self, AtlasImage, TexturedMesh};
+use crate::files::export::{self, AtlasImage, TexturedMesh};
+use crate::geometry::atlas::Atlas;
+use crate::geometry::camera::Camera;
+use crate::geometry::surface::{CORNER_UV, Surface};
 use crate::gpu::render::Scene;
 use crate::pyramid::Pyramid;
 use crate::pyramid::fill;
-use crate::recon::{self, Mode, Request, Resolved};
-use crate::surface::{CORNER_UV, Surface};
+use crate::texture::blend::{BlendFunction, BlendPoint};
+use crate::texture::recon::{self, Mode, Request, Resolved};
 use glam::Vec3;
 use std::path::{Path, PathBuf};
 use std::sync::{Arc, Mutex, OnceLock};
@@ -169,11 +169,11 @@ impl Model {
         let base: Vec<fill::BaseWeights> =
             views.iter().map(|v| fill::BaseWeights::new(&self.surface, v, self.settings.weighting)).collect();
         let layers = self.surface.layers();
-        let lod = crate::lod::Lod::new(0.0, 1);
+        let lod = crate::geometry::lod::Lod::new(0.0, 1);
         let summed =
             fill::accumulate_streamed(&views, &base, Some(&paint), lod, layers, self.surface.num_base_cells())?;
         drop(guards);
-        let independent = super::fill_gaps(&self.surface, summed, false);
+        let independent = crate::pyramid::assemble::fill_gaps(&self.surface, summed, false);
         let p = Arc::new(Pyramid {
             hemisphere: pyramid.hemisphere,
             unseen_color: pyramid.unseen_color,

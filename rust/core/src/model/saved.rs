@@ -1,5 +1,5 @@
 //! A built model as a `.vdt` file (DESIGN.md §8): everything rendering needs, without the views'
-//! images. The container (header, checksum, atomic write) is [`crate::persist`]; the payload is six
+//! images. The container (header, checksum, atomic write) is [`crate::files::persist`]; the payload is six
 //! sections, in this order:
 //!
 //! * `SETT` settings: hemisphere n (u32), supersample (u32), unseen colour (3 f32), texels per
@@ -26,17 +26,18 @@
 //! A loaded model is render-only: it has no views, `build` does nothing, adding or removing
 //! views is an error.
 
-use super::{Model, Settings, read};
-use crate::blend::BlendPoint;
-use crate::camera::Camera;
+use super::{Model, read};
+use crate::directions::partition::Rule;
 use crate::error::{Error, Result};
-use crate::mesh::{Mesh, MeshReport};
-use crate::partition::Rule;
-use crate::persist::{self, Decoder, Encoder};
+use crate::files::persist::{self, Decoder, Encoder};
+use crate::geometry::camera::Camera;
+use crate::geometry::mesh::{Mesh, MeshReport};
+use crate::geometry::surface::Surface;
 use crate::pyramid::fill::Weighting;
 use crate::pyramid::splat::Strength;
 use crate::pyramid::{DependentLayer, IndependentLayer, Pyramid, provenance};
-use crate::surface::Surface;
+use crate::settings::{HemisphereSize, Settings};
+use crate::texture::blend::BlendPoint;
 use crate::view::ViewKind;
 use glam::{DVec3, Vec3};
 use std::io;
@@ -141,7 +142,10 @@ impl Model {
             let mut model = Model::new(surface.clone(), settings).map_err(|e| d.corrupt(e))?;
             model.layers_note = note;
             // "auto" was resolved at the build: the pyramid says which n.
-            let n = (settings.hemisphere != super::AUTO_HEMISPHERE).then_some(settings.hemisphere);
+            let n = match settings.hemisphere {
+                HemisphereSize::Fixed(n) => Some(n),
+                HemisphereSize::Auto => None,
+            };
             let pyramid = d.section(*b"PYRM", |d| read_pyramid(d, &surface, n, "pyramid"))?;
             let coverage =
                 d.section(*b"COVR", |d| read_pyramid(d, &surface, Some(pyramid.hemisphere), "coverage pyramid"))?;
@@ -212,12 +216,15 @@ fn inconsistent(what: &str) -> io::Error {
 }
 
 fn write_settings(e: &mut Encoder<'_>, s: &Settings) -> io::Result<()> {
-    e.u32(s.hemisphere)?;
+    e.u32(match s.hemisphere {
+        HemisphereSize::Auto => 0, // the file's "auto"
+        HemisphereSize::Fixed(n) => n,
+    })?;
     e.u32(s.supersample)?;
     e.slice(&s.unseen_color)?;
     e.u32(s.texels_per_cell.unwrap_or(0))?;
     e.f32(s.lod_bias)?;
-    e.u8(match s.strength {
+    e.u8(match s.dependent_strength {
         Strength::Normalised => 0,
         Strength::Report => 1,
     })?;
@@ -257,12 +264,12 @@ fn read_settings(d: &mut Decoder<'_>) -> Result<Settings> {
         x => return Err(d.corrupt(format!("settings: partition {x}, expected 0, 1 or 2"))),
     };
     let s = Settings {
-        hemisphere,
+        hemisphere: if hemisphere == 0 { HemisphereSize::Auto } else { HemisphereSize::Fixed(hemisphere) },
         supersample,
         unseen_color: [unseen[0], unseen[1], unseen[2]],
         texels_per_cell: (t != 0).then_some(t),
         lod_bias,
-        strength,
+        dependent_strength: strength,
         weighting,
         dependent_layers: (top != u32::MAX).then_some(top),
         memory_limit: None,
@@ -348,7 +355,7 @@ fn read_pyramid(d: &mut Decoder<'_>, surface: &Surface, n: Option<u32>, what: &s
         Some(n) if hemisphere != n => {
             return Err(d.corrupt(format!("{what}: hemisphere {hemisphere}, the settings say {n}")));
         }
-        _ if !crate::hemisphere::SIZE_RANGE.contains(&hemisphere) => {
+        _ if !crate::directions::hemisphere::SIZE_RANGE.contains(&hemisphere) => {
             return Err(d.corrupt(format!("{what}: hemisphere {hemisphere}, expected 2..=32")));
         }
         _ => {}
@@ -508,7 +515,7 @@ fn read_views(d: &mut Decoder<'_>) -> Result<Vec<SavedView>> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::recon::Mode;
+    use crate::texture::recon::Mode;
 
     #[test]
     fn a_model_without_views_round_trips_and_is_render_only() {
@@ -516,14 +523,14 @@ mod tests {
         std::fs::create_dir_all(&dir).unwrap();
         let path = dir.join("m.vdt");
         let settings = Settings {
-            hemisphere: 4,
+            hemisphere: crate::settings::HemisphereSize::Fixed(4),
             unseen_color: [0.2, 0.3, 0.4],
             texels_per_cell: Some(4),
             lod_bias: 0.5,
             dependent_layers: Some(2),
             ..Settings::default()
         };
-        let mut m = Model::new(Arc::new(crate::surface::tests::cube()), settings).unwrap();
+        let mut m = Model::new(Arc::new(crate::geometry::surface::tests::cube()), settings).unwrap();
         assert!(matches!(m.save(&path), Err(Error::Value(e)) if e.contains("call model.build()")));
         m.build(&mut |_, _, _| {}).unwrap();
         let bp = BlendPoint::new(Vec3::new(0.0, 0.0, 3.0), Vec3::new(0.0, 0.1, -1.0), 0.7).unwrap();

@@ -3,16 +3,13 @@
 //! to the hemisphere arrays of the dependent one ([`super::splat`]). Beyond the report, a view's
 //! cells can also be weighted by how well it sees them ([`Weighting::Footprint`]).
 
-use super::{Cursor, IndependentLayer, concat_owned, provenance};
+use super::{Cursor, Entries, IndependentLayer, concat_owned, provenance};
 use crate::error::Result;
-use crate::lod::Lod;
-use crate::surface::Surface;
+use crate::geometry::lod::Lod;
+use crate::geometry::surface::Surface;
 use crate::view::View;
 use glam::Vec2;
 use rayon::prelude::*;
-
-/// One view's weighted colours at one layer: (key, [w·m·r, w·m·g, w·m·b, w·m]) in key order.
-pub type Entries = Vec<(u64, [f32; 4])>;
 
 /// A view's entries at one layer: (layer, entries).
 pub type IndependentPart = (u32, Entries);
@@ -44,15 +41,10 @@ pub enum Weighting {
     Footprint,
 }
 
-impl std::str::FromStr for Weighting {
-    type Err = crate::error::Error;
-    fn from_str(s: &str) -> Result<Weighting> {
-        match s {
-            "uniform" => Ok(Weighting::Uniform),
-            "footprint" => Ok(Weighting::Footprint),
-            _ => Err(crate::error::Error::Value(format!("weighting must be \"uniform\" or \"footprint\", got {s:?}"))),
-        }
-    }
+impl crate::names::Named for Weighting {
+    const PARAMETER: &'static str = "weighting";
+    const NAMES: &'static [(&'static str, Weighting)] =
+        &[("footprint", Weighting::Footprint), ("uniform", Weighting::Uniform)];
 }
 
 /// Per layer-0 cell a view sees, the weight of its pixels there (1 for uniform weighting): the
@@ -294,7 +286,7 @@ fn add_into(
         let mut cuts: Vec<usize> = (0..chunks.len()).map(|c| at(chunks.first_key(c, l), k)).collect();
         cuts[0] = 0;
         cuts.push(buf.len());
-        for (c, piece) in super::update::split_at_cuts(buf, &cuts).into_iter().enumerate() {
+        for (c, piece) in super::split_at_cuts(buf, &cuts).into_iter().enumerate() {
             pieces[c].push((cuts[c], piece));
         }
     }

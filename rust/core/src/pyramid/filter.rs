@@ -5,8 +5,8 @@
 
 use super::flood::{sort_dependent, sort_independent};
 use super::{Arrays, DependentLayer, IndependentLayer, cell_area, cell_frame, provenance};
-use crate::hemisphere::{Taps, lookups, resample};
-use crate::surface::Surface;
+use crate::directions::hemisphere::{Taps, lookups, resample};
+use crate::geometry::surface::Surface;
 use glam::Vec4;
 use half::f16;
 use half::slice::{HalfBitsSliceExt, HalfFloatSliceExt};
@@ -324,7 +324,7 @@ fn stored(layer: &DependentLayer, i: usize) -> impl Iterator<Item = usize> + '_ 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::surface::tests::cube;
+    use crate::geometry::surface::tests::cube;
 
     #[test]
     fn filtering_a_fully_covered_layer_preserves_the_area_weighted_mean() {
@@ -367,8 +367,8 @@ mod tests {
     #[test]
     fn agreeing_takes_the_childrens_mean_only_where_all_four_hold() {
         let s = cube();
-        let (k, p) = (1u32, crate::cells::key(2, 1, 1, 1));
-        let other = crate::cells::key(2, 0, 0, 1);
+        let (k, p) = (1u32, crate::geometry::cells::key(2, 1, 1, 1));
+        let other = crate::geometry::cells::key(2, 0, 0, 1);
         let mut fine = IndependentLayer::default();
         for q in 0..4u64 {
             fine.keys.push((p << 2) | q);
@@ -409,7 +409,7 @@ mod tests {
     fn dependent_filtering_shows_independent_colour_where_no_child_has_weight() {
         let s = cube();
         let n = 2;
-        let child = crate::cells::key(2, 1, 1, 2);
+        let child = crate::geometry::cells::key(2, 1, 1, 2);
         // The child has weight only in element 0.
         let mut arr = vec![[0.0f32; 4]; 4];
         arr[0] = [1.0, 0.0, 0.0, 1.0];

@@ -3,8 +3,8 @@
 //! layer-0 cell (2^(L−1) cells) at the finest layer, one cell below.
 
 use super::{Arrays, CellSet, DependentLayer, IndependentLayer, cell_frame, provenance};
-use crate::hemisphere::resample;
-use crate::surface::Surface;
+use crate::directions::hemisphere::resample;
+use crate::geometry::surface::Surface;
 use rayon::prelude::*;
 
 /// How many rings flood fill reaches at layer k of L.
@@ -210,7 +210,7 @@ pub(super) fn sort_dependent(layer: &mut DependentLayer, starts: &[usize]) {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::surface::tests::cube;
+    use crate::geometry::surface::tests::cube;
     use rustc_hash::FxHashMap as HashMap;
 
     /// BFS distance in cell steps from `seed` at layer k.
@@ -244,7 +244,7 @@ mod tests {
         let rings = flood_rings(l, l);
         assert_eq!(rings, 4);
         assert_eq!(flood_rings(1, l), 1);
-        let seed = crate::cells::key(1, 3, 3, l);
+        let seed = crate::geometry::cells::key(1, 3, 3, l);
         let mut layer = IndependentLayer {
             keys: vec![seed],
             rgb: vec![[1.0, 0.5, 0.25]],
@@ -259,7 +259,7 @@ mod tests {
         assert!(layer.keys.windows(2).all(|w| w[0] < w[1]));
         // Everything flooded from one cell carries its colour, and crossed onto other faces.
         assert!(layer.rgb.iter().all(|c| *c == [1.0, 0.5, 0.25]));
-        assert!(layer.keys.iter().any(|&k| crate::cells::unkey(k, l).0 != 1));
+        assert!(layer.keys.iter().any(|&k| crate::geometry::cells::unkey(k, l).0 != 1));
         let i = layer.find(seed).unwrap();
         assert_eq!(layer.provenance[i], provenance::VIEW);
         assert_eq!(layer.provenance.iter().filter(|&&p| p == provenance::FLOOD).count(), layer.len() - 1);
@@ -269,7 +269,7 @@ mod tests {
     fn dependent_flood_resamples_into_each_cells_frame() {
         let s = cube();
         let n = 4;
-        let seed = crate::cells::key(0, 0, 0, 1);
+        let seed = crate::geometry::cells::key(0, 0, 0, 1);
         // A constant array stays constant whatever the frames.
         let mut layer = DependentLayer::new(n);
         layer.push(seed, &[[0.3, 0.6, 0.9, 1.0]; 16], provenance::VIEW);

@@ -11,9 +11,8 @@
 //! between seen ones: at a silhouette or an occlusion the cells beyond have seen cells on one
 //! side alone. One pass, from the view's own entries (no chains of filled cells).
 
-use super::fill::Entries;
-use super::{cell_frame, centre_uv};
-use crate::surface::Surface;
+use super::{Entries, cell_frame, centre_uv};
+use crate::geometry::surface::Surface;
 use glam::DVec3;
 use rayon::prelude::*;
 
@@ -85,7 +84,7 @@ pub fn add_missed(surface: &Surface, eye: DVec3, k: u32, entries: Entries) -> En
 
 /// Whether the cell's centre faces the camera at `eye`.
 fn faces(surface: &Surface, key: u64, k: u32, eye: DVec3) -> bool {
-    let (c, i, j) = crate::cells::unkey(key, k);
+    let (c, i, j) = crate::geometry::cells::unkey(key, k);
     let p = surface.point(c, centre_uv(k, i, j));
     let normal = cell_frame(surface, key, k).normal;
     normal.as_dvec3().dot(eye - p.as_dvec3()) > 0.0
@@ -106,7 +105,7 @@ fn merge(a: Entries, b: Entries) -> Entries {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::surface::tests::cube;
+    use crate::geometry::surface::tests::cube;
 
     #[test]
     fn runs_of_missed_cells_between_seen_ones_are_filled_and_cells_beyond_are_not() {
@@ -114,7 +113,7 @@ mod tests {
         // missed between, a row with four missed between (longer than REACH), a column with two
         // missed between, and cells beyond the seen ones. The camera faces the face from far away.
         let s = cube();
-        let key = |i, j| crate::cells::key(0, i, j, 3);
+        let key = |i, j| crate::geometry::cells::key(0, i, j, 3);
         let e = |v: f32| [v, 0.0, 0.0, 1.0];
         let mut entries: Entries =
             vec![(key(0, 3), e(0.2)), (key(4, 3), e(0.6)), (key(0, 6), e(0.1)), (key(5, 6), e(0.9))];

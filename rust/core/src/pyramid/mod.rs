@@ -8,21 +8,22 @@
 //! still-missing cells ([`filter`]); then bottom-up, cells still missing take the upsampled value
 //! ([`upsample`]). Every cell records its [`provenance`].
 
+pub mod assemble;
 pub mod dependent;
 pub mod fill;
 pub mod filter;
 pub mod flood;
 pub mod missed;
-pub mod repaint;
-pub mod resplat;
+pub mod reimage;
 pub mod splat;
-pub mod terms;
-pub mod update;
 pub mod upsample;
 
-use crate::hemisphere::Frame;
-use crate::surface::Surface;
+use crate::directions::hemisphere::Frame;
+use crate::geometry::surface::Surface;
 use glam::Vec2;
+
+/// One view's weighted colours at one layer: (key, [w·m·r, w·m·g, w·m·b, w·m]) in key order.
+pub type Entries = Vec<(u64, [f32; 4])>;
 
 /// Where a cell's value came from.
 /// An output n² array and two scratch ones, for the per-cell functions of flood fill and
@@ -169,7 +170,7 @@ pub struct Pyramid {
     /// Shared between builds that changed independent views only.
     pub dependent: std::sync::Arc<Vec<DependentLayer>>,
     /// The highest layer that holds hemisphere arrays: finer layers show their independent
-    /// colour plus this layer's dependent offset (see [`crate::recon`]).
+    /// colour plus this layer's dependent offset (see [`crate::texture::recon`]).
     pub dependent_top: u32,
 }
 
@@ -182,14 +183,14 @@ pub fn centre_uv(k: u32, i: u32, j: u32) -> Vec2 {
 
 /// The frame at the centre of a layer-k cell: the frame its hemisphere array is expressed in.
 pub fn cell_frame(surface: &Surface, key: u64, k: u32) -> Frame {
-    let (c, i, j) = crate::cells::unkey(key, k);
+    let (c, i, j) = crate::geometry::cells::unkey(key, k);
     let (normal, tangent) = surface.frame(c, centre_uv(k, i, j));
     Frame { normal, tangent }
 }
 
 /// Area of one layer-k cell (see [`Surface::cell_areas`]).
 pub fn cell_area(surface: &Surface, key: u64, k: u32) -> f32 {
-    let (c, i, j) = crate::cells::unkey(key, k);
+    let (c, i, j) = crate::geometry::cells::unkey(key, k);
     surface.cell_area(c, i, j, k)
 }
 
@@ -206,7 +207,7 @@ impl Pyramid {
         for &p in &self.independent[k as usize].provenance {
             out[p as usize] += 1;
         }
-        let reached = self.independent[0].len() as u64 * crate::cells::cells_per_base(k);
+        let reached = self.independent[0].len() as u64 * crate::geometry::cells::cells_per_base(k);
         let stored: u64 = out.iter().sum();
         out[provenance::UPSAMPLED as usize] = reached - stored;
         out[provenance::UNSEEN as usize] = surface.num_cells(k) - reached;
@@ -218,5 +219,32 @@ impl Pyramid {
         let i: usize = self.independent.iter().map(|l| l.len() * (8 + 12 + 4 + 1)).sum();
         let d: usize = self.dependent.iter().map(DependentLayer::bytes).sum();
         i + d
+    }
+}
+
+/// Cuts `data` at `cuts` (non-decreasing, from 0 to `data.len()`): piece c is
+/// `data[cuts[c]..cuts[c + 1]]`.
+pub(crate) fn split_at_cuts<'a, T>(data: &'a mut [T], cuts: &[usize]) -> Vec<&'a mut [T]> {
+    let mut out = Vec::with_capacity(cuts.len().saturating_sub(1));
+    let mut rest = data;
+    for w in cuts.windows(2) {
+        let (head, tail) = std::mem::take(&mut rest).split_at_mut(w[1] - w[0]);
+        out.push(head);
+        rest = tail;
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn split_at_cuts_gives_consecutive_pieces() {
+        let mut data: Vec<u32> = (0..10).collect();
+        let pieces = split_at_cuts(&mut data, &[0, 3, 3, 10]);
+        let lens: Vec<usize> = pieces.iter().map(|p| p.len()).collect();
+        assert_eq!(lens, vec![3, 0, 7]);
+        assert_eq!(pieces[2][0], 3);
     }
 }

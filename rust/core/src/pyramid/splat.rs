@@ -20,10 +20,10 @@
 use super::dependent::DependentLayer;
 use super::fill::DependentPart;
 use super::{cell_frame, centre_uv, provenance};
-use crate::fade::{FadeCurve, fade};
-use crate::hemisphere::{self, Frame};
-use crate::partition::{GHOST, Partition, Rule};
-use crate::surface::Surface;
+use crate::directions::fade::{FadeCurve, fade};
+use crate::directions::hemisphere::{self, Frame};
+use crate::directions::partition::{GHOST, Partition, Rule};
+use crate::geometry::surface::Surface;
 use glam::{DVec3, Vec2, Vec3};
 use rayon::prelude::*;
 
@@ -36,17 +36,11 @@ pub enum Strength {
     Report,
 }
 
-impl std::str::FromStr for Strength {
-    type Err = crate::error::Error;
-    fn from_str(s: &str) -> crate::error::Result<Strength> {
-        match s {
-            "normalised" | "normalized" => Ok(Strength::Normalised),
-            "report" => Ok(Strength::Report),
-            _ => Err(crate::error::Error::Value(format!(
-                "dependent_strength must be \"normalised\" or \"report\", got {s:?}"
-            ))),
-        }
-    }
+impl crate::names::Named for Strength {
+    const PARAMETER: &'static str = "dependent_strength";
+    const NAMES: &'static [(&'static str, Strength)] =
+        &[("normalised", Strength::Normalised), ("report", Strength::Report)];
+    const ALIASES: &'static [(&'static str, Strength)] = &[("normalized", Strength::Normalised)];
 }
 
 /// Where a dependent view is valid.
@@ -56,7 +50,7 @@ pub enum Validity<'a> {
     Whole,
     /// Extreme points (camera positions, in order) and a fade curve (§5, Fig. 2).
     Polygon(&'a [DVec3], &'a FadeCurve),
-    /// One of the views whose fades are the partition of unity of [`crate::partition`].
+    /// One of the views whose fades are the partition of unity of [`crate::directions::partition`].
     Partition,
 }
 
@@ -340,7 +334,7 @@ fn splat_cell(
     scratch: &mut Scratch,
     tape: &mut impl Tape,
 ) {
-    let (c, ci, cj) = crate::cells::unkey(key, k);
+    let (c, ci, cj) = crate::geometry::cells::unkey(key, k);
     let p = surface.point(c, centre_uv(k, ci, cj));
     let frame = cell_frame(surface, key, k);
     scratch.acc.iter_mut().for_each(|a| *a = ([0.0; 3], 0.0, 0.0));

@@ -4,7 +4,7 @@
 //! layer-0 ancestor has no data at all are unseen.
 
 use super::{Cursor, IndependentLayer, provenance};
-use crate::surface::Surface;
+use crate::geometry::surface::Surface;
 use rayon::prelude::*;
 use rustc_hash::FxHashMap as HashMap;
 
@@ -13,7 +13,7 @@ use rustc_hash::FxHashMap as HashMap;
 /// 1/16 (shared between the two candidates at irregular corners, dropped where it coincides with
 /// a side neighbour, as at valence-3 corners).
 pub fn hat_parents(surface: &Surface, key: u64, k: u32) -> HatParents {
-    let (_, i, j) = crate::cells::unkey(key, k);
+    let (_, i, j) = crate::geometry::cells::unkey(key, k);
     let parent = key >> 2;
     let du = if i % 2 == 0 { 2u8 } else { 0 };
     let dv = if j % 2 == 0 { 3u8 } else { 1 };
@@ -239,7 +239,7 @@ pub fn independent_at_sorted(
     let mut below: Vec<Option<[f32; 3]>> = class[0].par_iter().map(|&c| stored_at(0, c)).collect();
     for j in 1..=k {
         let prev = &needed[j as usize - 1];
-        let per_base = crate::cells::cells_per_base(j - 1);
+        let per_base = crate::geometry::cells::cells_per_base(j - 1);
         let chunk = needed[j as usize].len().div_ceil(16 * rayon::current_num_threads()).max(4096);
         let values: Vec<Option<[f32; 3]>> = needed[j as usize]
             .par_chunks(chunk)
@@ -300,7 +300,7 @@ fn classify(keys: &[u64], stored: &[u64], seen: &[u64], j: u32) -> Vec<u32> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::surface::tests::cube;
+    use crate::geometry::surface::tests::cube;
 
     #[test]
     fn sorted_resolution_matches_the_memoised_one() {

@@ -5,8 +5,8 @@
 //! next to them and the filtered cells above them, through lists of each one's sources found
 //! once after a full build.
 
-use super::{Cursor, IndependentLayer, provenance};
-use crate::surface::Surface;
+use crate::geometry::surface::Surface;
+use crate::pyramid::{Cursor, IndependentLayer, provenance, split_at_cuts};
 use rayon::prelude::*;
 use std::ops::Range;
 
@@ -100,19 +100,6 @@ fn store(layer: &mut IndependentLayer, marks: &mut [u8], vals: &[(u32, [f32; 3],
     });
 }
 
-/// Cuts `data` at `cuts` (non-decreasing, from 0 to `data.len()`): piece c is
-/// `data[cuts[c]..cuts[c + 1]]`.
-pub(super) fn split_at_cuts<'a, T>(data: &'a mut [T], cuts: &[usize]) -> Vec<&'a mut [T]> {
-    let mut out = Vec::with_capacity(cuts.len().saturating_sub(1));
-    let mut rest = data;
-    for w in cuts.windows(2) {
-        let (head, tail) = std::mem::take(&mut rest).split_at_mut(w[1] - w[0]);
-        out.push(head);
-        rest = tail;
-    }
-    out
-}
-
 /// Cuts `data` into the pieces that equal shares of `n` items own, where item i updates
 /// `data[at(i)]` and `at` increases strictly: (items, offset of the piece in `data`, piece), for
 /// writing in parallel without overlap.
@@ -163,7 +150,12 @@ pub fn refill_independent(surface: &Surface, layers: &mut [IndependentLayer], ch
                         view_only.provenance.push(provenance::VIEW);
                     }
                 }
-                super::flood::flood_independent(surface, &mut view_only, kk, super::flood::flood_rings(kk, kk));
+                crate::pyramid::flood::flood_independent(
+                    surface,
+                    &mut view_only,
+                    kk,
+                    crate::pyramid::flood::flood_rings(kk, kk),
+                );
                 *layer = view_only;
                 marks.clear();
                 marks.resize(layer.len(), 1);
@@ -180,7 +172,7 @@ pub fn refill_independent(surface: &Surface, layers: &mut [IndependentLayer], ch
                     for &j in nb.iter().filter(|&&j| j != NONE) {
                         (idx[n], n) = (j as usize, n + 1);
                     }
-                    let (rgb, w) = super::flood::mean(l, &idx[..n]);
+                    let (rgb, w) = crate::pyramid::flood::mean(l, &idx[..n]);
                     (*i, rgb, w)
                 })
                 .collect();
@@ -194,7 +186,8 @@ pub fn refill_independent(surface: &Surface, layers: &mut [IndependentLayer], ch
                 .filter(|(_, ch)| ch.iter().any(|&j| j != NONE && fm[j as usize] != 0))
                 .map(|(i, ch)| {
                     let children = ch.map(|j| (j != NONE).then_some(j as usize));
-                    let (rgb, w) = super::filter::filtered_at(surface, fine, l.keys[*i as usize], kk, children);
+                    let (rgb, w) =
+                        crate::pyramid::filter::filtered_at(surface, fine, l.keys[*i as usize], kk, children);
                     (*i, rgb, w)
                 })
                 .collect();
@@ -207,15 +200,6 @@ pub fn refill_independent(surface: &Surface, layers: &mut [IndependentLayer], ch
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn split_at_cuts_gives_consecutive_pieces() {
-        let mut data: Vec<u32> = (0..10).collect();
-        let pieces = split_at_cuts(&mut data, &[0, 3, 3, 10]);
-        let lens: Vec<usize> = pieces.iter().map(|p| p.len()).collect();
-        assert_eq!(lens, vec![3, 0, 7]);
-        assert_eq!(pieces[2][0], 3);
-    }
 
     #[test]
     fn split_sorted_gives_every_item_its_own_element() {

@@ -17,7 +17,7 @@
 //! lie in memory (no per-element framing), their lengths before them.
 //!
 //! Writing streams through a 1 MiB buffer into a temporary file that is synced and renamed over
-//! the target ([`crate::safe_write::write_atomically`]): the payload is never held twice. Reading first
+//! the target ([`crate::files::safe_write::write_atomically`]): the payload is never held twice. Reading first
 //! checks the header, the length and the checksum in one streamed pass, then decodes; every length
 //! read from the file is checked against the bytes that remain before anything is allocated.
 
@@ -280,7 +280,7 @@ pub fn write_file(path: &Path, payload: impl Fn(&mut Encoder<'_>) -> io::Result<
     }
     let io_err = Error::io(path);
     let len = measure(&payload).map_err(io_err)?;
-    crate::safe_write::write_atomically(path, |file| {
+    crate::files::safe_write::write_atomically(path, |file| {
         let write = || -> io::Result<()> {
             let mut buf = BufWriter::with_capacity(BUFFER, file);
             buf.write_all(&header(VERSION, len))?;

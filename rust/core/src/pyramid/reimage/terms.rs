@@ -12,13 +12,13 @@
 //! They hold while every other view's contribution and the layer's cells are what they were:
 //! the model drops them at any build that is not a re-image of this view alone.
 
-use super::DependentLayer;
-use super::fill::DependentPart;
-use super::filter::Refilter;
-use super::provenance;
-use super::splat::{self, SplatView, Strength, Tape};
-use crate::partition::Rule;
-use crate::surface::Surface;
+use crate::directions::partition::Rule;
+use crate::geometry::surface::Surface;
+use crate::pyramid::DependentLayer;
+use crate::pyramid::fill::DependentPart;
+use crate::pyramid::filter::Refilter;
+use crate::pyramid::provenance;
+use crate::pyramid::splat::{self, SplatView, Strength, Tape};
 use half::f16;
 use half::slice::{HalfBitsSliceExt, HalfFloatSliceExt};
 use rayon::prelude::*;
@@ -118,7 +118,7 @@ impl ViewTerms {
     pub fn estimate(layer: &DependentLayer, part: &DependentPart) -> u64 {
         let elements: u64 =
             part.entries.iter().filter_map(|e| layer.find(e.0)).map(|i| layer.start[i + 1] - layer.start[i]).sum();
-        let lookup = std::mem::size_of::<crate::hemisphere::Taps>() as u64;
+        let lookup = std::mem::size_of::<crate::directions::hemisphere::Taps>() as u64;
         elements * (std::mem::size_of::<Term>() as u64 + 4 + 2 * 12 + lookup) + part.entries.len() as u64 * 8
     }
 

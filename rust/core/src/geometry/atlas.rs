@@ -4,9 +4,9 @@
 //! camera: each texel's surface site, and per layer the hat taps (cells and weights) that
 //! reconstruct a value there — computed once per layer and reused for every frame.
 
-use crate::cells;
 use crate::error::{Error, Result};
-use crate::surface::Surface;
+use crate::geometry::cells;
+use crate::geometry::surface::Surface;
 use glam::{Vec2, Vec3};
 use rayon::prelude::*;
 use std::sync::OnceLock;
@@ -268,7 +268,7 @@ fn taps(surface: &Surface, sites: &[Site], k: u32) -> Taps {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::surface::tests::cube;
+    use crate::geometry::surface::tests::cube;
 
     #[test]
     fn hat_weights_are_a_partition_of_unity_and_bilinear_inside_a_chart() {

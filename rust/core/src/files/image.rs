@@ -2,7 +2,7 @@
 //! OpenEXR files through the `exr` crate.
 
 use crate::error::{Error, Result};
-use crate::safe_write::write_atomically;
+use crate::files::safe_write::write_atomically;
 use std::path::Path;
 
 /// A decoded image: 8- or 16-bit samples, 1–4 channels, row-major, top row first.

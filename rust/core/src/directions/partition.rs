@@ -52,18 +52,10 @@ pub enum Rule {
     Delaunay,
 }
 
-impl std::str::FromStr for Rule {
-    type Err = crate::error::Error;
-    fn from_str(s: &str) -> crate::error::Result<Rule> {
-        match s {
-            "nearest" => Ok(Rule::Nearest),
-            "ulr" => Ok(Rule::Ulr),
-            "delaunay" => Ok(Rule::Delaunay),
-            _ => Err(crate::error::Error::Value(format!(
-                "partition must be \"nearest\", \"ulr\" or \"delaunay\", got {s:?}"
-            ))),
-        }
-    }
+impl crate::names::Named for Rule {
+    const PARAMETER: &'static str = "partition";
+    const NAMES: &'static [(&'static str, Rule)] =
+        &[("nearest", Rule::Nearest), ("ulr", Rule::Ulr), ("delaunay", Rule::Delaunay)];
 }
 
 /// The partition of unity of one cell.

@@ -12,13 +12,13 @@ from typing import Any
 
 import numpy as np
 import pytest
+from conftest import DATA
 
 from vdtex import FormatError
 from vdtex.image import read_image
 from vdtex.io import Distortion, MissingImageWarning, ViewRecord, read_colmap, read_transforms
 from vdtex.io.transforms import _image_size
 
-DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data"
 S = math.sqrt(0.5)
 R_A = np.array([[0.0, 0, 1], [0, 1, 0], [-1, 0, 0]])  # 90° about y: the quaternion (S, 0, S, 0)
 T_A = np.array([0.5, -1, 6])
@@ -54,7 +54,7 @@ def c2w_opengl(R: np.ndarray, t: np.ndarray) -> list[list[float]]:
     return m.tolist()
 
 
-# The COLMAP model of tests/test_io_colmap.py: a.png is PINHOLE (100, 120, 8, 6) seen from R_A,
+# The COLMAP model of tests/io/io_helpers.py: a.png is PINHOLE (100, 120, 8, 6) seen from R_A,
 # T_A; b.png SIMPLE_PINHOLE (50, 8.5, 6.5) at identity rotation, t = (0, 0, 5); both 16 x 12.
 CAMERAS_TXT = "1 PINHOLE 16 12 100 120 8 6\n2 SIMPLE_PINHOLE 16 12 50 8.5 6.5\n"
 IMAGES_TXT = f"7 1 0 0 0 0 0 5 2 b.png\n\n3 {S} 0 {S} 0 0.5 -1 6 1 a.png\n\n"

@@ -9,7 +9,7 @@
 //! The bound is exact maths, not a heuristic: a group is ruled out only when no cell in it could
 //! have its bilinear lookup touch a weighted element (see [`Bound::reachable_from`]).
 
-use crate::hemisphere::Frame;
+use crate::directions::hemisphere::Frame;
 use glam::{Vec2, Vec3};
 
 /// Margin on angles (radians) and on element positions (elements), so that float rounding in
@@ -152,7 +152,7 @@ impl Bound {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::hemisphere::{bilinear, to_disk};
+    use crate::directions::hemisphere::{bilinear, to_disk};
 
     /// Do the four taps of the per-cell lookup in `recon` read an element of `mask` (n ≤ 8)?
     /// (Only then can its colour differ from the independent one.)

@@ -6,13 +6,13 @@
 //! of the full build, in its order — so the result equals a build from scratch. A view re-imaged
 //! again replays its recorded terms instead of the splat ([`super::terms`]).
 
-use super::filter::{Refilter, filtered_dependent};
-use super::flood::{flood_neighbours, flood_rings, flooded_dependent};
-use super::splat::{self, SplatView, Strength};
 use super::terms::ViewTerms;
-use super::{Arrays, DependentLayer, provenance};
-use crate::partition::Rule;
-use crate::surface::Surface;
+use crate::directions::partition::Rule;
+use crate::geometry::surface::Surface;
+use crate::pyramid::filter::{Refilter, filtered_dependent};
+use crate::pyramid::flood::{flood_neighbours, flood_rings, flooded_dependent};
+use crate::pyramid::splat::{self, SplatView, Strength};
+use crate::pyramid::{Arrays, DependentLayer, provenance};
 use rayon::prelude::*;
 
 /// Keys splatted together (their dense arrays are held at once).
@@ -187,11 +187,11 @@ fn redo(layer: &mut DependentLayer, keys: &[u64], value: impl Fn(&DependentLayer
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::fade::FadeCurve;
+    use crate::directions::fade::FadeCurve;
+    use crate::geometry::surface::tests::cube;
     use crate::pyramid::fill::DependentPart;
     use crate::pyramid::splat::Validity;
     use crate::pyramid::{cell_frame, centre_uv};
-    use crate::surface::tests::cube;
     use glam::DVec3;
 
     /// A view's entries at layer k: the cells facing `eye`, coloured by `seed`, with mask 1 or
@@ -199,7 +199,7 @@ mod tests {
     fn part(s: &Surface, k: u32, eye: DVec3, seed: f32) -> Vec<DependentPart> {
         let entries = (0..s.num_cells(k))
             .filter_map(|key| {
-                let (c, i, j) = crate::cells::unkey(key, k);
+                let (c, i, j) = crate::geometry::cells::unkey(key, k);
                 let p = s.point(c, centre_uv(k, i, j)).as_dvec3();
                 let facing = (eye - p).dot(cell_frame(s, key, k).normal.as_dvec3()) > 0.0;
                 let m = if key % 7 == 0 { 0.5 } else { 1.0 };
@@ -238,7 +238,7 @@ mod tests {
         }
         let mut parts: Vec<Vec<DependentPart>> = (0..4).map(|i| part(&s, k, eyes[i], 0.3 + i as f32)).collect();
         let mut layers =
-            crate::model::build_dependent(&s, &splat_views(&eyes, &polygon, &curve, &parts), n, top, rules);
+            crate::pyramid::assemble::build_dependent(&s, &splat_views(&eyes, &polygon, &curve, &parts), n, top, rules);
         assert!(layers[k as usize].provenance.contains(&provenance::FLOOD));
         // Each tracked view: its first re-image records its terms, the next ones replay them.
         for v in [1usize, 3] {
@@ -248,7 +248,7 @@ mod tests {
                 let views = splat_views(&eyes, &polygon, &curve, &parts);
                 let mut mode = if step == 0 { Terms::Record(&mut terms) } else { Terms::Apply(&terms) };
                 assert!(resplat(&s, &mut layers, &views, &[v], top, rules, &mut mode), "{v} {step}");
-                let fresh = crate::model::build_dependent(&s, &views, n, top, rules);
+                let fresh = crate::pyramid::assemble::build_dependent(&s, &views, n, top, rules);
                 for kk in 0..=top as usize {
                     assert_eq!(layers[kk], fresh[kk], "view {v}, step {step}, layer {kk}");
                 }
@@ -260,7 +260,13 @@ mod tests {
             let views = splat_views(&eyes, &polygon, &curve, &parts);
             assert!(!resplat(&s, &mut layers, &views, &[v], top, rules, &mut Terms::Apply(&terms)));
             parts[v] = part(&s, k, eyes[v], 10.0 + v as f32);
-            layers = crate::model::build_dependent(&s, &splat_views(&eyes, &polygon, &curve, &parts), n, top, rules);
+            layers = crate::pyramid::assemble::build_dependent(
+                &s,
+                &splat_views(&eyes, &polygon, &curve, &parts),
+                n,
+                top,
+                rules,
+            );
         }
     }
 }

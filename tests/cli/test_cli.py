@@ -277,7 +277,7 @@ def test_build_prints_held_out_views_and_is_quiet_with_q(
     code, out, err = run(capsys, "build", *capture_args(scene), "--layers", "2", "--holdout", "4", "-o", path)
     assert code == 0, err
     assert "held out 2 of 8 views (index % 4 == 0): 000.png, 004.png" in out
-    assert f"wrote {path}" in out and "6 views (6 independent, 0 dependent)" in out
+    assert f"wrote {path}" in out and "6 views (6 independent)" in out
     assert "adding views" in err and "6/6" in err and "100%" in err
     assert path.is_file()
     code, out, err = run(capsys, "-q", "build", *capture_args(scene, masks=False), "--layers", "2", "-o", path)
@@ -288,7 +288,7 @@ def test_info(capsys: pytest.CaptureFixture[str], model_file: Path) -> None:
     code, out, err = run(capsys, "info", model_file)
     assert code == 0, err
     assert "layers 0..3" in out
-    assert "views     8 (6 independent, 2 both)" in out
+    assert "views     8 views (6 independent, 2 both)" in out
     assert "layers    hemisphere arrays up to layer" in out  # why the layers are what they are
     assert "002.png" in out and "005.png" in out
     rows = [line.split() for line in out.splitlines() if line.strip()[:1].isdigit() and "%" in line]

@@ -5,9 +5,9 @@
 //! two triangles split along its (0,0)–(1,1) diagonal with (u, v) linear on each; the rasteriser and
 //! the texel→surface map use this same mapping, so they agree exactly.
 
-use crate::cells;
 use crate::error::{Error, Result};
-use crate::mesh::{Mesh, MeshReport, newell_normal};
+use crate::geometry::cells;
+use crate::geometry::mesh::{Mesh, MeshReport, newell_normal};
 use glam::{Vec2, Vec3};
 use rayon::prelude::*;
 use std::collections::HashMap;

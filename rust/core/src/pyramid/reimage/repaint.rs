@@ -6,11 +6,10 @@
 //! What depends on those cells (flood and filtered cells) is redone by
 //! [`super::update::refill_independent`] from the marks left here.
 
-use super::fill::{BaseLookup, BaseWeights, IndependentPart, Sums, colour, entry};
-use super::update::split_at_cuts;
-use super::{Cursor, IndependentLayer, concat};
 use crate::error::Result;
-use crate::lod::Lod;
+use crate::geometry::lod::Lod;
+use crate::pyramid::fill::{BaseLookup, BaseWeights, IndependentPart, Sums, colour, entry};
+use crate::pyramid::{Cursor, IndependentLayer, concat, split_at_cuts};
 use crate::view::View;
 use rayon::prelude::*;
 
@@ -120,7 +119,7 @@ pub fn repaint(
     layers: &mut [IndependentLayer],
     marks: &mut [Vec<u8>],
 ) -> Result<Option<Vec<usize>>> {
-    let shares = super::fill::independent_shares(view, lod);
+    let shares = crate::pyramid::fill::independent_shares(view, lod);
     let ks: Vec<u32> = shares.iter().map(|s| s.0).collect();
     let in_range = |k: u32| (k as usize) < sums.len().min(layers.len()).min(marks.len());
     if part.len() != ks.len() || slots.layers.len() != ks.len() || part.iter().zip(&ks).any(|(p, &k)| p.0 != k) {

@@ -5,20 +5,20 @@
 //!
 //! The cost per frame is a flat pass over the texels with ≤ 8 taps each: it depends on the atlas
 //! size, not on how many views went into the pyramids. Everything camera-independent — the taps
-//! ([`crate::atlas`]), the per-tap cell values and each texel's independent colour per layer
+//! ([`crate::geometry::atlas`]), the per-tap cell values and each texel's independent colour per layer
 //! ([`Resolved`]) — is computed once. Per frame, only cells whose hemisphere array the camera can
-//! reach are looked up ([`crate::cull`] rules out whole groups of cells at once), and tiles that
+//! reach are looked up ([`crate::directions::cull`] rules out whole groups of cells at once), and tiles that
 //! tap none of them copy their independent colours: the cost follows how much of the surface
 //! shows dependent data to this camera.
 
-use crate::atlas::{Atlas, TexelGeometry};
-use crate::camera::Camera;
-use crate::cull::{self, Bound};
+use crate::directions::cull::{self, Bound};
+use crate::directions::hemisphere::{self, Frame};
 use crate::error::{Error, Result};
-use crate::hemisphere::{self, Frame};
-use crate::lod::Lod;
+use crate::geometry::atlas::{Atlas, TexelGeometry};
+use crate::geometry::camera::Camera;
+use crate::geometry::lod::Lod;
+use crate::geometry::surface::Surface;
 use crate::pyramid::{DependentLayer, Pyramid, cell_frame, upsample::independent_at_sorted};
-use crate::surface::Surface;
 use glam::Vec3;
 use rayon::prelude::*;
 use std::sync::OnceLock;
@@ -35,19 +35,14 @@ pub enum Mode {
     Coverage,
 }
 
-impl std::str::FromStr for Mode {
-    type Err = Error;
-    fn from_str(s: &str) -> Result<Mode> {
-        match s {
-            "full" => Ok(Mode::Full),
-            "independent" => Ok(Mode::Independent),
-            "dependent" => Ok(Mode::Dependent),
-            "coverage" => Ok(Mode::Coverage),
-            _ => Err(Error::Value(format!(
-                "mode must be \"full\", \"independent\", \"dependent\" or \"coverage\", got {s:?}"
-            ))),
-        }
-    }
+impl crate::names::Named for Mode {
+    const PARAMETER: &'static str = "mode";
+    const NAMES: &'static [(&'static str, Mode)] = &[
+        ("full", Mode::Full),
+        ("independent", Mode::Independent),
+        ("dependent", Mode::Dependent),
+        ("coverage", Mode::Coverage),
+    ];
 }
 
 const NO_DEPENDENT: u32 = u32::MAX;
@@ -105,7 +100,7 @@ const GROUP_DEPTH: u32 = 3;
 
 /// Frame and centre of a layer-k cell on `surface`.
 fn frame_and_centre(surface: &Surface, key: u64, k: u32) -> (Frame, Vec3) {
-    let (c, i, j) = crate::cells::unkey(key, k);
+    let (c, i, j) = crate::geometry::cells::unkey(key, k);
     (cell_frame(surface, key, k), surface.point(c, crate::pyramid::centre_uv(k, i, j)))
 }
 
@@ -303,7 +298,7 @@ pub fn camera_depth(
 }
 
 /// [`camera_depth`] clamped to [0, `layers`] instead of the surface's L (up to
-/// [`crate::cells::MAX_LAYERS`]): what a view's depth would be on a surface with more layers.
+/// [`crate::geometry::cells::MAX_LAYERS`]): what a view's depth would be on a surface with more layers.
 pub fn camera_depth_to(
     atlas: &Atlas,
     surface: &Surface,
@@ -312,7 +307,7 @@ pub fn camera_depth_to(
     supersample: u32,
     layers: u32,
 ) -> Option<f64> {
-    let layers = layers.min(crate::cells::MAX_LAYERS);
+    let layers = layers.min(crate::geometry::cells::MAX_LAYERS);
     // An even subsample of the texels (about 100 per layer-0 cell on small surfaces).
     let stride = (atlas.num_texels() / 16384).max(1);
     let c = camera.position();
@@ -323,10 +318,10 @@ pub fn camera_depth_to(
     // threads (a fold/reduce splits where work stealing happens to, changing the last bits).
     const RUN: usize = 1024;
     let samples = atlas.num_texels().div_ceil(stride);
-    let partial: Vec<(f64, [f64; crate::cells::MAX_LAYERS as usize + 1], usize)> = (0..samples.div_ceil(RUN))
+    let partial: Vec<(f64, [f64; crate::geometry::cells::MAX_LAYERS as usize + 1], usize)> = (0..samples.div_ceil(RUN))
         .into_par_iter()
         .map(|r| {
-            let (mut sum, mut vis, mut n) = (0.0f64, [0.0f64; crate::cells::MAX_LAYERS as usize + 1], 0usize);
+            let (mut sum, mut vis, mut n) = (0.0f64, [0.0f64; crate::geometry::cells::MAX_LAYERS as usize + 1], 0usize);
             for t in (r * RUN..((r + 1) * RUN).min(samples)).map(|i| i * stride) {
                 let p = geometry.point[t].as_dvec3();
                 let to_cam = c - p;
@@ -347,7 +342,7 @@ pub fn camera_depth_to(
             (sum, vis, n)
         })
         .collect();
-    let (mut sum, mut visible, mut count) = (0.0f64, [0.0f64; crate::cells::MAX_LAYERS as usize + 1], 0usize);
+    let (mut sum, mut visible, mut count) = (0.0f64, [0.0f64; crate::geometry::cells::MAX_LAYERS as usize + 1], 0usize);
     for (s, v, n) in partial {
         sum += s;
         for (x, y) in visible.iter_mut().zip(v) {
@@ -391,7 +386,7 @@ struct FineCell {
 /// the offset that array gives the independent colour for this camera.
 struct Plan<'a> {
     share: f32,
-    taps: &'a crate::atlas::Taps,
+    taps: &'a crate::geometry::atlas::Taps,
     /// Per texel a bit: does it tap a cell with an array? Per tap cell the index into `dep_off`.
     texel_dep: &'a [u64],
     dep: &'a [u32],
@@ -440,13 +435,13 @@ fn bracket(d: f64, top: u32) -> Vec<(u32, f32)> {
 
 /// Where a cell with a hemisphere array looks its array up for a camera at `cam`: the bilinear
 /// taps of the direction from the cell centre to the camera, in the cell's own frame; `None`
-/// when the cell faces away (by more than [`crate::cull::LOOKUP_BELOW`]) or every tap lies outside the weighted extent (it then shows its
+/// when the cell faces away (by more than [`crate::directions::cull::LOOKUP_BELOW`]) or every tap lies outside the weighted extent (it then shows its
 /// independent colour). `from` is the cell centre, or a texel's point where the direction is
 /// taken per texel ([`FINE`]).
 #[inline]
 fn lookup(n: u32, extent: [u8; 4], frame: &Frame, from: Vec3, cam: Vec3) -> Option<[(usize, f32); 4]> {
     let to_cam = cam - from;
-    if frame.normal.dot(to_cam) <= -crate::cull::LOOKUP_BELOW * to_cam.length() {
+    if frame.normal.dot(to_cam) <= -crate::directions::cull::LOOKUP_BELOW * to_cam.length() {
         return None;
     }
     let st = hemisphere::to_disk(frame.to_local(to_cam.normalize_or_zero()));

@@ -4,8 +4,8 @@
 //! [`write_atomically`], so a failed export leaves no half-written file.
 
 use crate::error::{Error, Result};
-use crate::image::to_rgba8;
-use crate::safe_write::write_atomically;
+use crate::files::image::to_rgba8;
+use crate::files::safe_write::write_atomically;
 use glam::{Vec2, Vec3};
 use rayon::prelude::*;
 use std::cell::Cell;

@@ -1,0 +1,218 @@
+//! Building the pyramids from the views (DESIGN.md §4): each view's contributions (its parts) are
+//! made once and cached; a build accumulates them into the independent pyramid, splats the
+//! dependent views into hemisphere arrays and fills the gaps. Only views that are new or changed
+//! are made again; when only images changed, [`super::reimage`] updates the last build instead.
+
+use super::parts::{Cached, Parts};
+use super::reimage::{Changes, Signature};
+use super::{Model, Resolved, read, spacing};
+use crate::directions::partition::Rule;
+use crate::error::Result;
+use crate::pyramid::fill::{self, BaseWeights, IndependentPart};
+use crate::pyramid::reimage::update;
+use crate::pyramid::splat::{SplatView, Strength, Validity};
+use crate::pyramid::{DependentLayer, IndependentLayer, Pyramid, assemble};
+use crate::view::{View, ViewKind};
+use rayon::prelude::*;
+use std::sync::Arc;
+
+/// Build stages reported to a progress callback: (stage, done, total).
+pub type Progress<'a> = &'a mut dyn FnMut(&str, usize, usize);
+
+impl Model {
+    /// Indices of the views whose contributions must be (re)computed: new or re-imaged.
+    pub(super) fn stale(&self) -> Result<Vec<usize>> {
+        let mut out = Vec::new();
+        for (i, mv) in self.views.iter().enumerate() {
+            let g = read(&mv.view)?.generation();
+            if self.cache.get(&mv.id).is_none_or(|c| c.generation != g) {
+                out.push(i);
+            }
+        }
+        Ok(out)
+    }
+
+    /// One view's contributions with this model's settings.
+    pub(super) fn parts_of(&self, v: &View) -> Result<Parts> {
+        let lod = self.lod();
+        // Dependent views fill the layers of their depth itself (see recon::texture).
+        let dependent = |v: &View| fill::dependent_parts(&self.surface, v, 0.0, self.dependent_top());
+        Ok(match v.kind() {
+            ViewKind::Independent => {
+                let base = BaseWeights::new(&self.surface, v, self.settings.weighting);
+                Parts::Independent(fill::independent_parts(v, lod, &base)?)
+            }
+            ViewKind::Dependent => Parts::Dependent(dependent(v)?),
+            // Made when a build needs them (see `build`).
+            ViewKind::Both => Parts::Both(None, dependent(v)?),
+        })
+    }
+
+    /// The contributions of the views at `stale` (indices), made again: in parallel over views
+    /// (each also parallel inside); the results do not depend on the order they finish in.
+    pub(super) fn fresh_parts(&self, stale: &[usize]) -> Result<Vec<(u64, Cached)>> {
+        stale
+            .par_iter()
+            .map(|&i| {
+                let mv = &self.views[i];
+                let v = read(&mv.view)?;
+                Ok((mv.id, Cached { generation: v.generation(), parts: self.parts_of(&v)? }))
+            })
+            .collect()
+    }
+
+    /// Makes again the independent parts of photos (kind `Both`) that the last build dropped.
+    pub(super) fn restore_photo_parts(&mut self) -> Result<()> {
+        let missing: Vec<usize> = (0..self.views.len())
+            .filter(|&i| matches!(self.cache.get(&self.views[i].id).map(|c| &c.parts), Some(Parts::Both(None, _))))
+            .collect();
+        let lod = self.lod();
+        let made: Vec<(u64, Vec<IndependentPart>)> = missing
+            .par_iter()
+            .map(|&i| {
+                let v = read(&self.views[i].view)?;
+                let base = BaseWeights::new(&self.surface, &v, self.settings.weighting);
+                Ok((self.views[i].id, fill::independent_parts(&v, lod, &base)?))
+            })
+            .collect::<Result<_>>()?;
+        for (id, p) in made {
+            if let Some(Cached { parts: Parts::Both(slot, _), .. }) = self.cache.get_mut(&id) {
+                *slot = Some(p);
+            }
+        }
+        Ok(())
+    }
+
+    /// Builds (or updates) the pyramids.
+    pub fn build(&mut self, progress: Progress<'_>) -> Result<Arc<Pyramid>> {
+        if let Some(p) = self.loaded_pyramid() {
+            return Ok(p); // a loaded model is built and has nothing to rebuild from
+        }
+        // Valid only for a re-image of its view alone (put back where nothing changed).
+        let terms = self.reimage.terms.take();
+        let surface = self.surface.clone();
+        let (n, layers) = (self.hemisphere()?, surface.layers());
+        let extremes = self.resolve_extremes()?;
+        let total = self.views.len();
+        let ids: Vec<u64> = self.views.iter().map(|v| v.id).collect();
+        let stale = self.stale()?;
+        let signature = self.dependent_signature(&extremes)?;
+        progress("views", total - stale.len(), total);
+        if let Some(p) = self.pyramid.as_ref().filter(|_| {
+            ids == self.reimage.built_views && stale.is_empty() && signature == self.reimage.built_dependent
+        }) {
+            self.reimage.terms = terms;
+            progress("done", 1, 1);
+            return Ok(p.clone()); // nothing changed since the last build
+        }
+        let changes = Changes { stale: &stale, extremes: &extremes, signature: &signature };
+        if let Some(p) = self.reimage(changes, terms)? {
+            progress("views", total, total);
+            progress("done", 1, 1);
+            return Ok(p);
+        }
+        // The dependent pyramid depends on the dependent views alone (see splat). (Taken after
+        // the in-place updates, which must own it.)
+        let kept_dependent = self.pyramid.as_ref().map(|p| p.dependent.clone());
+        // A failed repaint leaves the views it could not finish stale.
+        let stale = self.stale()?;
+        let dependent_fresh = kept_dependent.is_none() || signature != self.reimage.built_dependent;
+        let (estimate, new) = self.build_estimate(&stale, dependent_fresh)?;
+        // Kept before the check, so a refused build can be looked into (`last_estimate`).
+        let advice = self.lowering_advice(&estimate);
+        self.estimate = estimate;
+        self.estimate.check("this build", new, self.settings.memory_limit, &advice)?;
+        let fresh = self.fresh_parts(&stale)?;
+        progress("views", total, total);
+        self.cache.extend(fresh);
+        progress("independent", 0, 1);
+        let unseen = self.settings.unseen_color;
+        self.pyramid = None;
+        self.reimage.slots.clear();
+        // In-place repaints of independent views need the sums and every view's parts; a model
+        // without such views (a capture of photos) keeps neither: its photos stream through
+        // the accumulation one at a time, their independent parts made for it and dropped.
+        let repaintable = self.views.iter().any(|mv| matches!(self.cache[&mv.id].parts, Parts::Independent(_)));
+        let summed: Vec<IndependentLayer> = if repaintable {
+            self.restore_photo_parts()?;
+            let ind_parts: Vec<&[IndependentPart]> =
+                self.views.iter().filter_map(|mv| self.cache[&mv.id].parts.independent()).collect();
+            self.reimage.sums = fill::accumulate_independent(&ind_parts, layers);
+            self.reimage.sums.iter().map(fill::Sums::to_layer).collect()
+        } else {
+            self.reimage.sums = Vec::new();
+            let guards: Vec<_> = self
+                .views
+                .iter()
+                .filter(|mv| matches!(self.cache[&mv.id].parts, Parts::Both(..)))
+                .map(|mv| read(&mv.view))
+                .collect::<Result<_>>()?;
+            let views: Vec<&View> = guards.iter().map(|g| &**g).collect();
+            let base: Vec<BaseWeights> =
+                views.par_iter().map(|v| BaseWeights::new(&surface, v, self.settings.weighting)).collect();
+            fill::accumulate_streamed(&views, &base, None, self.lod(), layers, surface.num_base_cells())?
+        };
+        for c in self.cache.values_mut() {
+            if let Parts::Both(p, _) = &mut c.parts {
+                *p = None;
+            }
+        }
+        let independent = assemble::fill_gaps(&surface, summed, !repaintable);
+        self.reimage.refill =
+            if repaintable { update::Refill::prepare(&surface, &independent) } else { Default::default() };
+        progress("dependent", 0, 1);
+        let dependent = match kept_dependent.filter(|_| signature == self.reimage.built_dependent) {
+            Some(d) => d,
+            None => self.dependent_pyramid(&extremes)?,
+        };
+        progress("done", 1, 1);
+        self.reimage.built_views = ids;
+        self.reimage.built_dependent = signature;
+        let dependent_top = self.dependent_top();
+        let pyr = Arc::new(Pyramid { hemisphere: n, unseen_color: unseen, independent, dependent, dependent_top });
+        self.set_pyramid(Some(pyr.clone()));
+        Ok(pyr)
+    }
+
+    /// The dependent views as the splat needs them, with their ids.
+    pub(super) fn splat_views<'a>(&'a self, extremes: &'a [Option<Resolved>]) -> Result<Vec<(u64, SplatView<'a>)>> {
+        let mut views = Vec::new();
+        for (mv, ext) in self.views.iter().zip(extremes) {
+            let (Some(ext), Some(parts)) = (ext, self.cache[&mv.id].parts.dependent()) else { continue };
+            let validity = match ext {
+                Resolved::Whole => Validity::Whole,
+                Resolved::Partition => Validity::Partition,
+                Resolved::Polygon(p) => Validity::Polygon(p, &mv.fade),
+            };
+            views.push((mv.id, SplatView { eye: read(&mv.view)?.camera().position(), validity, parts }));
+        }
+        Ok(views)
+    }
+
+    /// The splat's rules: strength, the partition's reach (infinite for a model of one such
+    /// view, which then covers the hemisphere), its rule.
+    pub(super) fn splat_rules(&self) -> Result<(Strength, f32, Rule)> {
+        let eyes = self.partition_eyes()?;
+        let reach = if eyes.len() < 2 { f32::INFINITY } else { spacing(&eyes, self.render.centre().as_dvec3()) };
+        Ok((self.settings.dependent_strength, reach, self.settings.partition))
+    }
+
+    /// The dependent pyramid splatted from the dependent views' cached parts.
+    pub(super) fn dependent_pyramid(&self, extremes: &[Option<Resolved>]) -> Result<Arc<Vec<DependentLayer>>> {
+        let views: Vec<SplatView<'_>> = self.splat_views(extremes)?.into_iter().map(|(_, v)| v).collect();
+        let (n, top) = (self.hemisphere()?, self.dependent_top());
+        Ok(Arc::new(assemble::build_dependent(&self.surface, &views, n, top, self.splat_rules()?)))
+    }
+
+    /// What the dependent pyramid is made of: each dependent view's id, generation, validity
+    /// and fade curve.
+    pub(super) fn dependent_signature(&self, extremes: &[Option<Resolved>]) -> Result<Vec<Signature>> {
+        let mut out = Vec::new();
+        for (mv, ext) in self.views.iter().zip(extremes) {
+            if let Some(ext) = ext {
+                out.push((mv.id, read(&mv.view)?.generation(), ext.clone(), mv.fade.clone()));
+            }
+        }
+        Ok(out)
+    }
+}

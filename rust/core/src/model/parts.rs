@@ -1,0 +1,40 @@
+//! A view's contributions to the pyramids (its parts), as the model caches them between builds:
+//! made by [`super::build`], updated by [`super::reimage`].
+
+use crate::pyramid::fill::{DependentPart, IndependentPart};
+
+pub(super) enum Parts {
+    Independent(Vec<IndependentPart>),
+    Dependent(Vec<DependentPart>),
+    /// A capture photo: its independent parts (at its bracketing layers, biased) and its
+    /// dependent ones (at its depth, moved down to the highest dependent layer). The independent
+    /// ones, the larger by far, are made again for each build that needs them and dropped after
+    /// it: a photo is not repainted in place, and its cache then costs its coarse dependent lists.
+    Both(Option<Vec<IndependentPart>>, Vec<DependentPart>),
+}
+
+impl Parts {
+    pub(super) fn independent(&self) -> Option<&[IndependentPart]> {
+        match self {
+            Parts::Independent(p) | Parts::Both(Some(p), _) => Some(p),
+            Parts::Both(None, _) => None,
+            Parts::Dependent(_) => None,
+        }
+    }
+    pub(super) fn dependent(&self) -> Option<&[DependentPart]> {
+        match self {
+            Parts::Dependent(p) | Parts::Both(_, p) => Some(p),
+            Parts::Independent(_) => None,
+        }
+    }
+    pub(super) fn bytes(&self) -> usize {
+        let i: usize = self.independent().map_or(0, |p| p.iter().map(|(_, e)| e.len() * 24).sum());
+        let d: usize = self.dependent().map_or(0, |p| p.iter().map(DependentPart::bytes).sum());
+        i + d
+    }
+}
+
+pub(super) struct Cached {
+    pub(super) generation: u64,
+    pub(super) parts: Parts,
+}
