@@ -35,7 +35,7 @@ import numpy as np
 import numpy.typing as npt
 
 import vdtex
-from vdtex.eval import psnr, ssim, to_float
+from vdtex.eval import exposure_gain, psnr, ssim, to_float
 from vdtex.io import ViewRecord
 
 F32 = npt.NDArray[np.float32]
@@ -151,13 +151,19 @@ def ulr(
     return image, covered
 
 
-def score(photo: npt.ArrayLike, image: F32, covered: npt.NDArray[np.bool_]) -> tuple[float, float, int]:
-    """PSNR, SSIM and pixel count over the covered pixels inside the photo's mask."""
+def score(
+    photo: npt.ArrayLike, image: F32, covered: npt.NDArray[np.bool_], fit_gain: bool = False
+) -> tuple[float, float, int]:
+    """PSNR, SSIM and pixel count over the covered pixels inside the photo's mask; with
+    ``fit_gain``, after the photo's exposure is fitted as one gain per channel on the image, as
+    ``vdtex eval`` does for a model with ``exposure="auto"`` (:func:`vdtex.eval.exposure_gain`)."""
     p = to_float(photo)
     rgb = p[..., :3]
     mask = covered.copy()
     if p.shape[2] == 4:
         mask &= p[..., 3] > 0.5
+    if fit_gain:
+        image = image * np.asarray(exposure_gain(rgb, image, mask), np.float32)
     filled = np.where(mask[..., None], image, rgb)
     return psnr(rgb, filled, mask), ssim(rgb, filled, mask), int(mask.sum())
 
@@ -196,6 +202,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("--heldout-masks", metavar="DIR")
     p.add_argument("-k", type=int, default=4, help="views blended per pixel (default 4)")
     p.add_argument(
+        "--fit-gain",
+        action="store_true",
+        help="fit each held-out photo's exposure as one gain per channel before scoring, as vdtex eval "
+        "does with --exposure auto",
+    )
+    p.add_argument(
         "--vdtex",
         metavar="ARGS",
         help='also score vdtex on the same views with these `vdtex eval` options, e.g. "--dependent all"',
@@ -209,7 +221,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     ulr_scores = []
     for rec in test:
         image, covered = ulr(surface, rec.camera, training, args.k)
-        ulr_scores.append(score(rec.image, image, covered))
+        ulr_scores.append(score(rec.image, image, covered, args.fit_gain))
     vd_scores: list[tuple[float, float]] = []
     if args.vdtex is not None:
         vd_scores = _vdtex_scores(args, train, test)

@@ -15,6 +15,7 @@ from vdtex.eval import (
     ViewScore,
     dependent_indices,
     evaluate,
+    exposure_gain,
     gaussian_window,
     held_out,
     psnr,
@@ -268,6 +269,29 @@ def test_evaluate_scores_held_out_views(scene: dict[str, Path], tmp_path: Path) 
     assert files == ["000_000.png", "004_004.png"]
     panel = vdtex.read_image(tmp_path / "ev" / "000_000.png")
     assert panel.shape == (SIZE[1], 3 * SIZE[0], 3)
+
+
+def test_exposure_gain_is_the_least_squares_gain_per_channel() -> None:
+    rng = np.random.default_rng(3)
+    render = rng.uniform(0.1, 0.8, (20, 30, 3)).astype(np.float32)
+    photo = render * np.float32([1.25, 0.9, 1.0])
+    covered = np.ones((20, 30), bool)
+    covered[:5] = False
+    photo[:5] = 0.0  # outside the covered pixels: not counted
+    np.testing.assert_allclose(exposure_gain(photo, render, covered), (1.25, 0.9, 1.0), rtol=1e-6)
+    assert exposure_gain(photo, render, np.zeros((20, 30), bool)) == (1.0, 1.0, 1.0)
+    assert exposure_gain(photo * 100, render, covered)[0] == 8.0  # a bound, not a blow-up
+
+
+def test_evaluate_fits_each_held_out_photos_exposure_with_exposure_auto(scene: dict[str, Path]) -> None:
+    records = vdtex.io.read_colmap(scene["sparse"], scene["images"], masks_dir=scene["masks"])
+    auto = evaluate(records, scene["mesh.obj"], holdout=4, layers=3, exposure="auto")
+    off = evaluate(records, scene["mesh.obj"], holdout=4, layers=3, exposure="off")
+    assert all(s.gain == (1.0, 1.0, 1.0) for s in off)  # "off": the render as it is
+    assert all(s.gain != (1.0, 1.0, 1.0) and all(0.8 < g < 1.25 for g in s.gain) for s in auto)
+    assert [s.gain for s in evaluate(records, scene["mesh.obj"], holdout=4, layers=3)] == [s.gain for s in auto]
+    fitted = evaluate(records, scene["mesh.obj"], holdout=4, layers=3, exposure="off", fit_gain=True)
+    assert all(f.psnr >= o.psnr - 1e-9 for f, o in zip(fitted, off))  # a fitted gain never scores worse
 
 
 def test_evaluate_dependent_and_errors(scene: dict[str, Path]) -> None:

@@ -294,3 +294,82 @@ def test_repainting_an_independent_view_updates_incrementally(surface) -> None:
         views[1].image = rgba
         m.build()
         assert_matches_a_fresh_build(m, surface, images, cams, step)
+
+
+# ----- exposure ----------------------------------------------------------------------------------
+
+
+def pattern(size=(160, 120)) -> np.ndarray:
+    """Colours in 0.25..0.75 that vary across the image (and so across the surface): the brightest
+    photos below clip them."""
+    y, x = np.mgrid[0 : size[1], 0 : size[0]].astype(np.float32)
+    img = np.empty((size[1], size[0], 3), np.float32)
+    img[..., 0] = 0.5 + 0.25 * np.sin(x / 9.0)
+    img[..., 1] = 0.5 + 0.25 * np.cos(y / 7.0)
+    img[..., 2] = 0.5 + 0.25 * np.sin((x + y) / 13.0)
+    return img
+
+
+@pytest.fixture(scope="module")
+def exposed(surface):
+    """Photos of one object from eight cameras, each scaled by its own exposure and white balance
+    and clipped at 1, as a camera does: (the gains, the cameras, the photos)."""
+    truth = vdtex.Model(surface)
+    for az in (0, 90, 180, 270):
+        truth.add_view(pattern(), cam(3.0, az))
+    truth.build()
+    cams = [cam(3.2, az + 10) for az in range(0, 360, 45)]
+    rng = np.random.default_rng(7)
+    gains = rng.uniform(0.6, 1.5, (len(cams), 1)) * rng.uniform(0.85, 1.15, (len(cams), 3))
+    photos = []
+    for c, g in zip(cams, gains):
+        p = truth.render(c)
+        p[..., :3] = np.clip(p[..., :3] * g.astype(np.float32), 0, 1)
+        photos.append(p)
+    return gains, cams, photos
+
+
+def exposure_model(surface, exposed, exposure: str) -> vdtex.Model:
+    _, cams, photos = exposed
+    m = vdtex.Model(surface, exposure=exposure)
+    for p, c in zip(photos, cams):
+        m.add_view(p, c)
+    return m.build()
+
+
+def test_exposure_auto_undoes_each_photos_gain_relative_to_the_median_photo(surface, exposed) -> None:
+    gains = exposed[0]
+    m = exposure_model(surface, exposed, "auto")
+    got = np.array([v.gain for v in m.saved_views])
+    # Corrected, every photo has the same gain per channel: the median photo's.
+    ratio = got * gains
+    np.testing.assert_allclose(ratio / np.median(ratio, axis=0), 1.0, atol=0.01)
+    middle = np.sort(got, axis=0)[(len(got) - 1) // 2 : len(got) // 2 + 1]
+    assert (middle == 1.0).any(axis=0).all()  # anchored to a median photo: its gain is 1
+    off = exposure_model(surface, exposed, "off")
+    assert all(v.gain == (1.0, 1.0, 1.0) for v in off.saved_views)
+    # Seen from a photo's camera, the corrected model divided by that photo's gain is the photo
+    # (where it did not clip); the uncorrected model blends the photos' exposures. A clipped
+    # channel of a photo brighter than the median one counts for nothing, so it does not darken
+    # the others.
+    _, cams, photos = exposed
+    fitted, unfitted = [], []
+    for i, c in enumerate(cams):
+        r, q, p = m.render(c), off.render(c), photos[i]
+        cover = (r[..., 3] > 0.5) & (p[..., 3] > 0.5) & (p[..., :3] < 1).all(axis=-1)
+        fitted.append(float(np.abs(r[..., :3] / got[i].astype(np.float32) - p[..., :3])[cover].mean()))
+        unfitted.append(float(np.abs(q[..., :3] - p[..., :3])[cover].mean()))
+    assert max(fitted) < 0.02 and np.mean(fitted) < np.mean(unfitted) / 4, (fitted, unfitted)
+
+
+def test_exposure_gains_are_kept_in_the_file_and_a_rebuild_without_changes_keeps_them(
+    surface, exposed, tmp_path
+) -> None:
+    m = exposure_model(surface, exposed, "auto")
+    before = [v.gain for v in m.saved_views]
+    m.build()
+    assert m.is_built and [v.gain for v in m.saved_views] == before
+    back = vdtex.Model.load(m.save(tmp_path / "exposed.vdt"))
+    assert [v.gain for v in back.saved_views] == before and back.settings.exposure == "auto"
+    c = exposed[1][3]
+    np.testing.assert_array_equal(back.render(c), m.render(c))

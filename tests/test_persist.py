@@ -182,8 +182,8 @@ def test_a_flipped_byte_is_a_checksum_mismatch(saved, tmp_path) -> None:
 
 def test_another_format_version_says_which(saved, tmp_path) -> None:
     for version, says in (
-        (4, "format version 4, this vdtex reads 2 to 3; upgrade vdtex"),
-        (1, "format version 1, this vdtex reads 2 to 3$"),
+        (5, "format version 5, this vdtex reads 2 to 4; upgrade vdtex"),
+        (1, "format version 1, this vdtex reads 2 to 4$"),
     ):
         b = bytearray(saved.read_bytes())
         b[8:12] = struct.pack("<I", version)
@@ -330,12 +330,16 @@ def test_non_finite_values_are_format_errors_even_with_a_valid_checksum(saved, t
 
 
 def as_version_2(data: bytes) -> bytes:
-    """A format-version-3 file rewritten as version 2 would have written it: the view summaries
-    without extreme-point counts (every view here has none)."""
+    """A file of this version (4) rewritten as version 2 would have written it: the settings
+    without the exposure, the view summaries without extreme-point counts (every view here has
+    none) and gains."""
     payload, out, at = data[24:-4], b"", 0
     while at < len(payload):
         tag, n = payload[at : at + 4], struct.unpack_from("<Q", payload, at + 4)[0]
         body = payload[at + 12 : at + 12 + n]
+        if tag == b"SETT":
+            assert body[-1] == 0, "a layers note"  # the exposure is the u32 before the note's flag
+            body = body[:-5] + body[-1:]
         if tag == b"VIEW":
             views, old, i = struct.unpack_from("<Q", body)[0], body[:8], 8
             for _ in range(views):
@@ -345,7 +349,7 @@ def as_version_2(data: bytes) -> bytes:
                 i += 1 + (8 + struct.unpack_from("<Q", body, i + 1)[0] if has_name else 0)
                 old += body[start:i]
                 assert struct.unpack_from("<Q", body, i)[0] == 0, "a view with extreme points"
-                i += 8
+                i += 8 + 12  # and its gain
             body = old
         out += tag + struct.pack("<Q", len(body)) + body
         at += 12 + n

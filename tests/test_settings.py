@@ -36,6 +36,7 @@ OTHER = {
     "dependent_layers": 1,
     "memory_limit": 1 << 36,
     "partition": "delaunay",
+    "exposure": "auto",
 }
 
 
@@ -81,7 +82,12 @@ def test_the_report_and_capture_defaults() -> None:
             "weighting": "uniform",
         }
     )
-    assert Settings.capture().changed() == {"hemisphere": "auto", "supersample": "auto", "dependent_layers": "auto"}
+    assert Settings.capture().changed() == {
+        "hemisphere": "auto",
+        "supersample": "auto",
+        "dependent_layers": "auto",
+        "exposure": "auto",
+    }
     assert vdtex.DEFAULT_LOD_BIAS == Settings().lod_bias == 1.75
 
 
@@ -100,6 +106,7 @@ BAD = {
     "texels_per_cell": ({"texels_per_cell": 2**20}, InputError, r"texels_per_cell must be in 1..=65536"),
     "dependent_layers": ({"dependent_layers": 13}, InputError, r"dependent_layers must be in 0..=12, got 13"),
     "partition": ({"partition": "closest"}, InputError, r'partition must be "nearest", "ulr" or "delaunay"'),
+    "exposure": ({"exposure": True}, InputTypeError, r'exposure must be "off" or "auto", got True'),
     "unknown": ({"hemi": 4}, InputTypeError, r"there is no setting 'hemi'; the settings are hemisphere, "),
 }
 
@@ -166,7 +173,7 @@ def test_the_command_line_has_an_option_per_field_with_a_captures_defaults() -> 
             "build", "--colmap", "s", "--images", "i", "--mesh", "m.obj", "-o", "o.vdt",
             "--hemisphere", "6", "--supersample", "auto", "--unseen-color", "1,0,0.5", "--lod-bias", "-1",
             "--dependent-strength", "report", "--weighting", "uniform", "--memory-limit", "8G",
-            "--partition", "ulr", "--texels-per-cell", "5", "--dependent-layers", "2",
+            "--partition", "ulr", "--texels-per-cell", "5", "--dependent-layers", "2", "--exposure", "auto",
         ]
     )  # fmt: skip
     assert model_options(args) == {
@@ -174,6 +181,7 @@ def test_the_command_line_has_an_option_per_field_with_a_captures_defaults() -> 
         "settings": Settings(
             hemisphere=6, supersample="auto", unseen_color=(1, 0, 0.5), lod_bias=-1, dependent_strength="report",
             weighting="uniform", memory_limit=8 << 30, partition="ulr", texels_per_cell=5, dependent_layers=2,
+            exposure="auto",
         ),
     }  # fmt: skip
 
@@ -184,6 +192,7 @@ def test_the_command_line_has_an_option_per_field_with_a_captures_defaults() -> 
         ("--hemisphere", "40", "expected an integer in 2..32, got 40"),
         ("--lod-bias", "5", "expected a number in -4..4, got '5'"),
         ("--weighting", "heavy", "invalid choice: 'heavy'"),
+        ("--exposure", "on", "invalid choice: 'on'"),
         ("--unseen-color", "1,2", "expected three numbers X,Y,Z, got '1,2'"),
         ("--memory-limit", "lots", "expected a size such as 8G"),
     ],
@@ -227,6 +236,7 @@ USES = {
     "dependent_layers": {"python/vdtex/capture.py", "python/vdtex/layers.py",
                          "rust/python/src/model.rs"},  # "auto" resolved by a capture; LayerChoice
     "partition": {"python/vdtex/cli/export.py"},  # str.partition
+    "exposure": {"python/vdtex/eval.py"},  # a held-out photo's own exposure fitted when scoring
 }  # fmt: skip
 
 

@@ -78,6 +78,11 @@ class ViewScore:
         Pixels of the photo (width × height).
     seconds : float
         Time to render and score the view.
+    gain : (3,) float
+        The held-out photo's own exposure and white balance, fitted as one gain per channel on
+        the render before scoring (as NeRF-in-the-wild evaluations fit each image's appearance)
+        where the model corrects its photos' exposure (``exposure="auto"``: its colours are the
+        median photo's, and a held-out photo's exposure is not in the model); 1 otherwise.
     """
 
     index: int
@@ -87,6 +92,7 @@ class ViewScore:
     covered: int
     pixels: int
     seconds: float
+    gain: tuple[float, float, float] = (1.0, 1.0, 1.0)
 
     @property
     def coverage(self) -> float:
@@ -434,6 +440,7 @@ def evaluate(
     out: str | os.PathLike[str] | None = None,
     preview_width: int = 1024,
     progress: ProgressCallback | bool | None = None,
+    fit_gain: bool | None = None,
     **overrides: Any,
 ) -> list[ViewScore]:
     """Build a model from all views but every ``holdout``-th (or from all of them, scored on a
@@ -473,6 +480,10 @@ def evaluate(
         Each panel of a side-by-side is scaled down to at most this width (the scores use the
         full resolution).
     progress : callable(stage, done, total), True for bars on stderr, or None
+    fit_gain : bool, optional
+        Fit each held-out photo's exposure as one gain per channel on its render before scoring
+        (:func:`exposure_gain`); None (default): where the model corrects its photos' exposure
+        (``exposure="auto"``), whose colours are then the median photo's.
 
     Returns
     -------
@@ -531,6 +542,10 @@ def evaluate(
         covered = render[..., 3] > 0.5
         if photo_mask is not None:
             covered &= photo_mask
+        gain = (1.0, 1.0, 1.0)
+        if fit_gain or (fit_gain is None and model.settings.exposure == "auto"):
+            gain = exposure_gain(photo, render[..., :3], covered)
+            render[..., :3] *= np.asarray(gain, np.float32)
         rgb = np.where(covered[..., None], render[..., :3], photo)
         score_psnr = psnr(photo, rgb, covered)
         score_ssim = ssim(photo, rgb, covered)
@@ -540,13 +555,23 @@ def evaluate(
             preview = resize(panel, (max(1, round(panel.shape[1] * scale)), max(1, round(panel.shape[0] * scale))))
             save_image(folder / f"{i:03d}_{file_stem(rec.name)}.png", preview)
         scores.append(
-            ViewScore(i, rec.name, score_psnr, score_ssim, int(covered.sum()), w * h, time.perf_counter() - t0)
+            ViewScore(i, rec.name, score_psnr, score_ssim, int(covered.sum()), w * h, time.perf_counter() - t0, gain)
         )
         if cb:
             cb("rendering", j + 1, len(tests))
     if cb:
         cb("done", 1, 1)
     return scores
+
+
+def exposure_gain(photo: F32, render: F32, covered: BoolArray) -> tuple[float, float, float]:
+    """Per channel, the gain s that brings ``render`` closest to ``photo`` over the covered pixels
+    (least squares, s = Σ p·r / Σ r², in 1/8..8): the photo's exposure and white balance, which
+    a model anchored to its median photo cannot know. 1 where nothing is covered."""
+    p, r = photo[covered].astype(np.float64), render[covered].astype(np.float64)
+    rr, pr = (r * r).sum(axis=0), (p * r).sum(axis=0)
+    s = np.where(rr > 0, np.clip(pr / np.where(rr > 0, rr, 1.0), 0.125, 8.0), 1.0)
+    return float(s[0]), float(s[1]), float(s[2])
 
 
 def file_stem(name: str) -> str:

@@ -667,13 +667,18 @@ class SavedView(NamedTuple):
     #: (k, 3) float64 extreme points the build used (a dependent view given points or
     #: ``"nearest"``), else None; also None in files written before format version 3.
     extreme_points: npt.NDArray[np.float64] | None = None
+    #: The per-channel gain its colours were read with: its exposure and white balance corrected
+    #: (``exposure="auto"``); (1, 1, 1) otherwise and in files before format version 4.
+    gain: tuple[float, float, float] = (1.0, 1.0, 1.0)
 
 
 def _saved_view(v: dict[str, Any]) -> SavedView:
     c = v["coverage_color"]
     colour = None if c is None else (float(c[0]), float(c[1]), float(c[2]))
     e = np.asarray(v["extreme"], np.float64).reshape(-1, 3)
-    return SavedView(v["kind"], Camera._wrap(v["camera"]), float(v["depth"]), v["name"], colour, e if len(e) else None)
+    gain = (float(v["gain"][0]), float(v["gain"][1]), float(v["gain"][2]))
+    camera = Camera._wrap(v["camera"])
+    return SavedView(v["kind"], camera, float(v["depth"]), v["name"], colour, e if len(e) else None, gain)
 
 
 def _size(size: tuple[int, int] | None) -> tuple[int, int] | None:

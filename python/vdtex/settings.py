@@ -32,6 +32,20 @@ def _default(name: str) -> Any:
     return FIELDS[name]["default"]
 
 
+def choices(name: str) -> list[str]:
+    """The names an enum field takes (``["off", "auto"]``); empty for numbers, whose only name
+    may be ``"auto"`` (:func:`takes_auto`)."""
+    f = FIELDS[name]
+    numeric = f["expected"].startswith(("an integer", "a number", "("))
+    return [] if numeric else list(f["names"])
+
+
+def takes_auto(name: str) -> bool:
+    """Whether a number field also takes ``"auto"``: from the core (the hemisphere's n) or from a
+    capture's photos (:data:`CAPTURE_AUTO`)."""
+    return not choices(name) and ("auto" in FIELDS[name]["names"] or name in CAPTURE_AUTO)
+
+
 @dataclass(frozen=True)
 class Settings:
     # The docstring is made from the core's documentation of each field (below the class).
@@ -45,6 +59,7 @@ class Settings:
     dependent_layers: int | Literal["auto"] | None = _default("dependent_layers")
     memory_limit: int | None = _default("memory_limit")
     partition: Literal["nearest", "ulr", "delaunay"] = _default("partition")
+    exposure: Literal["off", "auto"] = _default("exposure")
 
     def __post_init__(self) -> None:
         given = {}
@@ -71,8 +86,10 @@ class Settings:
     def capture(cls) -> Settings:
         """The defaults of a capture (:func:`vdtex.capture_model`, ``vdtex build``): the
         hemisphere's n, the supersampling and the highest dependent layer chosen from the
-        photos ("auto")."""
-        return cls(hemisphere="auto", supersample="auto", dependent_layers="auto")
+        photos ("auto"), and their exposure corrected (``exposure="auto"``: held out, it loses
+        nothing on captures of fixed exposure and recovers 8 dB where exposure varies;
+        benches/README.md, "Exposure")."""
+        return cls(hemisphere="auto", supersample="auto", dependent_layers="auto", exposure="auto")
 
     def replace(self, **changes: Any) -> Settings:
         """A copy with ``changes`` (field names as keywords); an unknown name is an error."""
@@ -113,14 +130,13 @@ def settings_of(settings: Settings | None, overrides: dict[str, Any], base: Sett
 def type_text(name: str) -> str:
     """A field's type as the documentation writes it: ``int or "auto"``, ``{"a", "b"}``."""
     f = FIELDS[name]
-    names = [n for n in f["names"] if n != "auto"]
-    if names:
-        text = "{" + ", ".join(f'"{n}"' for n in names) + "}"
+    if choices(name):
+        text = "{" + ", ".join(f'"{n}"' for n in choices(name)) + "}"
     else:
         text = {"an integer": "int", "a number": "float", "(r, g, b)": "(3,) float"}.get(
             f["expected"].split(" or ")[0], f["expected"]
         )
-    if "auto" in f["names"] or name in CAPTURE_AUTO:
+    if takes_auto(name):
         text += ' or "auto"'
     return text + (", optional" if f["optional"] else "")
 
@@ -130,7 +146,7 @@ def _docstring() -> str:
         "The build settings of a model, each checked (type and range) when made.",
         "",
         "``Settings()`` are the library's defaults, :meth:`Settings.report` the report's rules and",
-        ':meth:`Settings.capture` a capture\'s (n, supersampling and dependent layers "auto").',
+        ':meth:`Settings.capture` a capture\'s (n, supersampling, dependent layers and exposure "auto").',
         "",
         "Parameters",
         "----------",
@@ -153,4 +169,4 @@ def _docstring() -> str:
 
 Settings.__doc__ = _docstring()
 
-__all__ = ["CAPTURE_AUTO", "FIELDS", "Settings"]
+__all__ = ["CAPTURE_AUTO", "FIELDS", "Settings", "choices", "takes_auto"]

@@ -8,7 +8,7 @@ from collections.abc import Callable
 from typing import Any, NoReturn
 
 from ..errors import InputError
-from ..settings import CAPTURE_AUTO, FIELDS, Settings
+from ..settings import FIELDS, Settings, choices, takes_auto
 
 #: A function making one subcommand's parser: ``command(name, help, description=None)``.
 Command = Callable[..., argparse.ArgumentParser]
@@ -138,7 +138,9 @@ def setting_arg(name: str) -> Callable[[str], Any]:
     """The parser of the option for setting ``name``, from the core's description of its type and
     range (``"auto"`` where the field or a capture allows it)."""
     f = FIELDS[name]
-    auto = "auto" in f["names"] or name in CAPTURE_AUTO
+    if choices(name):
+        return str  # argparse's choices check it
+    auto = takes_auto(name)
     if f["unit"] == "bytes":
         number: Callable[[str], Any] = bytes_arg
     elif f["expected"].startswith("an integer"):
@@ -153,10 +155,8 @@ def setting_arg(name: str) -> Callable[[str], Any]:
                 raise argparse.ArgumentTypeError(f"expected a number in {lo:g}..{hi:g}, got {text!r}")
             return value
 
-    elif f["expected"] == "(r, g, b)":
+    else:
         number = vec3_arg
-    else:  # an enum: argparse's choices check it
-        return str
 
     def parse(text: str) -> Any:
         return "auto" if auto and text == "auto" else number(text)
@@ -166,12 +166,12 @@ def setting_arg(name: str) -> Callable[[str], Any]:
 
 def _metavar(name: str) -> str | None:
     f = FIELDS[name]
-    if f["names"] and "auto" not in f["names"]:
+    if choices(name):
         return None  # choices are shown
     base = {"bytes": "SIZE"}.get(f["unit"] or "") or {"an integer": "N", "a number": "X", "(r, g, b)": "R,G,B"}.get(
         f["expected"].split(" or ")[0], "VALUE"
     )
-    return base + ("|auto" if "auto" in f["names"] or name in CAPTURE_AUTO else "")
+    return base + ("|auto" if takes_auto(name) else "")
 
 
 def _help(name: str, default: Any) -> str:
@@ -183,7 +183,7 @@ def _help(name: str, default: Any) -> str:
     shown = (
         "none" if default is None else ",".join(f"{x:g}" for x in default) if isinstance(default, tuple) else default
     )
-    extra = "; auto: chosen from the photos" if name in CAPTURE_AUTO or "auto" in f["names"] else ""
+    extra = "; auto: chosen from the photos" if takes_auto(name) else ""
     text = f["doc"].rstrip(".").replace("%", "%%")
     return f"{text} ({span + '; ' if span else ''}default {shown}{extra})"
 
@@ -208,14 +208,13 @@ def add_model_args(p: argparse.ArgumentParser) -> None:
     )
     base = Settings.capture()
     group = p.add_argument_group("model settings (the fields of vdtex.Settings)")
-    for name, f in FIELDS.items():
+    for name in FIELDS:
         default = getattr(base, name)
-        names = [n for n in f["names"] if n != "auto"]
         group.add_argument(
             "--" + name.replace("_", "-"),
             dest=name,
             type=setting_arg(name),
-            choices=names or None,
+            choices=choices(name) or None,
             default=default,
             metavar=_metavar(name),
             help=_help(name, default),

@@ -97,19 +97,31 @@ def run(args: argparse.Namespace) -> None:
         **model_options(args),
     )
     width = max(4, *(len(s.name) for s in scores))
-    lines = [f"{'#':>4}  {'view':<{width}}  {'PSNR dB':>8}  {'SSIM':>6}  {'covered':>7}  {'time':>6}"]
+    fitted = any(s.gain != (1.0, 1.0, 1.0) for s in scores)
+    gain_head = f"  {'gain (r, g, b)':>17}" if fitted else ""
+    lines = [f"{'#':>4}  {'view':<{width}}  {'PSNR dB':>8}  {'SSIM':>6}  {'covered':>7}  {'time':>6}{gain_head}"]
     for s in scores:
+        gain = "  " + " ".join(f"{g:5.3f}" for g in s.gain) if fitted else ""
         lines.append(
             f"{s.index:>4}  {s.name:<{width}}  {_fmt_db(s.psnr):>8}  {_fmt_ssim(s.ssim):>6}  "
-            f"{s.coverage:>7.1%}  {s.seconds:>5.1f}s"
+            f"{s.coverage:>7.1%}  {s.seconds:>5.1f}s{gain}"
         )
     finite = [s for s in scores if not math.isnan(s.psnr)]
     mean_psnr = float(np.mean([s.psnr for s in finite])) if finite else math.nan
     mean_ssim = float(np.mean([s.ssim for s in finite])) if finite else math.nan
     lines.append(f"{'':>4}  {'mean':<{width}}  {_fmt_db(mean_psnr):>8}  {_fmt_ssim(mean_ssim):>6}")
     print("\n".join(lines))
-    csv = ["index,name,psnr_db,ssim,covered_pixels,pixels,seconds"]
-    csv += [f"{s.index},{s.name},{s.psnr:.4f},{s.ssim:.6f},{s.covered},{s.pixels},{s.seconds:.3f}" for s in scores]
+    if fitted:
+        say(
+            "gain: each held-out photo's exposure and white balance (the model's colours are its median "
+            "photo's), fitted on its render before scoring"
+        )
+    csv = ["index,name,psnr_db,ssim,covered_pixels,pixels,seconds,gain_r,gain_g,gain_b"]
+    csv += [
+        f"{s.index},{s.name},{s.psnr:.4f},{s.ssim:.6f},{s.covered},{s.pixels},{s.seconds:.3f},"
+        + ",".join(f"{g:.6f}" for g in s.gain)
+        for s in scores
+    ]
     _vdtex.write_bytes(out / "scores.csv", ("\n".join(csv) + "\n").encode("utf-8"))
     built = len(records) if heldout is not None else len(records) - len(scores)
     say(

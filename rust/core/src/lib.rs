@@ -7,6 +7,7 @@
 
 pub mod directions;
 pub mod error;
+pub mod exposure;
 pub mod files;
 pub mod geometry;
 pub mod gpu;

@@ -7,6 +7,7 @@
 use crate::directions::hemisphere;
 use crate::directions::partition::Rule;
 use crate::error::{Error, Result};
+use crate::exposure::Exposure;
 use crate::gpu::raster::SUPERSAMPLE_RANGE;
 use crate::names::Named;
 use crate::pyramid::fill::Weighting;
@@ -228,6 +229,7 @@ named_setting!(
     Strength: "\"normalised\" or \"report\"",
     Weighting: "\"footprint\" or \"uniform\"",
     Rule: "\"nearest\", \"ulr\" or \"delaunay\"",
+    Exposure: "\"off\" or \"auto\"",
 );
 
 /// Declares the settings: each one's doc (first line: the one-line doc), name, type, default,
@@ -345,6 +347,12 @@ settings! {
     /// hat functions of the directions' Delaunay triangulation, exact at each view.
     partition: Rule = Rule::Nearest,
         unit None, range Range::Any;
+    /// Whether the photos' exposure and white balance are corrected before they are splatted.
+    /// "auto": a gain per photo and channel from the photos' overlaps on the surface, estimated
+    /// robustly (highlights and occluders do not move it) and anchored to the median photo
+    /// ([`crate::exposure`]); "off": the photos as they are (painted views keep their colours).
+    exposure: Exposure = Exposure::Off,
+        unit None, range Range::Any;
 }
 
 fn field(name: &str) -> Result<&'static Field> {
@@ -417,6 +425,7 @@ mod tests {
             dependent_layers: Some(2),
             memory_limit: Some(1 << 40),
             partition: Rule::Delaunay,
+            exposure: Exposure::Auto,
         };
         let back = Settings::from_values(s.values().iter().map(|(n, v)| (*n, v.clone()))).unwrap();
         assert_eq!(back, s);

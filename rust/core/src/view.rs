@@ -129,6 +129,9 @@ pub struct View {
     /// coverage is its mask, so a photo's antialiased silhouette (alpha = coverage) masks
     /// nothing out — the id pixels already say which parts of the pixel hit the surface.
     hits: Vec<u8>,
+    /// Per channel, what the view's colours are multiplied by as the model reads them: its
+    /// photometric correction (`exposure="auto"`, [`crate::exposure`]); 1 otherwise.
+    gain: [f32; 3],
 }
 
 /// [`View::hits`] from the samples.
@@ -192,7 +195,20 @@ impl View {
         let depth = depth_of(&samples, pixel_bits, layers, supersample);
         let mean_z = mean_depth(surface, &camera, &samples, pixel_bits + 2 * layers);
         let hits = hits_of(&samples, pixel_bits, image.len());
-        Ok(View { camera, kind, supersample, layers, samples, pixel_bits, depth, mean_z, generation: 0, image, hits })
+        Ok(View {
+            camera,
+            kind,
+            supersample,
+            layers,
+            samples,
+            pixel_bits,
+            depth,
+            mean_z,
+            generation: 0,
+            image,
+            hits,
+            gain: [1.0; 3],
+        })
     }
 
     pub fn camera(&self) -> &Camera {
@@ -265,6 +281,24 @@ impl View {
         Ok(())
     }
 
+    /// The per-channel gain its colours are read with ([`View::set_gain`]).
+    pub fn gain(&self) -> [f32; 3] {
+        self.gain
+    }
+
+    /// Reads the view's colours multiplied by `gain` from now on (a photo's exposure and white
+    /// balance corrected); a model redoes the view at its next build when the gain changed.
+    pub fn set_gain(&mut self, gain: [f32; 3]) -> Result<()> {
+        if gain.iter().any(|g| !g.is_finite() || *g <= 0.0) {
+            return Err(Error::Value(format!("gain must be three positive finite numbers, got {gain:?}")));
+        }
+        if gain != self.gain {
+            self.gain = gain;
+            self.generation += 1;
+        }
+        Ok(())
+    }
+
     /// Bytes the view holds: its cache and its image.
     pub fn bytes(&self) -> usize {
         let px = match &self.image.pixels {
@@ -295,10 +329,21 @@ impl View {
         Ok(self.cell_colors_at(&[k])?.remove(0))
     }
 
+    /// Colour and mask of every cell the view sees at layer `k`, without its gain: the colours of
+    /// its image.
+    pub fn raw_cell_colors(&self, k: u32) -> Result<CellColors> {
+        Ok(self.colors_with(&[k], [1.0; 3])?.remove(0))
+    }
+
     /// Cell colours at several layers from one pass over the cache, in parallel over its chunks
     /// (see [`View::cell_chunks`]); the same for any thread count.
     pub fn cell_colors_at(&self, ks: &[u32]) -> Result<Vec<CellColors>> {
-        let chunks = self.cell_chunks(ks)?;
+        self.colors_with(ks, self.gain)
+    }
+
+    fn colors_with(&self, ks: &[u32], gain: [f32; 3]) -> Result<Vec<CellColors>> {
+        let mut chunks = self.cell_chunks(ks)?;
+        chunks.gain = gain;
         let levels = chunks.layers().len();
         let parts: Vec<Vec<CellColors>> = (0..chunks.len())
             .into_par_iter()
@@ -364,7 +409,7 @@ impl View {
             Some(&coarsest) => chunk_starts(&self.samples, coarsest, 16 * rayon::current_num_threads()),
             None => vec![0],
         };
-        Ok(CellChunks { view: self, order, shifts, starts })
+        Ok(CellChunks { view: self, order, shifts, starts, gain: self.gain })
     }
 }
 
@@ -376,6 +421,8 @@ pub struct CellChunks<'a> {
     shifts: Vec<u32>,
     /// Sample index where each chunk starts, the sample count appended.
     starts: Vec<usize>,
+    /// What the colours are multiplied by (the view's gain, or 1 for its raw colours).
+    gain: [f32; 3],
 }
 
 impl CellChunks<'_> {
@@ -405,14 +452,31 @@ impl CellChunks<'_> {
     /// Calls `f(level, key, rgb, mask)` for each cell of chunk `c` at every level, in key order
     /// within a level: rgb = Σ α·rgb / Σ α (0 where Σ α = 0), mask = Σ α / id pixels, with α a
     /// pixel's alpha over its coverage, at most 1 (see `View::hits`).
-    pub fn visit(&self, c: usize, f: impl FnMut(usize, u64, [f32; 3], f32)) {
+    pub fn visit(&self, c: usize, mut f: impl FnMut(usize, u64, [f32; 3], f32)) {
         let samples = &self.view.samples[self.starts[c]..self.starts[c + 1]];
+        let g = self.gain;
+        // The mean is linear in the pixels: scaling it is scaling every pixel (exactly 1 is skipped).
+        let mut f = |level: usize, key: u64, rgb: [f32; 3], mask: f32| {
+            if g == [1.0; 3] {
+                f(level, key, rgb, mask)
+            } else {
+                f(level, key, [rgb[0] * g[0], rgb[1] * g[1], rgb[2] * g[2]], mask)
+            }
+        };
         let hits = &self.view.hits;
         // s² / hits for 0..=16 hits (the most there are at supersample 4).
         let full = (self.view.supersample * self.view.supersample) as f32;
         let gain: [f32; 17] = std::array::from_fn(|h| if h == 0 { 0.0 } else { full / h as f32 });
+        // A photo brighter than the median one (its gain below 1) clipped what the others did
+        // not: a clipped channel, scaled down, would darken its cell. Such pixels count for
+        // nothing; where every photo clipped (a highlight), the others keep it.
+        let clips = self.gain.map(|g| g < 1.0 - CLIP_MARGIN);
+        let any_clips = clips.contains(&true);
         let masked = |mut c: [f32; 4], i: usize| {
             c[3] = (c[3] * gain[hits[i] as usize]).min(1.0);
+            if any_clips && (0..3).any(|k| clips[k] && c[k] >= CLIPPED) {
+                c[3] = 0.0;
+            }
             c
         };
         match &self.view.image.pixels {
@@ -421,12 +485,17 @@ impl CellChunks<'_> {
                 self.view.pixel_bits,
                 &self.shifts,
                 |i| masked(p[i].map(|c| c as f32 * (1.0 / 255.0)), i),
-                f,
+                &mut f,
             ),
-            Pixels::F32(p) => sum_cells(samples, self.view.pixel_bits, &self.shifts, |i| masked(p[i], i), f),
+            Pixels::F32(p) => sum_cells(samples, self.view.pixel_bits, &self.shifts, |i| masked(p[i], i), &mut f),
         }
     }
 }
+
+/// A channel at least this bright (of 1) may have been clipped: 254.5 of 255.
+const CLIPPED: f32 = 254.5 / 255.0;
+/// Gains this far below 1 mark a photo as brighter than the median one ([`CellChunks::visit`]).
+const CLIP_MARGIN: f32 = 0.1;
 
 /// Chunk boundaries of sorted `samples` near `pieces` equal parts, each moved forward to where
 /// `sample >> shift` changes, so no cell of that layer (or finer) spans two chunks.

@@ -7,7 +7,8 @@ use super::parts::{Cached, Parts};
 use super::reimage::{Changes, Signature};
 use super::{Model, Resolved, read, spacing};
 use crate::directions::partition::Rule;
-use crate::error::Result;
+use crate::error::{Error, Result};
+use crate::exposure::{self, Exposure};
 use crate::pyramid::fill::{self, BaseWeights, IndependentPart};
 use crate::pyramid::reimage::update;
 use crate::pyramid::splat::{SplatView, Strength, Validity};
@@ -83,11 +84,31 @@ impl Model {
         Ok(())
     }
 
+    /// With `exposure="auto"`, when views were added, removed or re-imaged since the last build:
+    /// every view's gain from the views' overlaps ([`exposure::gains`]). A view whose gain changed
+    /// is redone by this build.
+    fn calibrate_exposure(&mut self) -> Result<()> {
+        let ids: Vec<u64> = self.views.iter().map(|v| v.id).collect();
+        if self.settings.exposure != Exposure::Auto || (ids == self.reimage.built_views && self.stale()?.is_empty()) {
+            return Ok(());
+        }
+        let gains = {
+            let guards: Vec<_> = self.views.iter().map(|mv| read(&mv.view)).collect::<Result<_>>()?;
+            let views: Vec<&View> = guards.iter().map(|g| &**g).collect();
+            exposure::gains(&views, exposure::layer(&views, self.surface.layers()))?
+        };
+        for (mv, g) in self.views.iter().zip(gains) {
+            mv.view.write().map_err(|_| Error::Value("a view's lock is poisoned".into()))?.set_gain(g)?;
+        }
+        Ok(())
+    }
+
     /// Builds (or updates) the pyramids.
     pub fn build(&mut self, progress: Progress<'_>) -> Result<Arc<Pyramid>> {
         if let Some(p) = self.loaded_pyramid() {
             return Ok(p); // a loaded model is built and has nothing to rebuild from
         }
+        self.calibrate_exposure()?;
         // Valid only for a re-image of its view alone (put back where nothing changed).
         let terms = self.reimage.terms.take();
         let surface = self.surface.clone();

@@ -5,8 +5,9 @@
 //! * `SETT` settings: hemisphere n (u32), supersample (u32), unseen colour (3 f32), texels per
 //!   cell (u32, 0 = the default), level-of-detail bias (f32), dependent strength (u8: 0
 //!   normalised, 1 report), weighting (u8: 0 uniform, 1 footprint), highest dependent layer (u32,
-//!   u32::MAX = L), partition rule (u8: 0 nearest, 1 delaunay, 2 ulr), why the surface has its layers (u8
-//!   flag, then count + UTF-8 bytes).
+//!   u32::MAX = L), partition rule (u8: 0 nearest, 1 delaunay, 2 ulr), from format version 4 the
+//!   exposure (u32: 0 off, 1 auto), why the surface has its layers (u8 flag, then count + UTF-8
+//!   bytes).
 //! * `MESH` the cleaned input mesh and layers: layers (u32), the cleaning report (zero-area faces,
 //!   non-manifold edges: u64 each), positions (count, 3 f32 each), CSR face offsets and indices
 //!   (count, u32 each). `Surface::new` of it rebuilds the same cells, so keys stay valid.
@@ -21,7 +22,8 @@
 //! * `VIEW` a summary of each source view, for `vdtex info` and the viewer: kind (u8: 0
 //!   independent, 1 dependent, 2 both), K and R (9 f64 each, row-major), t (3 f64), size (2 u32),
 //!   depth (f64), name (u8 flag, then count + UTF-8 bytes), and from format version 3 the extreme
-//!   points the build used (count, then 3 f64 each; 0 for views valid everywhere or partitioned).
+//!   points the build used (count, then 3 f64 each; 0 for views valid everywhere or partitioned),
+//!   and from format version 4 the gain its colours were read with (3 f32).
 //!
 //! A loaded model is render-only: it has no views, `build` does nothing, adding or removing
 //! views is an error.
@@ -29,6 +31,7 @@
 use super::{Model, read};
 use crate::directions::partition::Rule;
 use crate::error::{Error, Result};
+use crate::exposure::Exposure;
 use crate::files::persist::{self, Decoder, Encoder};
 use crate::geometry::camera::Camera;
 use crate::geometry::mesh::{Mesh, MeshReport};
@@ -57,6 +60,9 @@ pub struct SavedView {
     /// The polygon of extreme points where the view is valid (dependent views given points or
     /// `Nearest`; empty otherwise, and in files of format version 2).
     pub extreme: Vec<DVec3>,
+    /// The per-channel gain its colours were read with (`exposure="auto"`; 1 otherwise, and in
+    /// files before format version 4).
+    pub gain: [f32; 3],
 }
 
 /// Where a loaded model came from.
@@ -188,8 +194,8 @@ impl Model {
                     Some(super::Resolved::Polygon(p)) => p,
                     _ => Vec::new(),
                 };
-                let (kind, camera, depth) = (v.kind(), *v.camera(), v.depth());
-                Ok(SavedView { kind, camera, depth, name: None, coverage_color, extreme })
+                let (kind, camera, depth, gain) = (v.kind(), *v.camera(), v.depth(), v.gain());
+                Ok(SavedView { kind, camera, depth, name: None, coverage_color, extreme, gain })
             })
             .collect()
     }
@@ -237,6 +243,11 @@ fn write_settings(e: &mut Encoder<'_>, s: &Settings) -> io::Result<()> {
         Rule::Nearest => 0,
         Rule::Delaunay => 1,
         Rule::Ulr => 2,
+    })?;
+    // A u32, so what follows keeps the 4-byte alignment of the files before version 4.
+    e.u32(match s.exposure {
+        Exposure::Off => 0,
+        Exposure::Auto => 1,
     })
 }
 
@@ -263,6 +274,11 @@ fn read_settings(d: &mut Decoder<'_>) -> Result<Settings> {
         2 => Rule::Ulr,
         x => return Err(d.corrupt(format!("settings: partition {x}, expected 0, 1 or 2"))),
     };
+    let exposure = match if d.version() >= 4 { d.u32("exposure")? } else { 0 } {
+        0 => Exposure::Off,
+        1 => Exposure::Auto,
+        x => return Err(d.corrupt(format!("settings: exposure {x}, expected 0 or 1"))),
+    };
     let s = Settings {
         hemisphere: if hemisphere == 0 { HemisphereSize::Auto } else { HemisphereSize::Fixed(hemisphere) },
         supersample,
@@ -274,6 +290,7 @@ fn read_settings(d: &mut Decoder<'_>) -> Result<Settings> {
         dependent_layers: (top != u32::MAX).then_some(top),
         memory_limit: None,
         partition,
+        exposure,
     };
     s.check().map_err(|e| d.corrupt(format!("settings: {e}")))?;
     Ok(s)
@@ -467,6 +484,7 @@ fn write_views(e: &mut Encoder<'_>, views: &[SavedView]) -> io::Result<()> {
         for p in &v.extreme {
             e.slice(&p.to_array())?;
         }
+        e.slice(&v.gain)?;
     }
     Ok(())
 }
@@ -507,7 +525,15 @@ fn read_views(d: &mut Decoder<'_>) -> Result<Vec<SavedView>> {
             let xyz = d.slice::<f64>(3 * n, &w)?;
             extreme = xyz.chunks_exact(3).map(|p| DVec3::new(p[0], p[1], p[2])).collect();
         }
-        views.push(SavedView { kind, camera, depth, name, coverage_color, extreme });
+        let mut gain = [1.0; 3];
+        if d.version() >= 4 {
+            let g = d.slice::<f32>(3, &w)?;
+            gain = [g[0], g[1], g[2]];
+            if gain.iter().any(|g| *g <= 0.0) {
+                return Err(d.corrupt(format!("{w}: gain {gain:?}, expected positive")));
+            }
+        }
+        views.push(SavedView { kind, camera, depth, name, coverage_color, extreme, gain });
     }
     Ok(views)
 }

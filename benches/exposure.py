@@ -1,0 +1,89 @@
+"""Exposure calibration on a capture whose photos changed exposure and white balance (issue 27):
+a copy of a capture (default ``spot_diffuse``) with each training photo scaled by a random gain in
+[0.6, 1.5] and per-channel white-balance factors in [0.85, 1.15] (seeded; written to a temporary
+folder, never committed), scored on the capture's held-out set with ``exposure="auto"`` and
+``"off"``, next to the unscaled capture (benches/README.md, "Exposure").
+
+    python benches/exposure.py                     # spot_diffuse
+    python benches/exposure.py spot_glossy --dependent all --seed 3
+
+With ``exposure="auto"`` each held-out photo's own exposure is fitted as one gain before scoring
+(:func:`vdtex.eval.exposure_gain`), as NeRF-in-the-wild evaluations do; "off" scores the render
+as it is.
+"""
+
+from __future__ import annotations
+
+import argparse
+import shutil
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+from PIL import Image
+
+import vdtex
+from vdtex.eval import evaluate
+
+DATA = Path(__file__).resolve().parents[2] / "shared" / "data"
+
+
+def scaled_copy(capture: Path, out: Path, seed: int) -> np.ndarray:
+    """The capture's training photos, each scaled by a gain and white-balance factors, under
+    ``out``; returns the (n, 3) factors in the order of the sorted file names."""
+    rng = np.random.default_rng(seed)
+    shutil.copytree(capture / "sparse", out / "sparse")
+    (out / "images").mkdir(parents=True)
+    names = sorted(p.name for p in (capture / "images").iterdir())
+    factors = rng.uniform(0.6, 1.5, (len(names), 1)) * rng.uniform(0.85, 1.15, (len(names), 3))
+    for name, f in zip(names, factors):
+        img = np.asarray(Image.open(capture / "images" / name)).astype(np.float64)
+        img[..., :3] = np.clip(np.round(img[..., :3] * f), 0, 255)
+        Image.fromarray(img.astype(np.uint8)).save(out / "images" / name)
+    return factors
+
+
+def score(
+    capture: Path, heldout: Path, mesh: Path, dependent: str, exposure: str, fit: bool
+) -> tuple[float, float, float]:
+    records = vdtex.io.read_colmap(capture / "sparse", capture / "images")
+    held = vdtex.io.read_colmap(heldout / "sparse", heldout / "images")
+    t0 = time.perf_counter()
+    scores = evaluate(records, mesh, heldout=held, dependent=dependent, exposure=exposure, fit_gain=fit)
+    return (
+        float(np.mean([s.psnr for s in scores])),
+        float(np.mean([s.ssim for s in scores])),
+        time.perf_counter() - t0,
+    )
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("capture", nargs="?", default="spot_diffuse", help="a capture in ../shared/data with heldout/")
+    p.add_argument("--mesh", default=str(DATA / "spot" / "spot_triangulated.obj"))
+    p.add_argument("--dependent", default="none", help="which photos are view-dependent (none, all)")
+    p.add_argument("--seed", type=int, default=1)
+    args = p.parse_args()
+    capture = DATA / args.capture
+    rows = []
+    with tempfile.TemporaryDirectory(prefix="vdtex-exposure-") as tmp:
+        factors = scaled_copy(capture, Path(tmp), args.seed)
+        print(f"{len(factors)} training photos scaled by {factors.min():.2f}..{factors.max():.2f} (seed {args.seed})")
+        for name, folder in (("unscaled", capture), ("scaled", Path(tmp))):
+            for exposure, fit in (("off", False), ("off", True), ("auto", True)):
+                mesh, held = Path(args.mesh), capture / "heldout"
+                psnr, ssim, seconds = score(folder, held, mesh, args.dependent, exposure, fit)
+                rows.append((name, exposure, fit, psnr, ssim, seconds))
+                how = f"exposure={exposure:<4} held-out gain {'fitted' if fit else 'as is'}"
+                print(f"{name:<9} {how}  {psnr:6.2f} dB  SSIM {ssim:.4f}  ({seconds:.1f} s)")
+    base = rows[0][3]
+    print("\n| training photos | exposure | held-out photo's gain | PSNR | SSIM | against the unscaled capture, off |")
+    print("|---|---|---|---:|---:|---:|")
+    for name, exposure, fit, psnr, ssim, _ in rows:
+        gain = "fitted" if fit else "as is"
+        print(f"| {name} | {exposure} | {gain} | {psnr:.2f} dB | {ssim:.4f} | {psnr - base:+.2f} dB |")
+
+
+if __name__ == "__main__":
+    main()
