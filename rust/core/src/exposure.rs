@@ -90,8 +90,10 @@ pub fn gains(views: &[&View], k: u32) -> Result<Vec<[f32; 3]>> {
         i = j;
     }
     let mut out = vec![[1.0f32; 3]; views.len()];
-    for ch in 0..3 {
-        let b = solve(&obs, n_cells as usize, views.len(), ch);
+    // The channels are independent: solved side by side (the same result on any thread count).
+    let solved: Vec<Vec<Option<f64>>> =
+        (0..3).into_par_iter().map(|ch| solve(&obs, n_cells as usize, views.len(), ch)).collect();
+    for (ch, b) in solved.into_iter().enumerate() {
         for (v, bv) in b.into_iter().enumerate() {
             if let Some(bv) = bv {
                 out[v][ch] = (-bv).exp() as f32;
