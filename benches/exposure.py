@@ -19,6 +19,7 @@ import shutil
 import tempfile
 import time
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from PIL import Image
@@ -44,13 +45,13 @@ def scaled_copy(capture: Path, out: Path, seed: int) -> np.ndarray:
     return factors
 
 
-def score(
-    capture: Path, heldout: Path, mesh: Path, dependent: str, exposure: str, fit: bool
-) -> tuple[float, float, float]:
+def score(capture: Path, heldout: Path, mesh: Path, dependent: str, **options: Any) -> tuple[float, float, float]:
+    """Mean held-out PSNR, SSIM and the seconds it took of a model of ``capture`` built with
+    ``options`` (settings, ``fit_gain``), on the photos of ``heldout``."""
     records = vdtex.io.read_colmap(capture / "sparse", capture / "images")
     held = vdtex.io.read_colmap(heldout / "sparse", heldout / "images")
     t0 = time.perf_counter()
-    scores = evaluate(records, mesh, heldout=held, dependent=dependent, exposure=exposure, fit_gain=fit)
+    scores = evaluate(records, mesh, heldout=held, dependent=dependent, **options)
     return (
         float(np.mean([s.psnr for s in scores])),
         float(np.mean([s.ssim for s in scores])),
@@ -58,13 +59,18 @@ def score(
     )
 
 
-def main() -> None:
-    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("capture", nargs="?", default="spot_diffuse", help="a capture in ../shared/data with heldout/")
+def parser(doc: str | None, capture: str, dependent: str) -> argparse.ArgumentParser:
+    """The options of a bench that scores a changed copy of a capture."""
+    p = argparse.ArgumentParser(description=doc, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("capture", nargs="?", default=capture, help="a capture in ../shared/data with heldout/")
     p.add_argument("--mesh", default=str(DATA / "spot" / "spot_triangulated.obj"))
-    p.add_argument("--dependent", default="none", help="which photos are view-dependent (none, all)")
+    p.add_argument("--dependent", default=dependent, help="which photos are view-dependent (none, all)")
     p.add_argument("--seed", type=int, default=1)
-    args = p.parse_args()
+    return p
+
+
+def main() -> None:
+    args = parser(__doc__, "spot_diffuse", "none").parse_args()
     capture = DATA / args.capture
     rows = []
     with tempfile.TemporaryDirectory(prefix="vdtex-exposure-") as tmp:
@@ -73,7 +79,7 @@ def main() -> None:
         for name, folder in (("unscaled", capture), ("scaled", Path(tmp))):
             for exposure, fit in (("off", False), ("off", True), ("auto", True)):
                 mesh, held = Path(args.mesh), capture / "heldout"
-                psnr, ssim, seconds = score(folder, held, mesh, args.dependent, exposure, fit)
+                psnr, ssim, seconds = score(folder, held, mesh, args.dependent, exposure=exposure, fit_gain=fit)
                 rows.append((name, exposure, fit, psnr, ssim, seconds))
                 how = f"exposure={exposure:<4} held-out gain {'fitted' if fit else 'as is'}"
                 print(f"{name:<9} {how}  {psnr:6.2f} dB  SSIM {ssim:.4f}  ({seconds:.1f} s)")

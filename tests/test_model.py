@@ -373,3 +373,86 @@ def test_exposure_gains_are_kept_in_the_file_and_a_rebuild_without_changes_keeps
     assert [v.gain for v in back.saved_views] == before and back.settings.exposure == "auto"
     c = exposed[1][3]
     np.testing.assert_array_equal(back.render(c), m.render(c))
+
+
+# ----- outliers ----------------------------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def occluded(surface):
+    """Twelve photos of one object around it: photo 3 with an opaque magenta square in front of
+    the object, photos 5, 6 and 7 with a warm highlight at one point of the surface, brightest in
+    photo 6 (the views' directions bracket the point's normal). Returns (the cameras, the
+    photos, the clean photos, the occluder's pixels in photo 3, the highlight's pixel in photo 6)."""
+    truth = vdtex.Model(surface)
+    for az in (0, 90, 180, 270):
+        truth.add_view(pattern(), cam(3.0, az))
+    truth.build()
+    cams = [cam(3.2, az) for az in range(0, 360, 30)]
+    clean = [truth.render(c) for c in cams]
+    photos = [p.copy() for p in clean]
+    occluder = np.zeros((120, 160), bool)
+    occluder[45:75, 65:95] = True
+    photos[3][occluder, :3] = (1.0, 0.0, 1.0)
+    a = np.radians(180.0)
+    point = np.array([[np.sin(a) * 0.95, 0.3, np.cos(a) * 0.95]])
+    point /= np.linalg.norm(point)
+    y, x = np.mgrid[0:120, 0:160] + 0.5
+    for i, strength in ((5, 0.25), (6, 0.4), (7, 0.25)):
+        (px,), _ = cams[i].project(point)
+        g = strength * np.exp(-((x - px[0]) ** 2 + (y - px[1]) ** 2) / (2 * 5.0**2))
+        photos[i][..., :3] = np.clip(photos[i][..., :3] + g[..., None] * np.float32([1.0, 0.6, 0.3]), 0, 1)
+    (peak,), _ = cams[6].project(point)
+    return cams, photos, clean, occluder, (int(peak[1]), int(peak[0]))
+
+
+def outlier_model(surface, occluded, outliers: str, kind: str = "independent") -> vdtex.Model:
+    cams, photos = occluded[:2]
+    m = vdtex.Model(surface, outliers=outliers)
+    for p, c in zip(photos, cams):
+        m.add_view(p, c, kind=kind)
+    return m.build()
+
+
+def test_outliers_reject_drops_an_occluder_and_keeps_the_rest(surface, occluded) -> None:
+    cams, _, clean, occluder, _ = occluded
+    keep, reject = outlier_model(surface, occluded, "keep"), outlier_model(surface, occluded, "reject")
+    share = [v.distrusted for v in reject.saved_views]
+    # The occluder covers 900 of photo 3's pixels; the others lose a few near the outline.
+    assert share[3] > 0.8 * occluder.sum() / (clean[3][..., 3] > 0.5).sum(), share
+    assert max(share[:3] + share[4:]) < 0.03, share
+    assert all(v.distrusted == 0.0 for v in keep.saved_views)
+    # Seen from the occluded photo's camera, the model shows the surface, not the occluder.
+    covered = occluder & (clean[3][..., 3] > 0.5)
+    err = {
+        m: float(np.abs(model.render(cams[3])[..., :3] - clean[3][..., :3])[covered].mean())
+        for m, model in (("keep", keep), ("reject", reject))
+    }
+    assert err["reject"] < 0.02 and err["keep"] > 0.05, err
+
+
+def test_a_highlight_seen_by_neighbouring_photos_survives_outliers_reject(surface, occluded) -> None:
+    cams, _, clean, _, (py, px) = occluded
+    keep = outlier_model(surface, occluded, "keep", kind="both")
+    reject = outlier_model(surface, occluded, "reject", kind="both")
+    share = [v.distrusted for v in reject.saved_views]
+    # The highlight's photos lose no more than the photos without it (a few outline pixels).
+    assert max(share[5:8]) <= max(share[:3] + share[8:]) + 1e-3, share
+    window = (slice(py - 3, py + 4), slice(px - 3, px + 4))
+    shown = {
+        m: float(model.render(cams[6])[window][..., 0].mean()) for m, model in (("keep", keep), ("reject", reject))
+    }
+    base = float(clean[6][window][..., 0].mean())
+    # The model shows the highlight (the photo's lifts red by 0.2 over the window, at most 0.38),
+    # and rejecting outliers keeps all of it.
+    assert shown["keep"] - base > 0.1, (shown, base)
+    assert abs(shown["reject"] - shown["keep"]) < 0.01, (shown, base)
+
+
+def test_outliers_are_kept_in_the_file(surface, occluded, tmp_path) -> None:
+    m = outlier_model(surface, occluded, "reject")
+    back = vdtex.Model.load(m.save(tmp_path / "occluded.vdt"))
+    assert back.settings.outliers == "reject"
+    assert [v.distrusted for v in back.saved_views] == pytest.approx([v.distrusted for v in m.saved_views])
+    c = occluded[0][3]
+    np.testing.assert_array_equal(back.render(c), m.render(c))

@@ -182,8 +182,8 @@ def test_a_flipped_byte_is_a_checksum_mismatch(saved, tmp_path) -> None:
 
 def test_another_format_version_says_which(saved, tmp_path) -> None:
     for version, says in (
-        (5, "format version 5, this vdtex reads 2 to 4; upgrade vdtex"),
-        (1, "format version 1, this vdtex reads 2 to 4$"),
+        (6, "format version 6, this vdtex reads 2 to 5; upgrade vdtex"),
+        (1, "format version 1, this vdtex reads 2 to 5$"),
     ):
         b = bytearray(saved.read_bytes())
         b[8:12] = struct.pack("<I", version)
@@ -329,17 +329,18 @@ def test_non_finite_values_are_format_errors_even_with_a_valid_checksum(saved, t
     assert refused >= 100, refused
 
 
-def as_version_2(data: bytes) -> bytes:
-    """A file of this version (4) rewritten as version 2 would have written it: the settings
-    without the exposure, the view summaries without extreme-point counts (every view here has
-    none) and gains."""
+def as_version(data: bytes, version: int) -> bytes:
+    """A file of this version (5) rewritten as version 2 or 4 would have written it. Version 4:
+    the settings without the outliers, the view summaries without outlier shares. Version 2 also
+    without the exposure, extreme-point counts (every view here has none) and gains."""
+    assert version in (2, 4)
     payload, out, at = data[24:-4], b"", 0
     while at < len(payload):
         tag, n = payload[at : at + 4], struct.unpack_from("<Q", payload, at + 4)[0]
         body = payload[at + 12 : at + 12 + n]
         if tag == b"SETT":
-            assert body[-1] == 0, "a layers note"  # the exposure is the u32 before the note's flag
-            body = body[:-5] + body[-1:]
+            assert body[-1] == 0, "a layers note"  # exposure, outliers: the u32s before its flag
+            body = body[: -1 - (8 if version == 2 else 4)] + body[-1:]
         if tag == b"VIEW":
             views, old, i = struct.unpack_from("<Q", body)[0], body[:8], 8
             for _ in range(views):
@@ -347,14 +348,18 @@ def as_version_2(data: bytes) -> bytes:
                 i += 1 + 21 * 8 + 8 + 8  # kind, K R t, size, depth
                 has_name = body[i]
                 i += 1 + (8 + struct.unpack_from("<Q", body, i + 1)[0] if has_name else 0)
+                if version == 4:
+                    i += 8 + 24 * struct.unpack_from("<Q", body, i)[0] + 12  # extreme points, gain
                 old += body[start:i]
-                assert struct.unpack_from("<Q", body, i)[0] == 0, "a view with extreme points"
-                i += 8 + 12  # and its gain
+                if version == 2:
+                    assert struct.unpack_from("<Q", body, i)[0] == 0, "a view with extreme points"
+                    i += 8 + 12  # and its gain
+                i += 4  # its outlier share
             body = old
         out += tag + struct.pack("<Q", len(body)) + body
         at += 12 + n
     header = bytearray(data[:24])
-    header[8:12] = struct.pack("<I", 2)
+    header[8:12] = struct.pack("<I", version)
     header[16:24] = struct.pack("<Q", len(out))
     header[12:16] = struct.pack("<I", zlib.crc32(bytes(header[:12]) + bytes(header[16:24])))
     return bytes(header) + out + struct.pack("<I", zlib.crc32(out))
@@ -381,7 +386,7 @@ def test_extreme_points_are_kept_and_version_2_files_still_load(surface, model, 
     for a, b in zip(kept, (v.extreme_points for v in m.saved_views)):
         assert (a is None and b is None) or np.array_equal(a, b)
     # A file of the previous format version: everything but the extreme points.
-    v2 = damaged(saved, tmp_path, as_version_2(saved.read_bytes()), "v2.vdt")
+    v2 = damaged(saved, tmp_path, as_version(saved.read_bytes(), 2), "v2.vdt")
     old = vdtex.Model.load(v2)
     assert [(v.kind, v.name, v.depth) for v in old.saved_views] == [
         (v.kind, v.name, v.depth) for v in loaded.saved_views
@@ -389,6 +394,16 @@ def test_extreme_points_are_kept_and_version_2_files_still_load(surface, model, 
     assert all(v.extreme_points is None for v in old.saved_views)
     c = cam(15)
     np.testing.assert_array_equal(old.render(c), loaded.render(c))
+
+
+def test_version_4_files_load_without_the_outliers(loaded, saved, tmp_path) -> None:
+    v4 = vdtex.Model.load(damaged(saved, tmp_path, as_version(saved.read_bytes(), 4), "v4.vdt"))
+    assert v4.settings == loaded.settings.replace(outliers="keep")
+    assert [v._replace(distrusted=0.0, camera=None) for v in loaded.saved_views] == [
+        v._replace(camera=None) for v in v4.saved_views
+    ]
+    c = cam(15)
+    np.testing.assert_array_equal(v4.render(c), loaded.render(c))
 
 
 # ----- files of earlier versions -------------------------------------------------------------

@@ -37,6 +37,7 @@ OTHER = {
     "memory_limit": 1 << 36,
     "partition": "delaunay",
     "exposure": "auto",
+    "outliers": "reject",
 }
 
 
@@ -87,6 +88,7 @@ def test_the_report_and_capture_defaults() -> None:
         "supersample": "auto",
         "dependent_layers": "auto",
         "exposure": "auto",
+        "outliers": "reject",
     }
     assert vdtex.DEFAULT_LOD_BIAS == Settings().lod_bias == 1.75
 
@@ -107,6 +109,7 @@ BAD = {
     "dependent_layers": ({"dependent_layers": 13}, InputError, r"dependent_layers must be in 0..=12, got 13"),
     "partition": ({"partition": "closest"}, InputError, r'partition must be "nearest", "ulr" or "delaunay"'),
     "exposure": ({"exposure": True}, InputTypeError, r'exposure must be "off" or "auto", got True'),
+    "outliers": ({"outliers": "drop"}, InputError, r'outliers must be "keep" or "reject", got "drop"'),
     "unknown": ({"hemi": 4}, InputTypeError, r"there is no setting 'hemi'; the settings are hemisphere, "),
 }
 
@@ -174,6 +177,7 @@ def test_the_command_line_has_an_option_per_field_with_a_captures_defaults() -> 
             "--hemisphere", "6", "--supersample", "auto", "--unseen-color", "1,0,0.5", "--lod-bias", "-1",
             "--dependent-strength", "report", "--weighting", "uniform", "--memory-limit", "8G",
             "--partition", "ulr", "--texels-per-cell", "5", "--dependent-layers", "2", "--exposure", "auto",
+            "--outliers", "keep",
         ]
     )  # fmt: skip
     assert model_options(args) == {
@@ -237,6 +241,7 @@ USES = {
                          "rust/python/src/model.rs"},  # "auto" resolved by a capture; LayerChoice
     "partition": {"python/vdtex/cli/export.py"},  # str.partition
     "exposure": {"python/vdtex/eval.py"},  # a held-out photo's own exposure fitted when scoring
+    "outliers": {"python/vdtex/cli/info.py"},  # each photo's share of outlier pixels, when rejected
 }  # fmt: skip
 
 

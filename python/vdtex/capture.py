@@ -57,8 +57,8 @@ def capture_model(
         An OBJ file, read with ``layers``, or a surface (its own layers are used).
     settings : Settings, optional
         Default :meth:`Settings.capture`: as ``Settings()`` but with the hemisphere's n,
-        ``supersample`` and ``dependent_layers`` "auto" (below), and the photos' exposure
-        corrected (``exposure="auto"``).
+        ``supersample`` and ``dependent_layers`` "auto" (below), the photos' exposure
+        corrected (``exposure="auto"``) and occluders in them rejected (``outliers="reject"``).
     layers : int or "auto"
         Highest layer L; "auto": :func:`vdtex.auto_layers` from the cameras (the reason is kept
         in :attr:`Model.layers_note`).

@@ -670,6 +670,9 @@ class SavedView(NamedTuple):
     #: The per-channel gain its colours were read with: its exposure and white balance corrected
     #: (``exposure="auto"``); (1, 1, 1) otherwise and in files before format version 4.
     gain: tuple[float, float, float] = (1.0, 1.0, 1.0)
+    #: The share of the pixels it sees that counted less as outliers, an occluder in front of
+    #: the object (``outliers="reject"``); 0 otherwise and in files before format version 5.
+    distrusted: float = 0.0
 
 
 def _saved_view(v: dict[str, Any]) -> SavedView:
@@ -678,7 +681,8 @@ def _saved_view(v: dict[str, Any]) -> SavedView:
     e = np.asarray(v["extreme"], np.float64).reshape(-1, 3)
     gain = (float(v["gain"][0]), float(v["gain"][1]), float(v["gain"][2]))
     camera = Camera._wrap(v["camera"])
-    return SavedView(v["kind"], camera, float(v["depth"]), v["name"], colour, e if len(e) else None, gain)
+    extreme = e if len(e) else None
+    return SavedView(v["kind"], camera, float(v["depth"]), v["name"], colour, extreme, gain, float(v["distrusted"]))
 
 
 def _size(size: tuple[int, int] | None) -> tuple[int, int] | None:

@@ -60,6 +60,7 @@ class Settings:
     memory_limit: int | None = _default("memory_limit")
     partition: Literal["nearest", "ulr", "delaunay"] = _default("partition")
     exposure: Literal["off", "auto"] = _default("exposure")
+    outliers: Literal["keep", "reject"] = _default("outliers")
 
     def __post_init__(self) -> None:
         given = {}
@@ -86,10 +87,12 @@ class Settings:
     def capture(cls) -> Settings:
         """The defaults of a capture (:func:`vdtex.capture_model`, ``vdtex build``): the
         hemisphere's n, the supersampling and the highest dependent layer chosen from the
-        photos ("auto"), and their exposure corrected (``exposure="auto"``: held out, it loses
+        photos ("auto"), their exposure corrected (``exposure="auto"``: held out, it loses
         nothing on captures of fixed exposure and recovers 8 dB where exposure varies;
-        benches/README.md, "Exposure")."""
-        return cls(hemisphere="auto", supersample="auto", dependent_layers="auto", exposure="auto")
+        benches/README.md, "Exposure") and occluders rejected (``outliers="reject"``: held out,
+        within 0.1 dB on the four clean captures, and it recovers 2.4 of the 2.6 dB that
+        occluders in a fifth of the photos cost; benches/README.md, "Occluders")."""
+        return cls(hemisphere="auto", supersample="auto", dependent_layers="auto", exposure="auto", outliers="reject")
 
     def replace(self, **changes: Any) -> Settings:
         """A copy with ``changes`` (field names as keywords); an unknown name is an error."""

@@ -291,7 +291,12 @@ def test_info(capsys: pytest.CaptureFixture[str], model_file: Path) -> None:
     assert "views     8 views (6 independent, 2 both)" in out
     assert "layers    hemisphere arrays up to layer" in out  # why the layers are what they are
     assert "002.png" in out and "005.png" in out
-    rows = [line.split() for line in out.splitlines() if line.strip()[:1].isdigit() and "%" in line]
+    lines = out.splitlines()
+    # A capture rejects occluders: each photo's share of outlier pixels.
+    views = [line for line in lines if ".png" in line]
+    assert len(views) == 8 and all(" outliers " in line and "%" in line for line in views), views
+    table = lines[lines.index("cells by provenance (% of the layer's cells, independent data):") + 2 :]
+    rows = [line.split() for line in table if line.strip()[:1].isdigit()]
     assert [int(r[0]) for r in rows] == [0, 1, 2, 3]
     for r in rows:  # the fractions of each layer add up to 100 %
         assert sum(float(x.rstrip("%")) for x in r[2:]) == pytest.approx(100.0, abs=0.5)

@@ -34,9 +34,11 @@ def run(args: argparse.Namespace) -> None:
     views = model.saved_views
     lines.append(f"views     {views_summary([v.kind for v in views])}")
     gains = any(v.gain != (1.0, 1.0, 1.0) for v in views)
+    outliers = model.settings.outliers == "reject"
     for i, v in enumerate(views):
         gain = "  gain " + " ".join(f"{g:.3f}" for g in v.gain) if gains else ""
-        lines.append(f"  {i:>4}  {v.kind:<11}  depth {v.depth:5.2f}{gain}  {v.name or ''}")
+        rejected = f"  outliers {v.distrusted:6.1%}" if outliers else ""
+        lines.append(f"  {i:>4}  {v.kind:<11}  depth {v.depth:5.2f}{gain}{rejected}  {v.name or ''}")
     names = [p.name.lower() for p in Provenance]
     lines.append("cells by provenance (% of the layer's cells, independent data):")
     lines.append(f"  {'layer':>5}  {'cells':>12}  " + "  ".join(f"{n:>9}" for n in names))

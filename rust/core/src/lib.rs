@@ -14,6 +14,7 @@ pub mod gpu;
 pub mod memory;
 pub mod model;
 pub mod names;
+pub mod outliers;
 pub mod pyramid;
 pub mod settings;
 pub mod texture;

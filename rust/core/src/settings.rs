@@ -10,6 +10,7 @@ use crate::error::{Error, Result};
 use crate::exposure::Exposure;
 use crate::gpu::raster::SUPERSAMPLE_RANGE;
 use crate::names::Named;
+use crate::outliers::Outliers;
 use crate::pyramid::fill::Weighting;
 use crate::pyramid::splat::Strength;
 use std::fmt;
@@ -230,6 +231,7 @@ named_setting!(
     Weighting: "\"footprint\" or \"uniform\"",
     Rule: "\"nearest\", \"ulr\" or \"delaunay\"",
     Exposure: "\"off\" or \"auto\"",
+    Outliers: "\"keep\" or \"reject\"",
 );
 
 /// Declares the settings: each one's doc (first line: the one-line doc), name, type, default,
@@ -353,6 +355,13 @@ settings! {
     /// ([`crate::exposure`]); "off": the photos as they are (painted views keep their colours).
     exposure: Exposure = Exposure::Off,
         unit None, range Range::Any;
+    /// Whether photos' colours that no photo near in direction supports are rejected.
+    /// "reject": a photo's colour of a cell that none of its neighbouring photos comes near
+    /// (an occluder: a person, a shadow, clutter) counts less, its pixels down-weighted; a
+    /// highlight that neighbouring photos see too stays ([`crate::outliers`]); "keep": every
+    /// colour as it is (painted views keep their strokes).
+    outliers: Outliers = Outliers::Keep,
+        unit None, range Range::Any;
 }
 
 fn field(name: &str) -> Result<&'static Field> {
@@ -426,6 +435,7 @@ mod tests {
             memory_limit: Some(1 << 40),
             partition: Rule::Delaunay,
             exposure: Exposure::Auto,
+            outliers: Outliers::Reject,
         };
         let back = Settings::from_values(s.values().iter().map(|(n, v)| (*n, v.clone()))).unwrap();
         assert_eq!(back, s);

@@ -132,6 +132,9 @@ pub struct View {
     /// Per channel, what the view's colours are multiplied by as the model reads them: its
     /// photometric correction (`exposure="auto"`, [`crate::exposure`]); 1 otherwise.
     gain: [f32; 3],
+    /// Per image pixel, how much the model trusts it, of 255 (`outliers="reject"`,
+    /// [`crate::outliers`]): its alpha is scaled by it. Empty: every pixel trusted.
+    trust: Vec<u8>,
 }
 
 /// [`View::hits`] from the samples.
@@ -208,6 +211,7 @@ impl View {
             image,
             hits,
             gain: [1.0; 3],
+            trust: Vec::new(),
         })
     }
 
@@ -299,13 +303,57 @@ impl View {
         Ok(())
     }
 
+    /// The trust map its pixels are read with ([`View::set_trust`]); empty: every pixel trusted.
+    pub fn trust(&self) -> &[u8] {
+        &self.trust
+    }
+
+    /// The share of the pixels it sees that count less than fully ([`View::set_trust`]).
+    pub fn distrusted(&self) -> f64 {
+        if self.trust.is_empty() {
+            return 0.0;
+        }
+        let seen = self.hits.iter().filter(|h| **h > 0).count().max(1);
+        let low = self.hits.iter().zip(&self.trust).filter(|(h, t)| **h > 0 && **t < 255).count();
+        low as f64 / seen as f64
+    }
+
+    /// Reads each pixel's alpha scaled by `trust` (of 255; one per image pixel, or empty for
+    /// every pixel trusted) from now on: pixels of a photo that show an occluder
+    /// ([`crate::outliers`]). A model redoes the view at its next build when the map changed.
+    pub fn set_trust(&mut self, trust: Vec<u8>) -> Result<()> {
+        if !trust.is_empty() && trust.len() != self.image.len() {
+            return Err(Error::Value(format!(
+                "trust has {} pixels, expected one per image pixel ({}) or none",
+                trust.len(),
+                self.image.len()
+            )));
+        }
+        let trust = if trust.iter().all(|t| *t == 255) { Vec::new() } else { trust };
+        if trust != self.trust {
+            self.trust = trust;
+            self.generation += 1;
+        }
+        Ok(())
+    }
+
+    /// Calls `f(key, pixel)` for each id pixel in key order, with its cell's key at layer `k`
+    /// (at most L) and its image pixel (y·W + x).
+    pub fn for_each_sample(&self, k: u32, mut f: impl FnMut(u64, usize)) {
+        let shift = self.pixel_bits + 2 * (self.layers - k.min(self.layers));
+        let mask = (1u64 << self.pixel_bits) - 1;
+        for s in &self.samples {
+            f(s >> shift, (s & mask) as usize);
+        }
+    }
+
     /// Bytes the view holds: its cache and its image.
     pub fn bytes(&self) -> usize {
         let px = match &self.image.pixels {
             Pixels::U8(_) => 4,
             Pixels::F32(_) => 16,
         };
-        self.samples.len() * 8 + self.image.len() * (px + 1)
+        self.samples.len() * 8 + self.image.len() * (px + 1) + self.trust.len()
     }
 
     /// How many cells of layer `k` the view sees (at least one id pixel).
@@ -332,18 +380,27 @@ impl View {
     /// Colour and mask of every cell the view sees at layer `k`, without its gain: the colours of
     /// its image.
     pub fn raw_cell_colors(&self, k: u32) -> Result<CellColors> {
-        Ok(self.colors_with(&[k], [1.0; 3])?.remove(0))
+        Ok(self.colors_with(&[k], [1.0; 3], false)?.remove(0))
+    }
+
+    /// Colour and mask of every cell the view sees at layers `ks`, with its gain and without its
+    /// trust map: the photo's colours, exposure corrected, before any are rejected.
+    pub fn untrusted_cell_colors_at(&self, ks: &[u32]) -> Result<Vec<CellColors>> {
+        self.colors_with(ks, self.gain, false)
     }
 
     /// Cell colours at several layers from one pass over the cache, in parallel over its chunks
     /// (see [`View::cell_chunks`]); the same for any thread count.
     pub fn cell_colors_at(&self, ks: &[u32]) -> Result<Vec<CellColors>> {
-        self.colors_with(ks, self.gain)
+        self.colors_with(ks, self.gain, true)
     }
 
-    fn colors_with(&self, ks: &[u32], gain: [f32; 3]) -> Result<Vec<CellColors>> {
+    fn colors_with(&self, ks: &[u32], gain: [f32; 3], trusted: bool) -> Result<Vec<CellColors>> {
         let mut chunks = self.cell_chunks(ks)?;
         chunks.gain = gain;
+        if !trusted {
+            chunks.trust = &[];
+        }
         let levels = chunks.layers().len();
         let parts: Vec<Vec<CellColors>> = (0..chunks.len())
             .into_par_iter()
@@ -409,7 +466,7 @@ impl View {
             Some(&coarsest) => chunk_starts(&self.samples, coarsest, 16 * rayon::current_num_threads()),
             None => vec![0],
         };
-        Ok(CellChunks { view: self, order, shifts, starts, gain: self.gain })
+        Ok(CellChunks { view: self, order, shifts, starts, gain: self.gain, trust: &self.trust })
     }
 }
 
@@ -423,6 +480,8 @@ pub struct CellChunks<'a> {
     starts: Vec<usize>,
     /// What the colours are multiplied by (the view's gain, or 1 for its raw colours).
     gain: [f32; 3],
+    /// What the pixels' alphas are scaled by, of 255 (the view's trust map, or none).
+    trust: &'a [u8],
 }
 
 impl CellChunks<'_> {
@@ -472,8 +531,12 @@ impl CellChunks<'_> {
         // nothing; where every photo clipped (a highlight), the others keep it.
         let clips = self.gain.map(|g| g < 1.0 - CLIP_MARGIN);
         let any_clips = clips.contains(&true);
+        let trust = self.trust;
         let masked = |mut c: [f32; 4], i: usize| {
             c[3] = (c[3] * gain[hits[i] as usize]).min(1.0);
+            if !trust.is_empty() {
+                c[3] *= trust[i] as f32 * (1.0 / 255.0);
+            }
             if any_clips && (0..3).any(|k| clips[k] && c[k] >= CLIPPED) {
                 c[3] = 0.0;
             }

@@ -34,7 +34,7 @@ pub fn load_model(py: Python<'_>, path: PathBuf) -> PyResult<(PyModel, PySurface
 /// What a `.vdt` file keeps besides the pyramids, for a saved or a loaded model: `path` (the
 /// file a model was loaded from, else None), `settings` (name → value), `blend_points`
 /// [(position, direction, value)], `c_v`, `c_p` (the overrides, None = default) and `views`
-/// [{kind, camera, depth, name, coverage_color, extreme, gain}].
+/// [{kind, camera, depth, name, coverage_color, extreme, gain, distrusted}].
 #[pyfunction]
 pub fn saved_info<'py>(py: Python<'py>, model: &PyModel) -> PyResult<Bound<'py, PyDict>> {
     let m = locked(model).py_err()?;
@@ -57,6 +57,7 @@ pub fn saved_info<'py>(py: Python<'py>, model: &PyModel) -> PyResult<Bound<'py, 
         e.set_item("coverage_color", v.coverage_color.map(|c| (c[0], c[1], c[2])))?;
         e.set_item("extreme", v.extreme.iter().map(|p| p.to_array()).collect::<Vec<_>>())?;
         e.set_item("gain", (v.gain[0], v.gain[1], v.gain[2]))?;
+        e.set_item("distrusted", v.distrusted)?;
         views.append(e)?;
     }
     d.set_item("views", views)?;

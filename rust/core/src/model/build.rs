@@ -5,10 +5,11 @@
 
 use super::parts::{Cached, Parts};
 use super::reimage::{Changes, Signature};
-use super::{Model, Resolved, read, spacing};
+use super::{Model, Resolved, read, spacing, write};
 use crate::directions::partition::Rule;
-use crate::error::{Error, Result};
+use crate::error::Result;
 use crate::exposure::{self, Exposure};
+use crate::outliers::{self, Outliers};
 use crate::pyramid::fill::{self, BaseWeights, IndependentPart};
 use crate::pyramid::reimage::update;
 use crate::pyramid::splat::{SplatView, Strength, Validity};
@@ -84,21 +85,38 @@ impl Model {
         Ok(())
     }
 
-    /// With `exposure="auto"`, when views were added, removed or re-imaged since the last build:
-    /// every view's gain from the views' overlaps ([`exposure::gains`]). A view whose gain changed
-    /// is redone by this build.
-    fn calibrate_exposure(&mut self) -> Result<()> {
+    /// When views were added, removed or re-imaged since the last build: with
+    /// `exposure="auto"`, every view's gain from the views' overlaps ([`exposure::gains`]); then
+    /// with `outliers="reject"`, every view's trust map from its neighbours' agreement
+    /// ([`outliers::trust`], with the gains). A view whose gain or trust changed is redone by
+    /// this build.
+    fn calibrate(&mut self) -> Result<()> {
+        let (exposure, outliers) = (self.settings.exposure, self.settings.outliers);
         let ids: Vec<u64> = self.views.iter().map(|v| v.id).collect();
-        if self.settings.exposure != Exposure::Auto || (ids == self.reimage.built_views && self.stale()?.is_empty()) {
+        if (exposure == Exposure::Off && outliers == Outliers::Keep)
+            || (ids == self.reimage.built_views && self.stale()?.is_empty())
+        {
             return Ok(());
         }
-        let gains = {
-            let guards: Vec<_> = self.views.iter().map(|mv| read(&mv.view)).collect::<Result<_>>()?;
-            let views: Vec<&View> = guards.iter().map(|g| &**g).collect();
-            exposure::gains(&views, exposure::layer(&views, self.surface.layers()))?
-        };
-        for (mv, g) in self.views.iter().zip(gains) {
-            mv.view.write().map_err(|_| Error::Value("a view's lock is poisoned".into()))?.set_gain(g)?;
+        if exposure == Exposure::Auto {
+            let gains = {
+                let guards: Vec<_> = self.views.iter().map(|mv| read(&mv.view)).collect::<Result<_>>()?;
+                let views: Vec<&View> = guards.iter().map(|g| &**g).collect();
+                exposure::gains(&views, exposure::layer(&views, self.surface.layers()))?
+            };
+            for (mv, g) in self.views.iter().zip(gains) {
+                write(&mv.view)?.set_gain(g)?;
+            }
+        }
+        if outliers == Outliers::Reject {
+            let trust = {
+                let guards: Vec<_> = self.views.iter().map(|mv| read(&mv.view)).collect::<Result<_>>()?;
+                let views: Vec<&View> = guards.iter().map(|g| &**g).collect();
+                outliers::trust(&self.surface, &views, outliers::layer(&views, self.surface.layers()))?
+            };
+            for (mv, t) in self.views.iter().zip(trust) {
+                write(&mv.view)?.set_trust(t)?;
+            }
         }
         Ok(())
     }
@@ -108,7 +126,7 @@ impl Model {
         if let Some(p) = self.loaded_pyramid() {
             return Ok(p); // a loaded model is built and has nothing to rebuild from
         }
-        self.calibrate_exposure()?;
+        self.calibrate()?;
         // Valid only for a re-image of its view alone (put back where nothing changed).
         let terms = self.reimage.terms.take();
         let surface = self.surface.clone();

@@ -87,6 +87,10 @@ fn read(v: &RwLock<View>) -> Result<std::sync::RwLockReadGuard<'_, View>> {
     v.read().map_err(|_| Error::Value("a view's lock is poisoned".into()))
 }
 
+fn write(v: &RwLock<View>) -> Result<std::sync::RwLockWriteGuard<'_, View>> {
+    v.write().map_err(|_| Error::Value("a view's lock is poisoned".into()))
+}
+
 impl Model {
     pub fn new(surface: Arc<Surface>, settings: Settings) -> Result<Model> {
         settings.check()?;

@@ -6,7 +6,8 @@
 //!   cell (u32, 0 = the default), level-of-detail bias (f32), dependent strength (u8: 0
 //!   normalised, 1 report), weighting (u8: 0 uniform, 1 footprint), highest dependent layer (u32,
 //!   u32::MAX = L), partition rule (u8: 0 nearest, 1 delaunay, 2 ulr), from format version 4 the
-//!   exposure (u32: 0 off, 1 auto), why the surface has its layers (u8 flag, then count + UTF-8
+//!   exposure (u32: 0 off, 1 auto), from format version 5 the outliers (u32: 0 keep, 1 reject),
+//!   why the surface has its layers (u8 flag, then count + UTF-8
 //!   bytes).
 //! * `MESH` the cleaned input mesh and layers: layers (u32), the cleaning report (zero-area faces,
 //!   non-manifold edges: u64 each), positions (count, 3 f32 each), CSR face offsets and indices
@@ -23,7 +24,8 @@
 //!   independent, 1 dependent, 2 both), K and R (9 f64 each, row-major), t (3 f64), size (2 u32),
 //!   depth (f64), name (u8 flag, then count + UTF-8 bytes), and from format version 3 the extreme
 //!   points the build used (count, then 3 f64 each; 0 for views valid everywhere or partitioned),
-//!   and from format version 4 the gain its colours were read with (3 f32).
+//!   and from format version 4 the gain its colours were read with (3 f32), from format version
+//!   5 the share of its pixels that counted less as outliers (f32).
 //!
 //! A loaded model is render-only: it has no views, `build` does nothing, adding or removing
 //! views is an error.
@@ -36,6 +38,7 @@ use crate::files::persist::{self, Decoder, Encoder};
 use crate::geometry::camera::Camera;
 use crate::geometry::mesh::{Mesh, MeshReport};
 use crate::geometry::surface::Surface;
+use crate::outliers::Outliers;
 use crate::pyramid::fill::Weighting;
 use crate::pyramid::splat::Strength;
 use crate::pyramid::{DependentLayer, IndependentLayer, Pyramid, provenance};
@@ -63,6 +66,9 @@ pub struct SavedView {
     /// The per-channel gain its colours were read with (`exposure="auto"`; 1 otherwise, and in
     /// files before format version 4).
     pub gain: [f32; 3],
+    /// The share of the pixels it sees that counted less as outliers (`outliers="reject"`; 0
+    /// otherwise, and in files before format version 5).
+    pub distrusted: f32,
 }
 
 /// Where a loaded model came from.
@@ -195,7 +201,8 @@ impl Model {
                     _ => Vec::new(),
                 };
                 let (kind, camera, depth, gain) = (v.kind(), *v.camera(), v.depth(), v.gain());
-                Ok(SavedView { kind, camera, depth, name: None, coverage_color, extreme, gain })
+                let distrusted = v.distrusted() as f32;
+                Ok(SavedView { kind, camera, depth, name: None, coverage_color, extreme, gain, distrusted })
             })
             .collect()
     }
@@ -248,6 +255,10 @@ fn write_settings(e: &mut Encoder<'_>, s: &Settings) -> io::Result<()> {
     e.u32(match s.exposure {
         Exposure::Off => 0,
         Exposure::Auto => 1,
+    })?;
+    e.u32(match s.outliers {
+        Outliers::Keep => 0,
+        Outliers::Reject => 1,
     })
 }
 
@@ -279,6 +290,11 @@ fn read_settings(d: &mut Decoder<'_>) -> Result<Settings> {
         1 => Exposure::Auto,
         x => return Err(d.corrupt(format!("settings: exposure {x}, expected 0 or 1"))),
     };
+    let outliers = match if d.version() >= 5 { d.u32("outliers")? } else { 0 } {
+        0 => Outliers::Keep,
+        1 => Outliers::Reject,
+        x => return Err(d.corrupt(format!("settings: outliers {x}, expected 0 or 1"))),
+    };
     let s = Settings {
         hemisphere: if hemisphere == 0 { HemisphereSize::Auto } else { HemisphereSize::Fixed(hemisphere) },
         supersample,
@@ -291,6 +307,7 @@ fn read_settings(d: &mut Decoder<'_>) -> Result<Settings> {
         memory_limit: None,
         partition,
         exposure,
+        outliers,
     };
     s.check().map_err(|e| d.corrupt(format!("settings: {e}")))?;
     Ok(s)
@@ -485,6 +502,7 @@ fn write_views(e: &mut Encoder<'_>, views: &[SavedView]) -> io::Result<()> {
             e.slice(&p.to_array())?;
         }
         e.slice(&v.gain)?;
+        e.f32(v.distrusted)?;
     }
     Ok(())
 }
@@ -533,7 +551,14 @@ fn read_views(d: &mut Decoder<'_>) -> Result<Vec<SavedView>> {
                 return Err(d.corrupt(format!("{w}: gain {gain:?}, expected positive")));
             }
         }
-        views.push(SavedView { kind, camera, depth, name, coverage_color, extreme, gain });
+        let mut distrusted = 0.0;
+        if d.version() >= 5 {
+            distrusted = d.f32(&w)?;
+            if !(0.0..=1.0).contains(&distrusted) {
+                return Err(d.corrupt(format!("{w}: outlier share {distrusted}, expected 0..=1")));
+            }
+        }
+        views.push(SavedView { kind, camera, depth, name, coverage_color, extreme, gain, distrusted });
     }
     Ok(views)
 }

@@ -1,0 +1,448 @@
+//! Transient occluders (`outliers="reject"`, DESIGN.md §4, "Occluders"): people, shadows and
+//! clutter that stand in front of the object in some photos, and would be averaged into its
+//! colours. Each photo's colour of a cell is checked against the photos that look at the cell
+//! from the nearest directions: a colour that none of them comes near is the photo's own, not
+//! the surface's, and its pixels count less ([`crate::view::View::set_trust`]), in the base coat
+//! and the hemisphere arrays alike.
+//!
+//! Per cell (at a layer where the median photo's cell covers about [`PIXELS_PER_CELL`] pixels)
+//! and per photo that sees it, the disagreement is the smallest colour distance (largest
+//! channel difference) to the [`NEIGHBOURS`] photos nearest in direction there, or to the
+//! cell's median colour if that is nearer. The tolerance is the largest of: the cell's noise
+//! ([`SCALE`] × the median disagreement of its photos, at least [`MIN_TOLERANCE`]); the
+//! texture's contrast in the cell ([`CONTRAST`]); and [`SUPPORT`] × the colour's departure from
+//! the median. It grows at grazing angles ([`MIN_COS`]). So:
+//! * a highlight, which its neighbouring photos see too, a little dimmer, is supported however
+//!   bright it is;
+//! * a colour brighter than the median in every channel alike ([`WHITE`]), or clipped, is a
+//!   highlight's light and always kept;
+//! * an occluder, which its neighbours do not see, departs from them as far as from the median;
+//! * where the mesh is off and every photo sees something else, the noise widens with the
+//!   disagreement and nothing is rejected.
+//!
+//! A photo's weight at a cell is 1 up to one tolerance and falls to 0 at two ([`weight`]). The
+//! weights go to the photo's pixels, rejected pixels grow over the connected pixels of their
+//! colour ([`GROW`]: the occluder's outline, where cells are seen at grazing angles), and the
+//! result is widened by [`WIDEN`] pixels. A highlight seen by one photo alone cannot be told
+//! from an occluder.
+
+use crate::error::Result;
+use crate::geometry::surface::Surface;
+use crate::view::View;
+use glam::{Vec2, Vec3};
+use rayon::prelude::*;
+
+/// Whether photos' colours that no neighbouring photo supports are rejected.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Outliers {
+    /// Every photo's colours as they are (the report; painted views are never outliers).
+    Keep,
+    /// Colours that disagree with every photo near in direction count less ([`trust`]).
+    Reject,
+}
+
+impl crate::names::Named for Outliers {
+    const PARAMETER: &'static str = "outliers";
+    const NAMES: &'static [(&'static str, Outliers)] = &[("keep", Outliers::Keep), ("reject", Outliers::Reject)];
+}
+
+/// Cells are compared at the layer where the median photo's cell covers about this many pixels.
+pub const PIXELS_PER_CELL: f64 = 16.0;
+/// A photo's colour is supported by the nearest of these photos in direction.
+pub const NEIGHBOURS: usize = 4;
+/// The tolerance is this many times the cell's median disagreement.
+pub const SCALE: f32 = 3.0;
+/// The tolerance is at least this (of 1): 8 of 255, above the noise of 8-bit photos.
+pub const MIN_TOLERANCE: f32 = 0.03;
+/// The tolerance is at least this many times the texture's contrast in the cell: where a cell
+/// holds an edge of the texture, how much of each side a photo's cell mixes in depends on its
+/// pixels' footprint, so photos near in direction disagree there by up to the contrast.
+pub const CONTRAST: f32 = 1.0;
+/// A colour brighter than the cell's median in every channel, by amounts within this share of
+/// the largest, is a highlight's (white) light, never an occluder.
+pub const WHITE: f32 = 0.25;
+/// A channel at least this bright (of 1) may have been clipped: a highlight brighter than the
+/// photo can hold, whose channels no longer rise alike.
+pub const CLIPPED: f32 = 254.5 / 255.0;
+/// The tolerance grows as 1 / cos θ of the photo's direction to the surface's normal, up to
+/// 1 / this: a grazing photo's cell mixes in what surrounds it.
+pub const MIN_COS: f32 = 0.5;
+/// A neighbour supports a colour it comes within this share of the colour's departure from the
+/// cell's median: an occluder's nearest photos, which see the surface, are a whole departure
+/// away (2.5 tolerances: weight 0).
+pub const SUPPORT: f32 = 0.4;
+/// A photo's cell counts as a neighbour's support where it sees this much of the cell (its mask).
+pub const SEEN: f32 = 0.5;
+/// Growth reaches pixels this near in colour to the seed (largest channel difference, of 1).
+pub const GROW_COLOUR: f32 = 0.08;
+/// Growth reaches at most this many pixels from the seeds.
+pub const GROW: usize = 24;
+/// Rejected pixels are widened by this many pixels in the photo.
+pub const WIDEN: usize = 2;
+
+/// The layer the photos are compared at: [`PIXELS_PER_CELL`] pixels a cell for the median
+/// photo, at most `layers`.
+pub fn layer(views: &[&View], layers: u32) -> u32 {
+    let mut depths: Vec<f64> = views.iter().map(|v| v.depth()).collect();
+    if depths.is_empty() {
+        return 0;
+    }
+    depths.sort_by(f64::total_cmp);
+    let below = PIXELS_PER_CELL.log(4.0);
+    ((depths[depths.len() / 2] - below).floor().max(0.0) as u32).min(layers)
+}
+
+/// A photo's weight for a disagreement of `t` tolerances: 1 up to 1, (1 − (t − 1)²)² between 1
+/// and 2, 0 beyond.
+pub fn weight(t: f32) -> f32 {
+    if t <= 1.0 {
+        1.0
+    } else if t >= 2.0 {
+        0.0
+    } else {
+        let u = 1.0 - (t - 1.0) * (t - 1.0);
+        u * u
+    }
+}
+
+/// One photo's colour of one cell.
+#[derive(Clone, Copy, Debug)]
+struct Observation {
+    key: u64,
+    view: u32,
+    rgb: [f32; 3],
+    mask: f32,
+    /// Unit direction from the cell to the photo's camera.
+    dir: Vec3,
+    /// The largest colour distance of the cell's children (layer k + 1) to the cell, as the
+    /// photo sees them: the texture's contrast there.
+    contrast: f32,
+    /// The cosine of the angle between the direction and the surface's normal.
+    cos: f32,
+}
+
+/// Per view, its trust map: one byte per image pixel (255: trusted), empty where every pixel
+/// is trusted. From the views' colours at layer `k` with their gains.
+pub fn trust(surface: &Surface, views: &[&View], k: u32) -> Result<Vec<Vec<u8>>> {
+    let per_view: Vec<Vec<Observation>> =
+        views.par_iter().enumerate().map(|(vi, v)| observations(surface, v, vi as u32, k)).collect::<Result<_>>()?;
+    let mut all: Vec<Observation> = per_view.into_iter().flatten().collect();
+    all.par_sort_unstable_by_key(|o| (o.key, o.view));
+    let groups = group_starts(&all);
+    // Per observation its weight, cell by cell (independent: the same on any thread count).
+    let weights: Vec<f32> = groups.par_windows(2).flat_map_iter(|g| cell_weights(&all[g[0]..g[1]])).collect();
+    // Per view, the cells whose weight is below 1, ascending.
+    let mut rejected: Vec<(Vec<u64>, Vec<f32>)> = vec![(Vec::new(), Vec::new()); views.len()];
+    for (o, w) in all.iter().zip(&weights) {
+        if *w < 1.0 {
+            let r = &mut rejected[o.view as usize];
+            r.0.push(o.key);
+            r.1.push(*w);
+        }
+    }
+    Ok(views
+        .par_iter()
+        .zip(rejected.par_iter())
+        .map(|(v, (keys, w))| if keys.is_empty() { Vec::new() } else { pixel_trust(v, k, keys, w) })
+        .collect())
+}
+
+/// The view's cells at layer `k` with their colours, masks, directions and contrasts.
+fn observations(surface: &Surface, v: &View, vi: u32, k: u32) -> Result<Vec<Observation>> {
+    let finer = k < surface.layers();
+    let mut colours = if finer { v.untrusted_cell_colors_at(&[k, k + 1])? } else { v.untrusted_cell_colors_at(&[k])? };
+    let children = if finer { colours.pop().unwrap_or_default() } else { Default::default() };
+    let c = colours.pop().unwrap_or_default();
+    let eye = v.camera().position().as_vec3();
+    // A layer-0 cell's centre gives the direction for all its descendants (it changes little).
+    let mut last: Option<(u64, Vec3, f32)> = None;
+    let mut child = 0;
+    Ok(c.keys
+        .iter()
+        .zip(&c.rgb)
+        .zip(&c.mask)
+        .filter(|(_, m)| **m > 0.0)
+        .map(|((&key, &rgb), &mask)| {
+            let base = key >> (2 * k);
+            let (dir, cos) = match last {
+                Some((b, d, c)) if b == base => (d, c),
+                _ => {
+                    let d = (eye - surface.point(base as u32, Vec2::splat(0.5))).normalize_or_zero();
+                    let c = surface.frame(base as u32, Vec2::splat(0.5)).0.dot(d);
+                    last = Some((base, d, c));
+                    (d, c)
+                }
+            };
+            // The children come in key order, after the parents' (both ascending).
+            while child < children.keys.len() && children.keys[child] >> 2 < key {
+                child += 1;
+            }
+            let mut contrast = 0.0f32;
+            while child < children.keys.len() && children.keys[child] >> 2 == key {
+                contrast = contrast.max(distance(&rgb, &children.rgb[child]));
+                child += 1;
+            }
+            Observation { key, view: vi, rgb, mask, dir, contrast, cos }
+        })
+        .collect())
+}
+
+/// Start of each run of one cell in `all` (sorted by key), its length appended.
+fn group_starts(all: &[Observation]) -> Vec<usize> {
+    let mut s: Vec<usize> = (0..all.len()).filter(|&i| i == 0 || all[i].key != all[i - 1].key).collect();
+    s.push(all.len());
+    s
+}
+
+/// The weights of one cell's observations (see the module's doc).
+fn cell_weights(obs: &[Observation]) -> Vec<f32> {
+    let supporters: Vec<&Observation> = obs.iter().filter(|o| o.mask >= SEEN).collect();
+    if supporters.len() < 3 {
+        return vec![1.0; obs.len()];
+    }
+    let mut near: Vec<(f32, f32)> = Vec::with_capacity(supporters.len());
+    let d: Vec<f32> = obs
+        .iter()
+        .map(|o| {
+            // The nearest supporters in direction (not the observation itself), and the closest
+            // colour among them.
+            near.clear();
+            near.extend(
+                supporters.iter().filter(|s| s.view != o.view).map(|s| (-o.dir.dot(s.dir), distance(&o.rgb, &s.rgb))),
+            );
+            let n = NEIGHBOURS.min(near.len());
+            if n < near.len() {
+                near.select_nth_unstable_by(n - 1, |a, b| a.0.total_cmp(&b.0));
+            }
+            near[..n].iter().map(|x| x.1).fold(f32::INFINITY, f32::min)
+        })
+        .collect();
+    let mut seen: Vec<f32> = obs.iter().zip(&d).filter(|(o, _)| o.mask >= SEEN).map(|(_, d)| *d).collect();
+    let contrast = median(&mut supporters.iter().map(|s| s.contrast).collect::<Vec<_>>());
+    let noise = (SCALE * median(&mut seen)).max(CONTRAST * contrast).max(MIN_TOLERANCE);
+    let centre: [f32; 3] =
+        std::array::from_fn(|c| median(&mut supporters.iter().map(|s| s.rgb[c]).collect::<Vec<_>>()));
+    obs.iter()
+        .zip(&d)
+        .map(|(o, d)| {
+            let e: [f32; 3] = std::array::from_fn(|c| o.rgb[c] - centre[c]);
+            let (lo, hi) = (e.iter().copied().fold(f32::INFINITY, f32::min), e.iter().copied().fold(0.0, f32::max));
+            let departure = hi.max(-lo);
+            // Brighter in every channel alike, or up to white: a highlight's light.
+            if lo > 0.0 && (hi - lo <= WHITE * hi || o.rgb.iter().any(|c| *c >= CLIPPED)) {
+                return 1.0;
+            }
+            // Seen at a grazing angle a cell's pixels mix in its surroundings.
+            let tolerance = noise.max(SUPPORT * departure) / o.cos.clamp(MIN_COS, 1.0);
+            weight(d.min(departure) / tolerance)
+        })
+        .collect()
+}
+
+/// The middle value (the upper one of an even count); `v` is reordered. Not empty.
+fn median(v: &mut [f32]) -> f32 {
+    let mid = v.len() / 2;
+    *v.select_nth_unstable_by(mid, f32::total_cmp).1
+}
+
+/// The largest channel difference of two colours.
+fn distance(a: &[f32; 3], b: &[f32; 3]) -> f32 {
+    (0..3).map(|c| (a[c] - b[c]).abs()).fold(0.0, f32::max)
+}
+
+/// The view's trust per pixel: the least weight of the cells its id pixels fall in (`keys`
+/// ascending at layer `k`, weights `w`), grown over the occluder ([`grow`]), then the least
+/// within [`WIDEN`] pixels.
+fn pixel_trust(v: &View, k: u32, keys: &[u64], w: &[f32]) -> Vec<u8> {
+    let (width, height) = v.camera().size();
+    let mut t = vec![255u8; width as usize * height as usize];
+    let mut seen = vec![false; t.len()];
+    let mut i = 0;
+    v.for_each_sample(k, |key, pixel| {
+        seen[pixel] = true;
+        // Samples come in key order: the cursor only moves forward.
+        while i < keys.len() && keys[i] < key {
+            i += 1;
+        }
+        if i < keys.len() && keys[i] == key {
+            let b = (w[i] * 255.0).round() as u8;
+            t[pixel] = t[pixel].min(b);
+        }
+    });
+    grow(&mut t, &seen, width as usize, |p| v.image().rgba(p));
+    widen(&mut t, width as usize, WIDEN);
+    t
+}
+
+/// Rejected pixels (trust 0) spread their trust to the pixels of the object
+/// connected to them whose colour is within [`GROW_COLOUR`] of theirs, up to [`GROW`] pixels
+/// away: an occluder is a shape of its own colour, and where it reaches the object's outline
+/// the cells, seen at grazing angles, are too uncertain to reject it by themselves.
+fn grow(t: &mut [u8], seen: &[bool], width: usize, rgba: impl Fn(usize) -> [f32; 4]) {
+    let height = t.len() / width.max(1);
+    // Breadth first from every seed at once, each pixel reached keeping its seed's colour.
+    let mut front: Vec<(usize, [f32; 3], u8)> = (0..t.len())
+        .filter(|&p| seen[p] && t[p] == 0)
+        .map(|p| {
+            let c = rgba(p);
+            (p, [c[0], c[1], c[2]], t[p])
+        })
+        .collect();
+    let mut reached = vec![false; t.len()];
+    front.iter().for_each(|f| reached[f.0] = true);
+    for _ in 0..GROW {
+        let mut next = Vec::new();
+        for &(p, colour, trust) in &front {
+            let (x, y) = (p % width, p / width);
+            let around = [
+                (x > 0).then(|| p - 1),
+                (x + 1 < width).then(|| p + 1),
+                (y > 0).then(|| p - width),
+                (y + 1 < height).then(|| p + width),
+            ];
+            for q in around.into_iter().flatten() {
+                if reached[q] || !seen[q] {
+                    continue;
+                }
+                let c = rgba(q);
+                if distance(&colour, &[c[0], c[1], c[2]]) <= GROW_COLOUR {
+                    reached[q] = true;
+                    t[q] = t[q].min(trust);
+                    next.push((q, colour, trust));
+                }
+            }
+        }
+        if next.is_empty() {
+            break;
+        }
+        front = next;
+    }
+}
+
+/// A running minimum over (2r + 1) × (2r + 1) pixels, separably, in place.
+fn widen(t: &mut [u8], width: usize, r: usize) {
+    if r == 0 || width == 0 {
+        return;
+    }
+    let height = t.len() / width;
+    let mut row = vec![0u8; width.max(height)];
+    for y in 0..height {
+        let line = &mut t[y * width..(y + 1) * width];
+        row[..width].copy_from_slice(line);
+        for x in 0..width {
+            line[x] = *row[x.saturating_sub(r)..(x + r + 1).min(width)].iter().min().unwrap_or(&255);
+        }
+    }
+    for x in 0..width {
+        for y in 0..height {
+            row[y] = t[y * width + x];
+        }
+        for y in 0..height {
+            t[y * width + x] = *row[y.saturating_sub(r)..(y + r + 1).min(height)].iter().min().unwrap_or(&255);
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Observations of one cell from views at azimuths `az` (degrees, on a ring), with colours.
+    fn ring(az: &[f32], grey: &[f32]) -> Vec<Observation> {
+        az.iter()
+            .zip(grey)
+            .enumerate()
+            .map(|(i, (a, g))| {
+                let r = a.to_radians();
+                Observation {
+                    key: 0,
+                    view: i as u32,
+                    rgb: [*g; 3],
+                    mask: 1.0,
+                    dir: Vec3::new(r.cos(), r.sin(), 0.5).normalize(),
+                    contrast: 0.0,
+                    cos: 1.0,
+                }
+            })
+            .collect()
+    }
+
+    #[test]
+    fn a_colour_no_neighbour_supports_is_rejected() {
+        let az: Vec<f32> = (0..12).map(|i| i as f32 * 30.0).collect();
+        let mut obs = ring(&az, &[0.5; 12]);
+        obs[4].rgb = [0.9, 0.3, 0.6]; // an occluder in one photo
+        obs[9].rgb = [0.1, 0.1, 0.1]; // a dark one in another
+        let w = cell_weights(&obs);
+        assert_eq!((w[4], w[9]), (0.0, 0.0));
+        assert!(w.iter().enumerate().all(|(i, w)| i == 4 || i == 9 || *w == 1.0), "{w:?}");
+    }
+
+    #[test]
+    fn a_highlight_seen_by_neighbouring_photos_stays() {
+        let az: Vec<f32> = (0..12).map(|i| i as f32 * 30.0).collect();
+        let mut obs = ring(&az, &[0.4; 12]);
+        // Seen by three neighbouring photos, brightest in the middle one, in a light's colour
+        // that is not white (so only the neighbours' support keeps it).
+        for (i, a) in [(5, 0.3), (6, 0.5), (7, 0.35)] {
+            obs[i].rgb = [0.4 + a, 0.4 + 0.6 * a, 0.4 + 0.2 * a];
+        }
+        assert_eq!(cell_weights(&obs), vec![1.0; 12]);
+    }
+
+    #[test]
+    fn white_and_clipped_highlights_stay_even_in_one_photo() {
+        let az: Vec<f32> = (0..12).map(|i| i as f32 * 30.0).collect();
+        let mut obs = ring(&az, &[0.5; 12]);
+        obs[2].rgb = [0.9, 0.88, 0.85]; // a white light's highlight
+        obs[8].rgb = [1.0, 0.8, 0.7]; // clipped in red
+        assert_eq!(cell_weights(&obs), vec![1.0; 12]);
+    }
+
+    #[test]
+    fn where_every_photo_disagrees_nothing_is_rejected() {
+        // A mesh far from the object: every photo sees something else at the cell.
+        let az: Vec<f32> = (0..10).map(|i| i as f32 * 36.0).collect();
+        let grey: Vec<f32> = (0..10).map(|i| (i as f32 * 0.37).fract()).collect();
+        let w = cell_weights(&ring(&az, &grey));
+        assert!(w.iter().filter(|w| **w < 1.0).count() <= 1, "{w:?}");
+    }
+
+    #[test]
+    fn rejection_grows_over_the_occluders_colour_and_stops_at_the_object() {
+        // A 12 × 4 image: an occluder of colour 0.9 over x < 8, the object (0.3) beyond; the
+        // object is seen everywhere but column 5 of row 0. One pixel is rejected.
+        let (w, h) = (12, 4);
+        let grey = |p: usize| if p % w < 8 { 0.9 } else { 0.3 };
+        let seen: Vec<bool> = (0..w * h).map(|p| p != 5).collect();
+        let mut t = vec![255u8; w * h];
+        t[w + 1] = 0;
+        grow(&mut t, &seen, w, |p| [grey(p); 4]);
+        for p in 0..w * h {
+            let want = if p % w < 8 && seen[p] { 0 } else { 255 };
+            assert_eq!(t[p], want, "pixel ({}, {})", p % w, p / w);
+        }
+    }
+
+    #[test]
+    fn the_weight_falls_from_one_to_zero_between_one_and_two_tolerances() {
+        assert_eq!(weight(0.5), 1.0);
+        assert_eq!(weight(1.0), 1.0);
+        assert!((weight(1.5) - 0.5625).abs() < 1e-6);
+        assert_eq!(weight(2.0), 0.0);
+        assert_eq!(weight(f32::INFINITY), 0.0);
+    }
+
+    #[test]
+    fn widening_takes_the_least_within_the_radius() {
+        let mut t = vec![255u8; 7 * 5];
+        t[2 * 7 + 3] = 10;
+        widen(&mut t, 7, 1);
+        for y in 0..5 {
+            for x in 0..7 {
+                let near = (1..=3).contains(&y) && (2..=4).contains(&x);
+                assert_eq!(t[y * 7 + x], if near { 10 } else { 255 }, "({x}, {y})");
+            }
+        }
+    }
+}
