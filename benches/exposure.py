@@ -69,26 +69,35 @@ def parser(doc: str | None, capture: str, dependent: str) -> argparse.ArgumentPa
     return p
 
 
+def score_all(
+    args: argparse.Namespace, copies: list[tuple[str, Path]], variants: list[dict[str, Any]]
+) -> list[tuple[str, dict[str, Any], float, float]]:
+    """Every copy of the capture scored with every variant of the options, each printed as it
+    comes: (copy, options, PSNR, SSIM)."""
+    held, mesh, rows = DATA / args.capture / "heldout", Path(args.mesh), []
+    for name, folder in copies:
+        for options in variants:
+            psnr, ssim, seconds = score(folder, held, mesh, args.dependent, **options)
+            rows.append((name, options, psnr, ssim))
+            how = " ".join(f"{k}={v}" for k, v in options.items())
+            print(f"{name:<9} {how:<32}  {psnr:6.2f} dB  SSIM {ssim:.4f}  ({seconds:.1f} s)")
+    return rows
+
+
 def main() -> None:
     args = parser(__doc__, "spot_diffuse", "none").parse_args()
     capture = DATA / args.capture
-    rows = []
     with tempfile.TemporaryDirectory(prefix="vdtex-exposure-") as tmp:
         factors = scaled_copy(capture, Path(tmp), args.seed)
         print(f"{len(factors)} training photos scaled by {factors.min():.2f}..{factors.max():.2f} (seed {args.seed})")
-        for name, folder in (("unscaled", capture), ("scaled", Path(tmp))):
-            for exposure, fit in (("off", False), ("off", True), ("auto", True)):
-                mesh, held = Path(args.mesh), capture / "heldout"
-                psnr, ssim, seconds = score(folder, held, mesh, args.dependent, exposure=exposure, fit_gain=fit)
-                rows.append((name, exposure, fit, psnr, ssim, seconds))
-                how = f"exposure={exposure:<4} held-out gain {'fitted' if fit else 'as is'}"
-                print(f"{name:<9} {how}  {psnr:6.2f} dB  SSIM {ssim:.4f}  ({seconds:.1f} s)")
-    base = rows[0][3]
+        variants = [{"exposure": e, "fit_gain": f} for e, f in (("off", False), ("off", True), ("auto", True))]
+        rows = score_all(args, [("unscaled", capture), ("scaled", Path(tmp))], variants)
+    base = rows[0][2]
     print("\n| training photos | exposure | held-out photo's gain | PSNR | SSIM | against the unscaled capture, off |")
     print("|---|---|---|---:|---:|---:|")
-    for name, exposure, fit, psnr, ssim, _ in rows:
-        gain = "fitted" if fit else "as is"
-        print(f"| {name} | {exposure} | {gain} | {psnr:.2f} dB | {ssim:.4f} | {psnr - base:+.2f} dB |")
+    for name, options, psnr, ssim in rows:
+        gain = "fitted" if options["fit_gain"] else "as is"
+        print(f"| {name} | {options['exposure']} | {gain} | {psnr:.2f} dB | {ssim:.4f} | {psnr - base:+.2f} dB |")
 
 
 if __name__ == "__main__":

@@ -18,7 +18,7 @@ import tempfile
 from pathlib import Path
 
 import numpy as np
-from exposure import DATA, parser, score  # benches/exposure.py: the same scoring of a changed copy
+from exposure import DATA, parser, score_all  # benches/exposure.py: the same scoring of a changed copy
 from PIL import Image, ImageDraw
 
 
@@ -77,25 +77,20 @@ def occluded_copy(capture: Path, out: Path, seed: int, share: float = 0.2) -> di
 
 def main() -> None:
     args = parser(__doc__, "spot_glossy", "all").parse_args()
-    capture = DATA / args.capture
-    rows = []
     with tempfile.TemporaryDirectory(prefix="vdtex-occluders-") as tmp:
-        covered = occluded_copy(capture, Path(tmp), args.seed)
+        covered = occluded_copy(DATA / args.capture, Path(tmp), args.seed)
         fractions = np.array(list(covered.values()))
         print(
             f"{len(covered)} training photos occluded over {fractions.min():.1%}..{fractions.max():.1%} "
             f"of the object (seed {args.seed})"
         )
-        for name, folder in (("clean", capture), ("occluded", Path(tmp))):
-            for outliers in ("keep", "reject"):
-                held, mesh = capture / "heldout", Path(args.mesh)
-                psnr, ssim, seconds = score(folder, held, mesh, args.dependent, outliers=outliers)
-                rows.append((name, outliers, psnr, ssim, seconds))
-                print(f"{name:<9} outliers={outliers:<6}  {psnr:6.2f} dB  SSIM {ssim:.4f}  ({seconds:.1f} s)")
-    clean = {r[1]: r for r in rows if r[0] == "clean"}
+        variants = [{"outliers": "keep"}, {"outliers": "reject"}]
+        rows = score_all(args, [("clean", DATA / args.capture), ("occluded", Path(tmp))], variants)
+    clean = {r[1]["outliers"]: r for r in rows if r[0] == "clean"}
     print("\n| training photos | outliers | PSNR | SSIM | against the clean capture, same setting |")
     print("|---|---|---:|---:|---:|")
-    for name, outliers, psnr, ssim, _ in rows:
+    for name, options, psnr, ssim in rows:
+        outliers = options["outliers"]
         c = clean[outliers]
         print(f"| {name} | {outliers} | {psnr:.2f} dB | {ssim:.4f} | {psnr - c[2]:+.2f} dB, SSIM {ssim - c[3]:+.4f} |")
 

@@ -38,6 +38,7 @@ use crate::files::persist::{self, Decoder, Encoder};
 use crate::geometry::camera::Camera;
 use crate::geometry::mesh::{Mesh, MeshReport};
 use crate::geometry::surface::Surface;
+use crate::names::Named;
 use crate::outliers::Outliers;
 use crate::pyramid::fill::Weighting;
 use crate::pyramid::splat::Strength;
@@ -251,15 +252,25 @@ fn write_settings(e: &mut Encoder<'_>, s: &Settings) -> io::Result<()> {
         Rule::Delaunay => 1,
         Rule::Ulr => 2,
     })?;
-    // A u32, so what follows keeps the 4-byte alignment of the files before version 4.
-    e.u32(match s.exposure {
-        Exposure::Off => 0,
-        Exposure::Auto => 1,
-    })?;
-    e.u32(match s.outliers {
-        Outliers::Keep => 0,
-        Outliers::Reject => 1,
-    })
+    // u32s, so what follows keeps the 4-byte alignment of the files before version 4.
+    e.u32(code(s.exposure))?;
+    e.u32(code(s.outliers))
+}
+
+/// A two-valued setting's code in the file: its place in [`Named::NAMES`] (0 off / keep, 1
+/// auto / reject).
+fn code<T: Named>(v: T) -> u32 {
+    T::NAMES.iter().position(|(_, x)| *x == v).unwrap_or(0) as u32
+}
+
+/// The setting of `code` (see [`code`]), read from files of format version `since` on; the
+/// first name before it.
+fn decode<T: Named>(d: &mut Decoder<'_>, since: u32) -> Result<T> {
+    let x = if d.version() >= since { d.u32(T::PARAMETER)? } else { 0 };
+    match T::NAMES.get(x as usize) {
+        Some((_, v)) => Ok(*v),
+        None => Err(d.corrupt(format!("settings: {} {x}, expected 0 to {}", T::PARAMETER, T::NAMES.len() - 1))),
+    }
 }
 
 fn read_settings(d: &mut Decoder<'_>) -> Result<Settings> {
@@ -285,16 +296,8 @@ fn read_settings(d: &mut Decoder<'_>) -> Result<Settings> {
         2 => Rule::Ulr,
         x => return Err(d.corrupt(format!("settings: partition {x}, expected 0, 1 or 2"))),
     };
-    let exposure = match if d.version() >= 4 { d.u32("exposure")? } else { 0 } {
-        0 => Exposure::Off,
-        1 => Exposure::Auto,
-        x => return Err(d.corrupt(format!("settings: exposure {x}, expected 0 or 1"))),
-    };
-    let outliers = match if d.version() >= 5 { d.u32("outliers")? } else { 0 } {
-        0 => Outliers::Keep,
-        1 => Outliers::Reject,
-        x => return Err(d.corrupt(format!("settings: outliers {x}, expected 0 or 1"))),
-    };
+    let exposure: Exposure = decode(d, 4)?;
+    let outliers: Outliers = decode(d, 5)?;
     let s = Settings {
         hemisphere: if hemisphere == 0 { HemisphereSize::Auto } else { HemisphereSize::Fixed(hemisphere) },
         supersample,
