@@ -28,7 +28,7 @@
 
 use crate::error::Result;
 use crate::geometry::surface::Surface;
-use crate::view::View;
+use crate::view::{CLIPPED, View};
 use glam::{Vec2, Vec3};
 use rayon::prelude::*;
 
@@ -61,9 +61,6 @@ pub const CONTRAST: f32 = 1.0;
 /// A colour brighter than the cell's median in every channel, by amounts within this share of
 /// the largest, is a highlight's (white) light, never an occluder.
 pub const WHITE: f32 = 0.25;
-/// A channel at least this bright (of 1) may have been clipped: a highlight brighter than the
-/// photo can hold, whose channels no longer rise alike.
-pub const CLIPPED: f32 = 254.5 / 255.0;
 /// The tolerance grows as 1 / cos θ of the photo's direction to the surface's normal, up to
 /// 1 / this: a grazing photo's cell mixes in what surrounds it.
 pub const MIN_COS: f32 = 0.5;
@@ -228,7 +225,8 @@ fn cell_weights(obs: &[Observation]) -> Vec<f32> {
             let e: [f32; 3] = std::array::from_fn(|c| o.rgb[c] - centre[c]);
             let (lo, hi) = (e.iter().copied().fold(f32::INFINITY, f32::min), e.iter().copied().fold(0.0, f32::max));
             let departure = hi.max(-lo);
-            // Brighter in every channel alike, or up to white: a highlight's light.
+            // Brighter in every channel alike, or up to white (a clipped channel, which no longer
+            // rises with the others): a highlight's light.
             if lo > 0.0 && (hi - lo <= WHITE * hi || o.rgb.iter().any(|c| *c >= CLIPPED)) {
                 return 1.0;
             }

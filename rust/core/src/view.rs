@@ -303,11 +303,6 @@ impl View {
         Ok(())
     }
 
-    /// The trust map its pixels are read with ([`View::set_trust`]); empty: every pixel trusted.
-    pub fn trust(&self) -> &[u8] {
-        &self.trust
-    }
-
     /// The share of the pixels it sees that count less than fully ([`View::set_trust`]).
     pub fn distrusted(&self) -> f64 {
         if self.trust.is_empty() {
@@ -556,7 +551,7 @@ impl CellChunks<'_> {
 }
 
 /// A channel at least this bright (of 1) may have been clipped: 254.5 of 255.
-const CLIPPED: f32 = 254.5 / 255.0;
+pub const CLIPPED: f32 = 254.5 / 255.0;
 /// Gains this far below 1 mark a photo as brighter than the median one ([`CellChunks::visit`]).
 const CLIP_MARGIN: f32 = 0.1;
 
