@@ -5,6 +5,7 @@ optionally saves it.
     python benches/capture_build.py dtu_scan24 --layers 5
     python benches/capture_build.py castle            # layers auto
     python benches/capture_build.py castle --save /tmp/castle.vdt
+    python benches/capture_build.py dtu_scan24 --partition nearest   # the capture default is "fit"
 
 Prints the time to decode and rasterise the photos, to build, the whole, and the peak RSS of the
 process (from the OS); with ``--save``, the time of the save and the peak RSS after it.
@@ -27,13 +28,19 @@ def main() -> None:
     p.add_argument("scene", choices=["dtu_scan24", "castle"])
     p.add_argument("--layers", default="auto", help="L or auto (default)")
     p.add_argument("--save", type=Path, help="also write the model to this .vdt file")
+    p.add_argument("--partition", choices=vdtex.settings.choices("partition"), help="instead of the capture default")
     args = p.parse_args()
     d = DATA / args.scene
     t0 = time.perf_counter()
     masks = d / "masks" if (d / "masks").is_dir() else None
     records = vdtex.io.read_colmap(d / "sparse", d / "images", masks_dir=masks)
     layers = args.layers if args.layers == "auto" else int(args.layers)
-    model = vdtex.capture_model(records, d / "mesh.obj", layers=layers, dependent=range(len(records)), build=False)
+    settings = vdtex.Settings.capture()
+    if args.partition:
+        settings = settings.replace(partition=args.partition)
+    model = vdtex.capture_model(
+        records, d / "mesh.obj", layers=layers, dependent=range(len(records)), settings=settings, build=False
+    )
     t_views = time.perf_counter() - t0
     t1 = time.perf_counter()
     model.build()

@@ -151,8 +151,26 @@ def test_epipole_consistent_weights_let_each_view_own_its_direction() -> None:
     assert min(shares["nearest"]) >= 0.8, shares
     assert max(shares["ulr"]) <= 0.7, shares
     assert all(a - b >= 0.2 for a, b in zip(shares["nearest"], shares["ulr"])), shares
-    with pytest.raises(ValueError, match='partition must be "nearest", "ulr" or "delaunay"'):
+    with pytest.raises(ValueError, match='partition must be "nearest", "ulr", "delaunay" or "fit"'):
         vdtex.Model(m.surface, partition="closest")  # type: ignore[arg-type]
+
+
+def test_fitted_directions_beat_the_nearest_three_on_held_out_highlights() -> None:
+    """partition="fit" (the capture default) against "nearest" on spot_glossy's moving highlights,
+    scored on three of its held-out views: the fit is over 1 dB ahead (1.8 on all twelve,
+    benches/README.md) and its SSIM no lower."""
+    from vdtex.eval import evaluate
+
+    d = data_dir("spot_glossy")
+    records = vdtex.io.read_colmap(d / "sparse", d / "images")
+    held = vdtex.io.read_colmap(d / "heldout" / "sparse", d / "heldout" / "images")[::4]
+    mesh = data_dir("spot") / "spot_triangulated.obj"
+    scores = {}
+    for partition in ("nearest", "fit"):
+        s = evaluate(records, mesh, heldout=held, dependent="all", partition=partition)
+        scores[partition] = (np.mean([x.psnr for x in s]), np.mean([x.ssim for x in s]))
+    assert scores["fit"][0] >= scores["nearest"][0] + 1.0, scores
+    assert scores["fit"][1] >= scores["nearest"][1], scores
 
 
 def test_a_photo_feeds_both_pyramids(ball) -> None:
@@ -173,8 +191,8 @@ def test_a_photo_feeds_both_pyramids(ball) -> None:
         m.add_view(img, cam, kind="photo")
 
 
-@pytest.mark.parametrize("dependent_layers", [2, None])
-def test_re_imaging_a_dependent_view_equals_a_build_from_scratch(ball, dependent_layers) -> None:
+@pytest.mark.parametrize(("dependent_layers", "partition"), [(2, "nearest"), (None, "nearest"), (2, "fit")])
+def test_re_imaging_a_dependent_view_equals_a_build_from_scratch(ball, dependent_layers, partition) -> None:
     """Re-imaging dependent views (with and without a mask) re-splats their cells from the cached
     lists, or replays the terms of a view re-imaged again, and redoes what depends on them (with
     arrays up to layer 2; up to L, whose flood reaches many rings, the dependent pyramid is
@@ -185,7 +203,7 @@ def test_re_imaging_a_dependent_view_equals_a_build_from_scratch(ball, dependent
     images = [field_image(ball, c, smooth) for c in cams]
 
     def model(imgs) -> tuple[vdtex.Model, list[vdtex.View]]:
-        m = grey_base(ball, dependent_layers=dependent_layers)
+        m = grey_base(ball, dependent_layers=dependent_layers, partition=partition)
         return m, [m.add_view(i, c, kind="dependent", extreme_points="auto") for i, c in zip(imgs, cams)]
 
     m, views = model(images)

@@ -182,8 +182,8 @@ def test_a_flipped_byte_is_a_checksum_mismatch(saved, tmp_path) -> None:
 
 def test_another_format_version_says_which(saved, tmp_path) -> None:
     for version, says in (
-        (6, "format version 6, this vdtex reads 2 to 5; upgrade vdtex"),
-        (1, "format version 1, this vdtex reads 2 to 5$"),
+        (7, "format version 7, this vdtex reads 2 to 6; upgrade vdtex"),
+        (1, "format version 1, this vdtex reads 2 to 6$"),
     ):
         b = bytearray(saved.read_bytes())
         b[8:12] = struct.pack("<I", version)
@@ -330,18 +330,19 @@ def test_non_finite_values_are_format_errors_even_with_a_valid_checksum(saved, t
 
 
 def as_version(data: bytes, version: int) -> bytes:
-    """A file of this version (5) rewritten as version 2 or 4 would have written it. Version 4:
-    the settings without the outliers, the view summaries without outlier shares. Version 2 also
-    without the exposure, extreme-point counts (every view here has none) and gains."""
-    assert version in (2, 4)
+    """A file of this version (6) rewritten as version 2, 4 or 5 would have written it. Version 5:
+    the same layout (6 added a partition code). Version 4: the settings without the outliers, the
+    view summaries without outlier shares. Version 2 also without the exposure, extreme-point
+    counts (every view here has none) and gains."""
+    assert version in (2, 4, 5)
     payload, out, at = data[24:-4], b"", 0
     while at < len(payload):
         tag, n = payload[at : at + 4], struct.unpack_from("<Q", payload, at + 4)[0]
         body = payload[at + 12 : at + 12 + n]
-        if tag == b"SETT":
+        if tag == b"SETT" and version < 5:
             assert body[-1] == 0, "a layers note"  # exposure, outliers: the u32s before its flag
             body = body[: -1 - (8 if version == 2 else 4)] + body[-1:]
-        if tag == b"VIEW":
+        if tag == b"VIEW" and version < 5:
             views, old, i = struct.unpack_from("<Q", body)[0], body[:8], 8
             for _ in range(views):
                 start = i
@@ -404,6 +405,20 @@ def test_version_4_files_load_without_the_outliers(loaded, saved, tmp_path) -> N
     ]
     c = cam(15)
     np.testing.assert_array_equal(v4.render(c), loaded.render(c))
+
+
+def test_a_fitted_partition_is_kept_and_refused_in_a_version_5_file(surface, tmp_path) -> None:
+    m = vdtex.Model(surface, hemisphere=4, partition="fit")
+    for az, colour in [(0, RED), (25, GREEN), (50, BLUE), (75, WHITE), (100, RED)]:
+        m.add_view(flat(colour), cam(az), kind="dependent")
+    path = m.save(tmp_path / "fit.vdt")
+    back = vdtex.Model.load(path)
+    assert back.settings.partition == "fit"
+    c = cam(40)
+    np.testing.assert_array_equal(back.render(c), m.render(c))
+    # Version 5 had no code for it: such a file is corrupt, and says where.
+    with pytest.raises(vdtex.FormatError, match=r"partition 3, expected 0 to 2"):
+        vdtex.Model.load(damaged(path, tmp_path, as_version(path.read_bytes(), 5), "v5.vdt"))
 
 
 # ----- files of earlier versions -------------------------------------------------------------

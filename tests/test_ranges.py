@@ -92,7 +92,7 @@ def test_input_errors_from_the_core_are_the_same_class_and_pickle(built) -> None
     s, cam, m = built
     with pytest.raises(InputError, match="mode must be one of"):
         m.render(cam, "everything")  # type: ignore[arg-type]
-    with pytest.raises(InputError, match='partition must be "nearest", "ulr" or "delaunay"') as info:
+    with pytest.raises(InputError, match='partition must be "nearest", "ulr", "delaunay" or "fit"') as info:
         vdtex.Model(s, partition="closest")  # type: ignore[arg-type]  # checked by the core
     e = info.value
     assert type(e) is vdtex.InputError and e.__module__ == "vdtex.errors"

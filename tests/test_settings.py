@@ -89,6 +89,7 @@ def test_the_report_and_capture_defaults() -> None:
         "dependent_layers": "auto",
         "exposure": "auto",
         "outliers": "reject",
+        "partition": "fit",
     }
     assert vdtex.DEFAULT_LOD_BIAS == Settings().lod_bias == 1.75
 
@@ -107,7 +108,7 @@ BAD = {
     "memory_limit": ({"memory_limit": 0}, InputError, r"memory_limit \(bytes\) must be in 1..="),
     "texels_per_cell": ({"texels_per_cell": 2**20}, InputError, r"texels_per_cell must be in 1..=65536"),
     "dependent_layers": ({"dependent_layers": 13}, InputError, r"dependent_layers must be in 0..=12, got 13"),
-    "partition": ({"partition": "closest"}, InputError, r'partition must be "nearest", "ulr" or "delaunay"'),
+    "partition": ({"partition": "closest"}, InputError, r'partition must be "nearest", "ulr", "delaunay" or "fit"'),
     "exposure": ({"exposure": True}, InputTypeError, r'exposure must be "off" or "auto", got True'),
     "outliers": ({"outliers": "drop"}, InputError, r'outliers must be "keep" or "reject", got "drop"'),
     "unknown": ({"hemi": 4}, InputTypeError, r"there is no setting 'hemi'; the settings are hemisphere, "),

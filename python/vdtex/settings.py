@@ -58,7 +58,7 @@ class Settings:
     weighting: Literal["footprint", "uniform"] = _default("weighting")
     dependent_layers: int | Literal["auto"] | None = _default("dependent_layers")
     memory_limit: int | None = _default("memory_limit")
-    partition: Literal["nearest", "ulr", "delaunay"] = _default("partition")
+    partition: Literal["nearest", "ulr", "delaunay", "fit"] = _default("partition")
     exposure: Literal["off", "auto"] = _default("exposure")
     outliers: Literal["keep", "reject"] = _default("outliers")
 
@@ -91,8 +91,18 @@ class Settings:
         nothing on captures of fixed exposure and recovers 8 dB where exposure varies;
         benches/README.md, "Exposure") and occluders rejected (``outliers="reject"``: held out,
         within 0.1 dB on the four clean captures, and it recovers 2.4 of the 2.6 dB that
-        occluders in a fifth of the photos cost; benches/README.md, "Occluders")."""
-        return cls(hemisphere="auto", supersample="auto", dependent_layers="auto", exposure="auto", outliers="reject")
+        occluders in a fifth of the photos cost; benches/README.md, "Occluders"), and the
+        photos' colours of a direction fitted rather than interpolated (``partition="fit"``:
+        held out, +1.8 dB on ``spot_glossy``, the same or better on the others;
+        benches/README.md, "Sharper angular detail")."""
+        return cls(
+            hemisphere="auto",
+            supersample="auto",
+            dependent_layers="auto",
+            exposure="auto",
+            outliers="reject",
+            partition="fit",
+        )
 
     def replace(self, **changes: Any) -> Settings:
         """A copy with ``changes`` (field names as keywords); an unknown name is an error."""

@@ -229,7 +229,7 @@ macro_rules! named_setting {
 named_setting!(
     Strength: "\"normalised\" or \"report\"",
     Weighting: "\"footprint\" or \"uniform\"",
-    Rule: "\"nearest\", \"ulr\" or \"delaunay\"",
+    Rule: "\"nearest\", \"ulr\", \"delaunay\" or \"fit\"",
     Exposure: "\"off\" or \"auto\"",
     Outliers: "\"keep\" or \"reject\"",
 );
@@ -342,11 +342,13 @@ settings! {
     memory_limit: Option<u64> = None,
         unit Some("bytes"), range Range::Int(1, u64::MAX as i128);
     /// How the views with `extreme_points="auto"` share each direction of a cell's hemisphere.
-    /// Each rule is a partition of unity within their directions' hull, fading out one view
-    /// spacing beyond. "nearest" (the best held-out scores): the three nearest views with
-    /// Unstructured Lumigraph Rendering's weights 1 − d/d₄ made epipole consistent, so a view
-    /// owns its own direction; "ulr": those weights as Buehler et al. give them; "delaunay": the
-    /// hat functions of the directions' Delaunay triangulation, exact at each view.
+    /// Each rule's weights sum to 1 within their directions' hull, fading out one view spacing
+    /// beyond. "nearest": the three nearest views with Unstructured Lumigraph Rendering's
+    /// weights 1 − d/d₄ made epipole consistent, so a view owns its own direction; "ulr": those
+    /// weights as Buehler et al. give them; "delaunay": the hat functions of the directions'
+    /// Delaunay triangulation, exact at each view; "fit" (the capture default, the best held-out
+    /// scores of photos): a local least-squares fit of the views' colours in degree-2 spherical
+    /// harmonics of the direction, which averages the photos' noise between views.
     partition: Rule = Rule::Nearest,
         unit None, range Range::Any;
     /// Whether the photos' exposure and white balance are corrected before they are splatted.
@@ -458,7 +460,7 @@ mod tests {
         assert_eq!(err("lod_bias", Value::Float(f64::NAN)), "lod_bias (layers) must be in -4..=4, got NaN");
         assert_eq!(
             err("partition", Value::Name("closest".into())),
-            "partition must be \"nearest\", \"ulr\" or \"delaunay\", got \"closest\""
+            "partition must be \"nearest\", \"ulr\", \"delaunay\" or \"fit\", got \"closest\""
         );
         assert_eq!(err("unseen_color", Value::List(vec![1.0, 2.0])), "unseen_color must be (r, g, b), got (1, 2)");
         assert_eq!(

@@ -14,6 +14,9 @@
 //!   others). Smooth elsewhere, and the best held-out scores of the rules (benches/README.md).
 //! * [`Rule::Ulr`]: Buehler's weights 1 − d/d₄ as they are (the default before epipole
 //!   consistency; the weights of `benches/ulr.py`).
+//! * [`Rule::Fit`]: a local least-squares fit of the views' colours in degree-2 spherical
+//!   harmonics ([`super::fit`]): not interpolation but a fit, smoother than the photos' noise and
+//!   sharper than the three nearest between them (the best held-out score on `spot_glossy`).
 //! * [`Rule::Delaunay`]: the hat function of each view's star in the views' Delaunay
 //!   triangulation (the stereographic map keeps circles, so it is the triangulation on the sphere
 //!   of directions): 1 at its own direction, 0 at its neighbours' — in the report's terms, extreme
@@ -27,6 +30,7 @@
 //! and a lone view's colour stretched over them bleeds into their renders at silhouettes. With
 //! an infinite `reach` (a model of one view) the lone view covers the whole hemisphere.
 
+use super::fit::{Fit, Terms};
 use delaunator::{EMPTY, Point, Triangulation, triangulate};
 use glam::Vec2;
 
@@ -50,12 +54,15 @@ pub enum Rule {
     Ulr,
     /// The hat functions of the Delaunay triangulation.
     Delaunay,
+    /// A local least-squares fit of the views' colours in degree-2 spherical harmonics of the
+    /// direction, Gaussian-weighted by angle ([`super::fit`]).
+    Fit,
 }
 
 impl crate::names::Named for Rule {
     const PARAMETER: &'static str = "partition";
     const NAMES: &'static [(&'static str, Rule)] =
-        &[("nearest", Rule::Nearest), ("ulr", Rule::Ulr), ("delaunay", Rule::Delaunay)];
+        &[("nearest", Rule::Nearest), ("ulr", Rule::Ulr), ("delaunay", Rule::Delaunay), ("fit", Rule::Fit)];
 }
 
 /// The partition of unity of one cell.
@@ -70,6 +77,8 @@ pub struct Partition {
     reach: f32,
     /// Triangle where the last lookup ended (lookups of neighbouring points walk from it).
     last: usize,
+    /// [`Rule::Fit`]'s views: unit directions and masks.
+    fit: Option<Fit>,
 }
 
 /// Signed double area of (a, b, c): positive when counter-clockwise.
@@ -125,7 +134,37 @@ impl Partition {
         } else {
             Vec::new()
         };
-        Partition { rule, points: views.to_vec(), tri, hull, edges, reach: reach.max(1e-6), last: 0 }
+        let fit = (rule == Rule::Fit).then(|| Fit::new(views));
+        Partition { rule, points: views.to_vec(), tri, hull, edges, reach: reach.max(1e-6), last: 0, fit }
+    }
+
+    /// The views' masks, for [`Rule::Fit`] (a view's weight in the fit; 1 each by default).
+    pub fn set_masks(&mut self, masks: &[f32]) {
+        if let Some(f) = &mut self.fit {
+            f.set_masks(masks);
+        }
+    }
+
+    /// The views' weights at disk point `q` into `out` (cleared): those of [`Partition::weights`],
+    /// or for [`Rule::Fit`] the fit's, up to one per view, some negative, summing to the fade
+    /// (1 inside the views' hull).
+    pub fn weights_into(&mut self, q: Vec2, out: &mut Vec<(u32, f32)>) {
+        out.clear();
+        if self.rule == Rule::Fit && self.hull.len() >= 3 {
+            // Beyond the hull the fit is linear: a quadratic extrapolated past its data swings
+            // (held-out scores: benches/README.md, "Sharper angular detail").
+            let (terms, fade) = if self.inside_hull(q) {
+                (Terms::Quadratic, 1.0)
+            } else {
+                (Terms::Linear, self.fade(self.nearest_on_hull(q).0))
+            };
+            if fade > 0.0 {
+                let fit = self.fit.as_mut().expect("a fit partition has its views");
+                fit.weights(crate::directions::hemisphere::from_disk(q), terms, fade, out);
+            }
+            return;
+        }
+        out.extend(self.weights(q).into_iter().filter(|w| w.0 != GHOST && w.1 > 0.0));
     }
 
     /// Whether one view covers the whole hemisphere (there are not two distinct directions).
@@ -208,7 +247,8 @@ impl Partition {
 
     /// [`Rule::Nearest`] and [`Rule::Ulr`]: the three nearest views with weights 1 − d/d₄ (d₄:
     /// the fourth nearest, or the farthest plus `reach` when there are fewer), for `Nearest`
-    /// divided by d + ε·d₄, normalised, faded outside the hull.
+    /// (and `Fit` where its views are too few for a fit) divided by d + ε·d₄, normalised, faded
+    /// outside the hull.
     fn nearest(&self, q: Vec2) -> [(u32, f32); 3] {
         // The four nearest, by squared distance, ascending.
         let mut best = [(f32::INFINITY, usize::MAX); 4];
@@ -231,7 +271,7 @@ impl Partition {
         let t = threshold.max(1e-12);
         for k in 0..found.min(3) {
             let mut x = (1.0 - dist(k) / t).max(0.0);
-            if self.rule == Rule::Nearest {
+            if self.rule != Rule::Ulr {
                 x /= dist(k) + EPIPOLE * t;
             }
             w[k] = (best[k].1 as u32, x);

@@ -29,8 +29,9 @@ use std::path::Path;
 pub const MAGIC: [u8; 8] = *b"VDTEXMDL";
 /// The format version this vdtex writes; it reads [`OLDEST`]..=VERSION. Version 3 added the
 /// dependent views' extreme points to the view summaries, version 4 the exposure setting and
-/// each view's gain, version 5 the outliers setting and each view's share of outlier pixels.
-pub const VERSION: u32 = 5;
+/// each view's gain, version 5 the outliers setting and each view's share of outlier pixels,
+/// version 6 the fitted partition (`partition="fit"`, code 3; the layout is that of version 5).
+pub const VERSION: u32 = 6;
 /// The oldest format version this vdtex reads.
 pub const OLDEST: u32 = 2;
 pub const HEADER_LEN: u64 = 24;

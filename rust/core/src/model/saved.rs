@@ -251,6 +251,7 @@ fn write_settings(e: &mut Encoder<'_>, s: &Settings) -> io::Result<()> {
         Rule::Nearest => 0,
         Rule::Delaunay => 1,
         Rule::Ulr => 2,
+        Rule::Fit => 3,
     })?;
     // u32s, so what follows keeps the 4-byte alignment of the files before version 4.
     e.u32(code(s.exposure))?;
@@ -294,7 +295,11 @@ fn read_settings(d: &mut Decoder<'_>) -> Result<Settings> {
         0 => Rule::Nearest,
         1 => Rule::Delaunay,
         2 => Rule::Ulr,
-        x => return Err(d.corrupt(format!("settings: partition {x}, expected 0, 1 or 2"))),
+        3 if d.version() >= 6 => Rule::Fit,
+        x => {
+            let top = if d.version() >= 6 { 3 } else { 2 };
+            return Err(d.corrupt(format!("settings: partition {x}, expected 0 to {top}")));
+        }
     };
     let exposure: Exposure = decode(d, 4)?;
     let outliers: Outliers = decode(d, 5)?;

@@ -22,7 +22,7 @@ use super::fill::DependentPart;
 use super::{cell_frame, centre_uv, provenance};
 use crate::directions::fade::{FadeCurve, fade};
 use crate::directions::hemisphere::{self, Frame};
-use crate::directions::partition::{GHOST, Partition, Rule};
+use crate::directions::partition::{Partition, Rule};
 use crate::geometry::surface::Surface;
 use glam::{DVec3, Vec2, Vec3};
 use rayon::prelude::*;
@@ -288,6 +288,9 @@ struct Scratch {
     /// The partition's members: view, entry [m·rgb, m], colour weight and strength per unit
     /// of fade.
     members: Vec<(u32, [f32; 4], f32, f32)>,
+    /// The members' masks and one element's weights.
+    masks: Vec<f32>,
+    weights: Vec<(u32, f32)>,
 }
 
 impl Scratch {
@@ -301,6 +304,8 @@ impl Scratch {
             arr: vec![[0.0; 4]; n2],
             disk: Vec::new(),
             members: Vec::new(),
+            masks: Vec::new(),
+            weights: Vec::new(),
         }
     }
 }
@@ -382,6 +387,11 @@ fn splat_cell(
         let mean = scratch.disk.iter().copied().sum::<Vec2>() / scratch.disk.len() as f32;
         let reach_disk = 0.5 * reach * (1.0 + mean.length_squared().min(1.0));
         let mut part = Partition::new(&scratch.disk, reach_disk, rule);
+        if rule == Rule::Fit {
+            scratch.masks.clear();
+            scratch.masks.extend(scratch.members.iter().map(|m| m.1[3]));
+            part.set_masks(&scratch.masks);
+        }
         // Elements beyond the views' box (plus the reach) get nothing: only those inside are
         // looked up (a capture's directions usually cover a small part of the disk).
         let (lo, hi) = if part.is_single() {
@@ -397,10 +407,8 @@ fn splat_cell(
             if at.x < lo.x || at.y < lo.y || at.x > hi.x || at.y > hi.y {
                 continue;
             }
-            for (owner, f) in part.weights(at) {
-                if owner == GHOST || f <= 0.0 {
-                    continue;
-                }
+            part.weights_into(at, &mut scratch.weights);
+            for &(owner, f) in &scratch.weights {
                 let (v, e, w, a) = scratch.members[owner as usize];
                 add(acc, el, v, f, &e, w, a, tape);
             }
