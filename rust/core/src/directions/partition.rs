@@ -15,8 +15,8 @@
 //! * [`Rule::Ulr`]: Buehler's weights 1 − d/d₄ as they are (the default before epipole
 //!   consistency; the weights of `benches/ulr.py`).
 //! * [`Rule::Fit`]: a local least-squares fit of the views' colours in degree-2 spherical
-//!   harmonics ([`super::fit`]): not interpolation but a fit, smoother than the photos' noise and
-//!   sharper than the three nearest between them (the best held-out score on `spot_glossy`).
+//!   harmonics ([`super::fit`]): not interpolation but a fit, which averages the photos' noise
+//!   that the three nearest pass on (the best held-out score on `spot_glossy`).
 //! * [`Rule::Delaunay`]: the hat function of each view's star in the views' Delaunay
 //!   triangulation (the stereographic map keeps circles, so it is the triangulation on the sphere
 //!   of directions): 1 at its own direction, 0 at its neighbours' — in the report's terms, extreme
