@@ -8,3 +8,4 @@ pub mod cells;
 pub mod lod;
 pub mod mesh;
 pub mod surface;
+pub mod visible;

@@ -4,7 +4,7 @@
 
 use super::context::{Gpu, gpu};
 use super::raster::clip_from_world;
-use super::readback::{map, read_texture};
+use super::readback::{Staging, map, read_texture_with};
 use crate::error::{Error, Result};
 use crate::geometry::atlas::Atlas;
 use crate::geometry::camera::Camera;
@@ -144,6 +144,9 @@ pub struct Scene {
     vertices: wgpu::Buffer,
     indices: wgpu::Buffer,
     count: u32,
+    /// The triangles of the cells a draw's camera can see, rewritten per draw: lavapipe's vertex
+    /// work for every triangle was most of a draw of a big mesh.
+    visible: wgpu::Buffer,
     atlas: wgpu::Texture,
     atlas_view: wgpu::TextureView,
     /// Mapped and refilled for each upload: `write_texture` took a fresh staging buffer each
@@ -154,6 +157,30 @@ pub struct Scene {
     near: f64,
     /// Whether the atlas texture holds a texture yet.
     filled: bool,
+    /// The colour and depth targets and the readback buffer of the last draw's size, kept for
+    /// the next draw: fresh ones cost their pages' first touch every frame.
+    targets: Option<Targets>,
+}
+
+/// What a draw of one size renders into and reads back through.
+struct Targets {
+    size: (u32, u32),
+    color: wgpu::Texture,
+    color_view: wgpu::TextureView,
+    depth_view: wgpu::TextureView,
+    staging: Staging,
+}
+
+impl Targets {
+    fn new(gpu: &Gpu, size: (u32, u32)) -> Targets {
+        let d = &gpu.device;
+        let usage = wgpu::TextureUsages::RENDER_ATTACHMENT;
+        let color = texture_2d(d, "vdtex render target", size, COLOR_FORMAT, usage | wgpu::TextureUsages::COPY_SRC);
+        let depth = texture_2d(d, "vdtex render depth", size, DEPTH_FORMAT, usage);
+        let staging = Staging::new(gpu, Staging::bytes_for(&color, 16));
+        let (color_view, depth_view) = (color.create_view(&Default::default()), depth.create_view(&Default::default()));
+        Targets { size, color, color_view, depth_view, staging }
+    }
 }
 
 impl Scene {
@@ -171,6 +198,7 @@ impl Scene {
             ("atlas upload", u64::from(a).pow(2) * 16),
             ("vertices", cells * 80),
             ("triangles", cells * 24),
+            ("visible triangles", cells * 24),
         ];
         crate::memory::check_new("the render's GPU copy of the model", &items, "use a smaller texels_per_cell")?;
         let (lo, hi) =
@@ -208,44 +236,100 @@ impl Scene {
                 mapped_at_creation: false,
             });
             let count = idx.len() as u32;
-            Ok(Scene { vertices, indices, count, atlas, atlas_view, upload, origin, near, filled: false })
+            let visible = d.create_buffer(&wgpu::BufferDescriptor {
+                label: Some("vdtex render visible indices"),
+                size: (idx.len() as u64 * 4).max(4),
+                usage: wgpu::BufferUsages::INDEX | wgpu::BufferUsages::COPY_DST,
+                mapped_at_creation: false,
+            });
+            Ok(Scene {
+                vertices,
+                indices,
+                count,
+                visible,
+                atlas,
+                atlas_view,
+                upload,
+                origin,
+                near,
+                filled: false,
+                targets: None,
+            })
         })
     }
 
-    /// Replaces the atlas texture's texels with `rgba` (size², row-major).
-    pub fn upload(&mut self, rgba: &[[f32; 4]]) -> Result<()> {
+    /// Replaces the atlas texture's texels with `rgba` (size², row-major): all of them, or with
+    /// `tiles` those of the layer-0 cells it marks (the staging buffer keeps the others' bytes
+    /// from earlier uploads, and only the rows of tiles holding a changed one are copied).
+    pub fn upload(&mut self, rgba: &[[f32; 4]], tiles: Option<(&[bool], &Atlas)>) -> Result<()> {
         let a = self.atlas.width();
         if rgba.len() != (a * a) as usize {
             return Err(Error::Value(format!("atlas has {} texels, expected {a}×{a}", rgba.len())));
         }
         let gpu = gpu()?;
         let padded = wgpu::util::align_to(a * 16, wgpu::COPY_BYTES_PER_ROW_ALIGNMENT);
+        // Bands of atlas rows to copy: (first row, rows).
+        let bands: Vec<(u32, u32)> = match tiles {
+            None => vec![(0, a)],
+            Some((t, atlas)) => {
+                let side = atlas.tile();
+                let mut rows: Vec<u32> =
+                    (0..t.len() as u32).filter(|&c| t[c as usize]).map(|c| atlas.tile_origin(c).1).collect();
+                rows.dedup(); // cells in order: a tile row's cells are consecutive
+                rows.into_iter().map(|y| (y, side.min(a - y))).collect()
+            }
+        };
+        if bands.is_empty() {
+            self.filled = true;
+            return Ok(());
+        }
         gpu.scoped("uploading the texture", || {
             let slice = self.upload.slice(..);
             map(gpu, &slice, wgpu::MapMode::Write, "upload")?;
             {
                 let mut mapped = slice.get_mapped_range_mut().map_err(|e| Error::Gpu(format!("upload: {e}")))?;
                 let bytes = bytemuck::cast_slice::<_, u8>(rgba);
-                let row = a as usize * 16;
-                let padded = padded as usize;
-                for (y, src) in bytes.chunks_exact(row).enumerate() {
-                    mapped.slice(y * padded..y * padded + row).copy_from_slice(src);
+                let (row, padded) = (a as usize * 16, padded as usize);
+                match tiles {
+                    None => {
+                        for (y, src) in bytes.chunks_exact(row).enumerate() {
+                            mapped.slice(y * padded..y * padded + row).copy_from_slice(src);
+                        }
+                    }
+                    Some((t, atlas)) => {
+                        let side = atlas.tile() as usize;
+                        for c in (0..t.len()).filter(|&c| t[c]) {
+                            let (x0, y0) = atlas.tile_origin(c as u32);
+                            let (x0, y0) = (x0 as usize * 16, y0 as usize);
+                            for y in y0..y0 + side {
+                                let src = &bytes[y * row + x0..y * row + x0 + side * 16];
+                                mapped.slice(y * padded + x0..y * padded + x0 + side * 16).copy_from_slice(src);
+                            }
+                        }
+                    }
                 }
             }
             self.upload.unmap();
             let mut enc = gpu.device.create_command_encoder(&Default::default());
-            enc.copy_buffer_to_texture(
-                wgpu::TexelCopyBufferInfo {
-                    buffer: &self.upload,
-                    layout: wgpu::TexelCopyBufferLayout {
-                        offset: 0,
-                        bytes_per_row: Some(padded),
-                        rows_per_image: Some(a),
+            for &(y, rows) in &bands {
+                enc.copy_buffer_to_texture(
+                    wgpu::TexelCopyBufferInfo {
+                        buffer: &self.upload,
+                        layout: wgpu::TexelCopyBufferLayout {
+                            offset: u64::from(y) * u64::from(padded),
+                            bytes_per_row: Some(padded),
+                            rows_per_image: Some(rows),
+                        },
                     },
-                },
-                self.atlas.as_image_copy(),
-                wgpu::Extent3d { width: a, height: a, depth_or_array_layers: 1 },
-            );
+                    wgpu::TexelCopyTextureInfo {
+                        texture: &self.atlas,
+                        mip_level: 0,
+                        origin: wgpu::Origin3d { x: 0, y, z: 0 },
+                        aspect: wgpu::TextureAspect::All,
+                    },
+                    wgpu::Extent3d { width: a, height: rows, depth_or_array_layers: 1 },
+                );
+            }
             gpu.submit_and_wait(enc.finish())
         })?;
         self.filled = true;
@@ -259,12 +343,14 @@ impl Scene {
 
     /// Draws the surface with the atlas texture from `camera` into a (w, h) RGBA float32 image,
     /// `size` defaulting to the camera's (the camera is scaled to it otherwise). `deformed`
-    /// (the same cells, moved) is drawn instead of the uploaded vertices.
+    /// (the same cells, moved) is drawn instead of the uploaded vertices. With `cells`, only the
+    /// layer-0 cells it marks are drawn (those the camera can see: the image is the same).
     pub fn draw(
-        &self,
+        &mut self,
         camera: &Camera,
         size: Option<(u32, u32)>,
         deformed: Option<(&Surface, &Atlas)>,
+        cells: Option<&[bool]>,
     ) -> Result<(u32, u32, Vec<[f32; 4]>)> {
         let camera = match size {
             Some(s) => camera.resized(s)?,
@@ -280,7 +366,11 @@ impl Scene {
         let p = pipeline(gpu)?;
         let moved = deformed.map(|(s, a)| vertices(s, a, self.origin));
         let m = clip_from_world(&camera, 1, (self.origin, self.near), (0, 0, w, h)).as_mat4();
-        let bytes = gpu.scoped("rendering", || {
+        let targets = match self.targets.take() {
+            Some(t) if t.size == (w, h) => t,
+            _ => gpu.scoped("making the render targets", || Ok(Targets::new(gpu, (w, h))))?,
+        };
+        let out = gpu.scoped("rendering", || {
             use wgpu::util::DeviceExt;
             let d = &gpu.device;
             let moved = moved.as_ref().map(|v| {
@@ -295,10 +385,6 @@ impl Scene {
                 contents: bytemuck::cast_slice(&m.to_cols_array()),
                 usage: wgpu::BufferUsages::UNIFORM,
             });
-            let usage = wgpu::TextureUsages::RENDER_ATTACHMENT;
-            let color =
-                texture_2d(d, "vdtex render target", (w, h), COLOR_FORMAT, usage | wgpu::TextureUsages::COPY_SRC);
-            let depth = texture_2d(d, "vdtex render depth", (w, h), DEPTH_FORMAT, usage);
             let bind = d.create_bind_group(&wgpu::BindGroupDescriptor {
                 label: Some("vdtex render"),
                 layout: &p.layout,
@@ -307,14 +393,26 @@ impl Scene {
                     wgpu::BindGroupEntry { binding: 1, resource: wgpu::BindingResource::TextureView(&self.atlas_view) },
                 ],
             });
-            let (color_view, depth_view) =
-                (color.create_view(&Default::default()), depth.create_view(&Default::default()));
+            let (color_view, depth_view) = (&targets.color_view, &targets.depth_view);
+            let (indices, count) = match cells {
+                Some(c) => {
+                    let idx: Vec<u32> = (0..c.len() as u32)
+                        .filter(|&i| c[i as usize])
+                        .flat_map(|i| [0, 1, 2, 0, 2, 3].map(|q| 4 * i + q))
+                        .collect();
+                    if !idx.is_empty() {
+                        gpu.queue.write_buffer(&self.visible, 0, bytemuck::cast_slice(&idx));
+                    }
+                    (&self.visible, idx.len() as u32)
+                }
+                None => (&self.indices, self.count),
+            };
             let mut enc = d.create_command_encoder(&Default::default());
             {
                 let mut pass = enc.begin_render_pass(&wgpu::RenderPassDescriptor {
                     label: Some("vdtex render"),
                     color_attachments: &[Some(wgpu::RenderPassColorAttachment {
-                        view: &color_view,
+                        view: color_view,
                         depth_slice: None,
                         resolve_target: None,
                         ops: wgpu::Operations {
@@ -323,7 +421,7 @@ impl Scene {
                         },
                     })],
                     depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
-                        view: &depth_view,
+                        view: depth_view,
                         depth_ops: Some(wgpu::Operations {
                             load: wgpu::LoadOp::Clear(0.0),
                             store: wgpu::StoreOp::Discard,
@@ -337,13 +435,25 @@ impl Scene {
                 pass.set_pipeline(&p.pipeline);
                 pass.set_bind_group(0, &bind, &[]);
                 pass.set_vertex_buffer(0, moved.as_ref().unwrap_or(&self.vertices).slice(..));
-                pass.set_index_buffer(self.indices.slice(..), wgpu::IndexFormat::Uint32);
-                pass.draw_indexed(0..self.count, 0, 0..1);
+                if count > 0 {
+                    pass.set_index_buffer(indices.slice(..), wgpu::IndexFormat::Uint32);
+                    pass.draw_indexed(0..count, 0, 0..1);
+                }
             }
             gpu.submit_and_wait(enc.finish())?;
-            read_texture(gpu, &color, 16)
-        })?;
-        Ok((w, h, bytemuck::cast_slice(&bytes).to_vec()))
+            // Rows straight into the image (one copy, no intermediate byte vector).
+            read_texture_with(gpu, &targets.color, 16, &targets.staging, |data, padded| {
+                let row = w as usize * 16;
+                let mut out = vec![[0.0f32; 4]; (w * h) as usize];
+                let bytes: &mut [u8] = bytemuck::cast_slice_mut(&mut out);
+                for y in 0..h as usize {
+                    bytes[y * row..(y + 1) * row].copy_from_slice(&data[y * padded..y * padded + row]);
+                }
+                out
+            })
+        });
+        self.targets = Some(targets);
+        Ok((w, h, out?))
     }
 }
 

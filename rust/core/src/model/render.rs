@@ -8,6 +8,7 @@ use crate::files::export::{self, AtlasImage, TexturedMesh};
 use crate::geometry::atlas::Atlas;
 use crate::geometry::camera::Camera;
 use crate::geometry::surface::{CORNER_UV, Surface};
+use crate::geometry::visible::Visibility;
 use crate::gpu::render::Scene;
 use crate::pyramid::Pyramid;
 use crate::pyramid::fill;
@@ -21,9 +22,12 @@ pub(super) struct RenderState {
     atlas: OnceLock<Arc<Atlas>>,
     resolved: Mutex<Option<Arc<Resolved>>>,
     coverage: Mutex<Option<(Arc<Pyramid>, Arc<Resolved>)>>,
-    /// The atlas buffer [`Model::render`] refills frame after frame. Its lock is held from a
-    /// refill to the upload (and the draw, in `render`): two refills never interleave.
-    scratch: Mutex<Vec<[f32; 4]>>,
+    /// The atlas buffer [`Model::render`] refills frame after frame, and what it holds. Its
+    /// lock is held from a refill to the upload (and the draw, in `render`): two refills never
+    /// interleave.
+    scratch: Mutex<Refilled>,
+    /// Which cells a camera can see (made on first use).
+    visibility: OnceLock<Visibility>,
     /// The GPU's copy of the surface and of the last texture refilled (made on first use).
     scene: Mutex<Option<Scene>>,
     blend: BlendFunction,
@@ -44,7 +48,8 @@ impl RenderState {
             atlas: OnceLock::new(),
             resolved: Mutex::new(None),
             coverage: Mutex::new(None),
-            scratch: Mutex::new(Vec::new()),
+            scratch: Mutex::new(Refilled::default()),
+            visibility: OnceLock::new(),
             scene: Mutex::new(None),
             blend,
             falloff: (None, None),
@@ -63,6 +68,26 @@ impl RenderState {
         *self.resolved.get_mut().unwrap_or_else(|e| e.into_inner()) = None;
         *self.coverage.get_mut().unwrap_or_else(|e| e.into_inner()) = None;
     }
+}
+
+/// The GPU's atlas as refilled (DESIGN.md §5, "Refilling what the frame shows"): a refill fills
+/// the tiles its camera can see; a draw from another camera first fills, for the same refill,
+/// the tiles that camera sees and the refill left out. What is drawn is always the texture of
+/// the last refill's camera.
+#[derive(Default)]
+struct Refilled {
+    rgba: Vec<[f32; 4]>,
+    /// Per layer-0 cell: does `rgba` hold its tile for `request`?
+    filled: Vec<bool>,
+    request: Option<Refill>,
+}
+
+/// What the last refill was for.
+struct Refill {
+    camera: Camera,
+    mode: Mode,
+    vertices: Option<Vec<Vec3>>,
+    threads: Option<usize>,
 }
 
 /// One texture update: the atlas texels, the camera depth and blend value used.
@@ -212,13 +237,27 @@ impl Model {
         threads: Option<usize>,
         out: &mut [[f32; 4]],
     ) -> Result<(f64, f32)> {
+        let deformed = vertices.map(|v| self.surface.deformed(v)).transpose()?;
+        self.texture_tiles(camera, mode, deformed.as_ref(), threads, out, None)
+    }
+
+    /// [`Model::texture_into`] on the surface `deformed` (else at rest), refilling the tiles of
+    /// the layer-0 cells that `tiles` marks (else all).
+    fn texture_tiles(
+        &self,
+        camera: &Camera,
+        mode: Mode,
+        deformed: Option<&Surface>,
+        threads: Option<usize>,
+        out: &mut [[f32; 4]],
+        tiles: Option<&[bool]>,
+    ) -> Result<(f64, f32)> {
         let atlas = self.atlas()?;
         let (pyramid, resolved) = match mode {
             Mode::Coverage => self.coverage()?,
             _ => (self.current()?, self.resolved()?),
         };
-        let deformed = vertices.map(|v| self.surface.deformed(v)).transpose()?;
-        let surface = deformed.as_ref().unwrap_or(&self.surface);
+        let surface = deformed.unwrap_or(&self.surface);
         let r = camera.rotation();
         let look = glam::DVec3::new(r.x_axis.z, r.y_axis.z, r.z_axis.z);
         let blend = self.render.blend.eval(camera.position().as_vec3(), look.as_vec3());
@@ -230,11 +269,19 @@ impl Model {
             deformed: deformed.is_some(),
             supersample: self.settings.supersample,
             lod_bias: self.settings.lod_bias,
+            tiles,
         };
         let depth = crate::threads::install(threads, || {
             recon::texture(&atlas, &self.surface, &pyramid, &resolved, &req, out)
         })??;
         Ok((depth, blend))
+    }
+
+    /// Per layer-0 cell, whether `camera` can see its quad on the surface `deformed` (else at
+    /// rest).
+    pub fn visible_cells(&self, deformed: Option<&Surface>, camera: &Camera) -> Vec<bool> {
+        let v = self.render.visibility.get_or_init(|| Visibility::new(&self.surface));
+        v.cells(deformed.unwrap_or(&self.surface), deformed.is_some(), camera)
     }
 
     /// Resolves the pyramid at the atlas's texels on every layer now, for `mode`'s pyramid (the
@@ -323,7 +370,9 @@ impl Model {
     ) -> Result<(u32, u32, Vec<[f32; 4]>)> {
         let mut scratch = lock(&self.render.scratch)?;
         self.refill_locked(&mut scratch, camera, mode, vertices, threads)?;
-        self.draw(camera, vertices, size)
+        // The refill filled what this camera sees: nothing is missing.
+        let seen = scratch.filled.clone();
+        self.draw_locked(&mut scratch, camera, vertices, size, Some(seen))
     }
 
     /// Refills the texture for `camera` and puts it on the GPU, where [`Model::draw`] draws it
@@ -340,23 +389,54 @@ impl Model {
         self.refill_locked(&mut scratch, camera, mode, vertices, threads)
     }
 
+    /// Refills the tiles `camera` sees and uploads them.
     fn refill_locked(
         &self,
-        rgba: &mut Vec<[f32; 4]>,
+        r: &mut Refilled,
         camera: &Camera,
         mode: Mode,
         vertices: Option<&[Vec3]>,
         threads: Option<usize>,
     ) -> Result<(f64, f32)> {
         let atlas = self.atlas()?;
-        rgba.resize((atlas.size() as usize).pow(2), [0.0; 4]);
-        let out = self.texture_into(camera, mode, vertices, threads, rgba)?;
+        r.rgba.resize((atlas.size() as usize).pow(2), [0.0; 4]);
+        let deformed = vertices.map(|v| self.surface.deformed(v)).transpose()?;
+        let seen = self.visible_cells(deformed.as_ref(), camera);
+        r.request = None; // the buffer is part old, part new until the refill is done
+        let out = self.texture_tiles(camera, mode, deformed.as_ref(), threads, &mut r.rgba, Some(&seen))?;
+        r.filled = seen;
+        r.request = Some(Refill { camera: *camera, mode, vertices: vertices.map(<[Vec3]>::to_vec), threads });
+        self.upload(r, None)?;
+        Ok(out)
+    }
+
+    /// Puts the refilled atlas on the GPU: the tiles `changed` marks, else those filled.
+    fn upload(&self, r: &Refilled, changed: Option<&[bool]>) -> Result<()> {
+        let atlas = self.atlas()?;
         let mut scene = lock(&self.render.scene)?;
         if scene.is_none() {
             *scene = Some(Scene::new(&self.surface, &atlas)?);
         }
-        scene.as_mut().map_or(Ok(()), |s| s.upload(rgba))?;
-        Ok(out)
+        scene.as_mut().map_or(Ok(()), |s| s.upload(&r.rgba, Some((changed.unwrap_or(&r.filled), &atlas))))
+    }
+
+    /// Fills, for the last refill, the tiles of the cells in `seen` that it left out.
+    fn fill_missing(&self, r: &mut Refilled, seen: &[bool]) -> Result<()> {
+        let Some(req) = r.request.as_ref() else { return Ok(()) };
+        if r.filled.len() != seen.len() || !self.is_built()? {
+            return Ok(()); // rebuilt since (or its views changed): nothing to fill it from
+        }
+        let missing: Vec<bool> = seen.iter().zip(&r.filled).map(|(s, f)| *s && !*f).collect();
+        if !missing.contains(&true) {
+            return Ok(());
+        }
+        let deformed = req.vertices.as_deref().map(|v| self.surface.deformed(v)).transpose()?;
+        let (camera, mode, threads) = (req.camera, req.mode, req.threads);
+        self.texture_tiles(&camera, mode, deformed.as_ref(), threads, &mut r.rgba, Some(&missing))?;
+        for (f, m) in r.filled.iter_mut().zip(&missing) {
+            *f |= *m;
+        }
+        self.upload(r, Some(&missing))
     }
 
     /// Draws the surface from `camera` with the texture last refilled — by [`Model::render`] or
@@ -368,11 +448,32 @@ impl Model {
         vertices: Option<&[Vec3]>,
         size: Option<(u32, u32)>,
     ) -> Result<(u32, u32, Vec<[f32; 4]>)> {
+        let mut scratch = lock(&self.render.scratch)?;
+        self.draw_locked(&mut scratch, camera, vertices, size, None)
+    }
+
+    fn draw_locked(
+        &self,
+        r: &mut Refilled,
+        camera: &Camera,
+        vertices: Option<&[Vec3]>,
+        size: Option<(u32, u32)>,
+        seen: Option<Vec<bool>>,
+    ) -> Result<(u32, u32, Vec<[f32; 4]>)> {
         let deformed = vertices.map(|v| self.surface.deformed(v)).transpose()?;
+        // What this camera sees (given: the refill just before was for it, and filled it all).
+        let seen = match seen {
+            Some(s) => s,
+            None => {
+                let s = self.visible_cells(deformed.as_ref(), camera);
+                self.fill_missing(r, &s)?;
+                s
+            }
+        };
         let atlas = self.atlas()?;
-        let scene = lock(&self.render.scene)?;
-        match scene.as_ref() {
-            Some(s) if s.is_filled() => s.draw(camera, size, deformed.as_ref().map(|d| (d, &*atlas))),
+        let mut scene = lock(&self.render.scene)?;
+        match scene.as_mut() {
+            Some(s) if s.is_filled() => s.draw(camera, size, deformed.as_ref().map(|d| (d, &*atlas)), Some(&seen)),
             _ => Err(Error::Value("no texture to draw yet: refill one first (or render)".into())),
         }
     }

@@ -482,6 +482,9 @@ pub struct Request<'a> {
     pub supersample: u32,
     /// Layers added to the camera depth (the model's level-of-detail bias).
     pub lod_bias: f32,
+    /// Per layer-0 cell, whether to refill its tile ([`crate::geometry::visible`]); `None`:
+    /// every tile. The texels of the others are left as `out` holds them.
+    pub tiles: Option<&'a [bool]>,
 }
 
 /// Refills the atlas for a camera into `out` (size² RGBA, row-major): alpha 1 on every tile
@@ -537,7 +540,7 @@ pub fn texture(
                 let values = resolved.layer(atlas, rest, pyramid, k);
                 let mut dep_off = resolved.take_scratch(values.dep_cells.len());
                 let (tile_live, fine) =
-                    dependent_offsets(values, pyramid, k, surface, req.deformed, cam, b, &mut dep_off);
+                    dependent_offsets(values, pyramid, k, (surface, req.deformed, req.tiles), cam, b, &mut dep_off);
                 let mut fine_of = Vec::new();
                 if !fine.is_empty() {
                     fine_of = vec![NO_DEPENDENT; values.dep_cells.len()];
@@ -602,6 +605,9 @@ pub fn texture(
                     line.fill([0.0; 4]);
                     continue;
                 }
+                if req.tiles.is_some_and(|t| !t[c]) {
+                    continue;
+                }
                 let first = c * per + y * tile;
                 for (x, o) in line.iter_mut().enumerate() {
                     *o = texel(c, first + x);
@@ -622,13 +628,12 @@ pub fn texture(
 /// reads them. On a deformed surface the bounds (made at rest) do not hold, and every group is
 /// looked up. Cells the camera is close to ([`FINE`]) are looked up per texel instead: they are
 /// returned (index into `dep_off`, cell), their `dep_off` left 0, and make their tiles live.
-#[allow(clippy::too_many_arguments)]
+/// Groups that no tile `wanted` marks taps are not looked up.
 fn dependent_offsets(
     values: &LayerValues,
     pyramid: &Pyramid,
     k: u32,
-    surface: &Surface,
-    deformed: bool,
+    (surface, deformed, wanted): (&Surface, bool, Option<&[bool]>),
     cam: Vec3,
     b: f32,
     dep_off: &mut Vec<[f32; 3]>,
@@ -638,8 +643,25 @@ fn dependent_offsets(
     let layer = pyramid.dependent.get(k as usize).unwrap_or(&empty);
     let groups = values.groups.len();
     let tiles = values.tile_group_start.len() - 1;
-    let reach: Vec<bool> =
-        values.groups.par_iter().map(|(_, bound)| bound.is_some_and(|g| deformed || g.reachable_from(cam))).collect();
+    // The groups the wanted tiles' texels tap (their borders and hat taps reach into the
+    // neighbouring cells' groups).
+    let needed: Option<Vec<bool>> = wanted.map(|t| {
+        let mut needed = vec![false; groups];
+        for c in (0..tiles).filter(|&c| t[c]) {
+            for &g in values.groups_of_tile(c) {
+                needed[g as usize] = true;
+            }
+        }
+        needed
+    });
+    let reach: Vec<bool> = values
+        .groups
+        .par_iter()
+        .enumerate()
+        .map(|(g, (_, bound))| {
+            needed.as_ref().is_none_or(|n| n[g]) && bound.is_some_and(|b| deformed || b.reachable_from(cam))
+        })
+        .collect();
     // Stale values from an earlier frame are never read: every cell a live tile reads is written.
     dep_off.resize(values.dep_cells.len(), [0.0; 3]);
     let mut slices = Vec::with_capacity(groups);
