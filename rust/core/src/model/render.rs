@@ -22,14 +22,15 @@ pub(super) struct RenderState {
     atlas: OnceLock<Arc<Atlas>>,
     resolved: Mutex<Option<Arc<Resolved>>>,
     coverage: Mutex<Option<(Arc<Pyramid>, Arc<Resolved>)>>,
-    /// The atlas buffer [`Model::render`] refills frame after frame, and what it holds. Its
-    /// lock is held from a refill to the upload (and the draw, in `render`): two refills never
-    /// interleave.
-    scratch: Mutex<Refilled>,
+    /// The atlas buffer [`Model::render`] refills frame after frame. Its lock is held from a
+    /// refill to the upload (and the draw, in `render`): two refills never interleave.
+    scratch: Mutex<Vec<[f32; 4]>>,
     /// Which cells a camera can see (made on first use).
     visibility: OnceLock<Visibility>,
-    /// The GPU's copy of the surface and of the last texture refilled (made on first use).
-    scene: Mutex<Option<Scene>>,
+    /// The GPU's copy of the surface and of the last texture refilled (made on first use), and
+    /// which of its tiles that texture holds. A draw holds this lock alone, so it runs beside a
+    /// refill's texture pass (the viewer's drag frames beside its refill thread).
+    scene: Mutex<GpuCopy>,
     blend: BlendFunction,
     /// The c_v, c_p passed to `set_blend` (None: the default), kept for saving.
     falloff: (Option<f32>, Option<f32>),
@@ -48,9 +49,9 @@ impl RenderState {
             atlas: OnceLock::new(),
             resolved: Mutex::new(None),
             coverage: Mutex::new(None),
-            scratch: Mutex::new(Refilled::default()),
+            scratch: Mutex::new(Vec::new()),
             visibility: OnceLock::new(),
-            scene: Mutex::new(None),
+            scene: Mutex::new(GpuCopy::default()),
             blend,
             falloff: (None, None),
             centre,
@@ -75,11 +76,13 @@ impl RenderState {
 /// the tiles that camera sees and the refill left out. What is drawn is always the texture of
 /// the last refill's camera.
 #[derive(Default)]
-struct Refilled {
-    rgba: Vec<[f32; 4]>,
-    /// Per layer-0 cell: does `rgba` hold its tile for `request`?
+struct GpuCopy {
+    scene: Option<Scene>,
+    /// Per layer-0 cell: does the GPU's atlas hold its tile for `request`?
     filled: Vec<bool>,
     request: Option<Refill>,
+    /// Where a draw computes the tiles it fills (only those texels are written and uploaded).
+    fill: Vec<[f32; 4]>,
 }
 
 /// What the last refill was for.
@@ -369,10 +372,9 @@ impl Model {
         threads: Option<usize>,
     ) -> Result<(u32, u32, Vec<[f32; 4]>)> {
         let mut scratch = lock(&self.render.scratch)?;
-        self.refill_locked(&mut scratch, camera, mode, vertices, threads)?;
+        let (_, seen) = self.refill_locked(&mut scratch, camera, mode, vertices, threads)?;
         // The refill filled what this camera sees: nothing is missing.
-        let seen = scratch.filled.clone();
-        self.draw_locked(&mut scratch, camera, vertices, size, Some(seen))
+        self.draw_seen(camera, vertices, size, Some(seen))
     }
 
     /// Refills the texture for `camera` and puts it on the GPU, where [`Model::draw`] draws it
@@ -386,57 +388,63 @@ impl Model {
         threads: Option<usize>,
     ) -> Result<(f64, f32)> {
         let mut scratch = lock(&self.render.scratch)?;
-        self.refill_locked(&mut scratch, camera, mode, vertices, threads)
+        Ok(self.refill_locked(&mut scratch, camera, mode, vertices, threads)?.0)
     }
 
-    /// Refills the tiles `camera` sees and uploads them.
+    /// Refills the tiles `camera` sees into `rgba` and uploads them; returns the camera depth and
+    /// blend value, and the cells seen.
     fn refill_locked(
         &self,
-        r: &mut Refilled,
+        rgba: &mut Vec<[f32; 4]>,
         camera: &Camera,
         mode: Mode,
         vertices: Option<&[Vec3]>,
         threads: Option<usize>,
-    ) -> Result<(f64, f32)> {
+    ) -> Result<((f64, f32), Vec<bool>)> {
         let atlas = self.atlas()?;
-        r.rgba.resize((atlas.size() as usize).pow(2), [0.0; 4]);
+        rgba.resize((atlas.size() as usize).pow(2), [0.0; 4]);
         let deformed = vertices.map(|v| self.surface.deformed(v)).transpose()?;
         let seen = self.visible_cells(deformed.as_ref(), camera);
-        r.request = None; // the buffer is part old, part new until the refill is done
-        let out = self.texture_tiles(camera, mode, deformed.as_ref(), threads, &mut r.rgba, Some(&seen))?;
-        r.filled = seen;
-        r.request = Some(Refill { camera: *camera, mode, vertices: vertices.map(<[Vec3]>::to_vec), threads });
-        self.upload(r, None)?;
-        Ok(out)
-    }
-
-    /// Puts the refilled atlas on the GPU: the tiles `changed` marks, else those filled.
-    fn upload(&self, r: &Refilled, changed: Option<&[bool]>) -> Result<()> {
-        let atlas = self.atlas()?;
-        let mut scene = lock(&self.render.scene)?;
-        if scene.is_none() {
-            *scene = Some(Scene::new(&self.surface, &atlas)?);
+        let out = self.texture_tiles(camera, mode, deformed.as_ref(), threads, rgba, Some(&seen))?;
+        let mut gpu = lock(&self.render.scene)?;
+        if gpu.scene.is_none() {
+            gpu.scene = Some(Scene::new(&self.surface, &atlas)?);
         }
-        scene.as_mut().map_or(Ok(()), |s| s.upload(&r.rgba, Some((changed.unwrap_or(&r.filled), &atlas))))
+        gpu.scene.as_mut().map_or(Ok(()), |s| s.upload(rgba, Some((&seen, &atlas))))?;
+        gpu.filled.clone_from(&seen);
+        gpu.request = Some(Refill { camera: *camera, mode, vertices: vertices.map(<[Vec3]>::to_vec), threads });
+        Ok((out, seen))
     }
 
     /// Fills, for the last refill, the tiles of the cells in `seen` that it left out.
-    fn fill_missing(&self, r: &mut Refilled, seen: &[bool]) -> Result<()> {
-        let Some(req) = r.request.as_ref() else { return Ok(()) };
-        if r.filled.len() != seen.len() || !self.is_built()? {
+    fn fill_missing(&self, gpu: &mut GpuCopy, seen: &[bool]) -> Result<()> {
+        let Some(req) = gpu.request.as_ref() else { return Ok(()) };
+        if gpu.filled.len() != seen.len() || !self.is_built()? {
             return Ok(()); // rebuilt since (or its views changed): nothing to fill it from
         }
-        let missing: Vec<bool> = seen.iter().zip(&r.filled).map(|(s, f)| *s && !*f).collect();
+        let missing: Vec<bool> = seen.iter().zip(&gpu.filled).map(|(s, f)| *s && !*f).collect();
         if !missing.contains(&true) {
             return Ok(());
         }
+        let atlas = self.atlas()?;
         let deformed = req.vertices.as_deref().map(|v| self.surface.deformed(v)).transpose()?;
         let (camera, mode, threads) = (req.camera, req.mode, req.threads);
-        self.texture_tiles(&camera, mode, deformed.as_ref(), threads, &mut r.rgba, Some(&missing))?;
-        for (f, m) in r.filled.iter_mut().zip(&missing) {
+        let texels = (atlas.size() as usize).pow(2);
+        if gpu.fill.len() != texels {
+            let items = [("a second atlas buffer", texels as u64 * 16)];
+            crate::memory::check_new("filling the tiles a draw reveals", &items, "use a smaller texels_per_cell")?;
+        }
+        let mut fill = std::mem::take(&mut gpu.fill);
+        fill.resize(texels, [0.0; 4]);
+        let done = self.texture_tiles(&camera, mode, deformed.as_ref(), threads, &mut fill, Some(&missing));
+        let uploaded =
+            done.and_then(|_| gpu.scene.as_mut().map_or(Ok(()), |s| s.upload(&fill, Some((&missing, &atlas)))));
+        gpu.fill = fill;
+        uploaded?;
+        for (f, m) in gpu.filled.iter_mut().zip(&missing) {
             *f |= *m;
         }
-        self.upload(r, Some(&missing))
+        Ok(())
     }
 
     /// Draws the surface from `camera` with the texture last refilled — by [`Model::render`] or
@@ -448,31 +456,23 @@ impl Model {
         vertices: Option<&[Vec3]>,
         size: Option<(u32, u32)>,
     ) -> Result<(u32, u32, Vec<[f32; 4]>)> {
-        let mut scratch = lock(&self.render.scratch)?;
-        self.draw_locked(&mut scratch, camera, vertices, size, None)
+        self.draw_seen(camera, vertices, size, None)
     }
 
-    fn draw_locked(
+    /// [`Model::draw`] of the cells `seen` (given where a refill for this camera just found them).
+    fn draw_seen(
         &self,
-        r: &mut Refilled,
         camera: &Camera,
         vertices: Option<&[Vec3]>,
         size: Option<(u32, u32)>,
         seen: Option<Vec<bool>>,
     ) -> Result<(u32, u32, Vec<[f32; 4]>)> {
         let deformed = vertices.map(|v| self.surface.deformed(v)).transpose()?;
-        // What this camera sees (given: the refill just before was for it, and filled it all).
-        let seen = match seen {
-            Some(s) => s,
-            None => {
-                let s = self.visible_cells(deformed.as_ref(), camera);
-                self.fill_missing(r, &s)?;
-                s
-            }
-        };
+        let seen = seen.unwrap_or_else(|| self.visible_cells(deformed.as_ref(), camera));
+        let mut gpu = lock(&self.render.scene)?;
+        self.fill_missing(&mut gpu, &seen)?;
         let atlas = self.atlas()?;
-        let mut scene = lock(&self.render.scene)?;
-        match scene.as_mut() {
+        match gpu.scene.as_mut() {
             Some(s) if s.is_filled() => s.draw(camera, size, deformed.as_ref().map(|d| (d, &*atlas)), Some(&seen)),
             _ => Err(Error::Value("no texture to draw yet: refill one first (or render)".into())),
         }
