@@ -643,51 +643,47 @@ fn dependent_offsets(
     let layer = pyramid.dependent.get(k as usize).unwrap_or(&empty);
     let groups = values.groups.len();
     let tiles = values.tile_group_start.len() - 1;
-    // The groups the wanted tiles' texels tap (their borders and hat taps reach into the
-    // neighbouring cells' groups).
-    let needed: Option<Vec<bool>> = wanted.map(|t| {
-        let mut needed = vec![false; groups];
-        for c in (0..tiles).filter(|&c| t[c]) {
-            for &g in values.groups_of_tile(c) {
-                needed[g as usize] = true;
-            }
+    let reachable = |g: usize| values.groups[g].1.is_some_and(|b| deformed || b.reachable_from(cam));
+    // The groups looked up this frame, ascending: the reachable ones, of those the wanted tiles'
+    // texels tap where only some tiles are refilled (their borders and hat taps reach into the
+    // neighbouring cells' groups). The passes below visit these alone: a refill of a few tiles
+    // costs what they need, not a pass over every group of the layer.
+    let active: Vec<usize> = match wanted {
+        Some(t) => {
+            let mut a: Vec<usize> = (0..tiles)
+                .into_par_iter()
+                .filter(|&c| t[c])
+                .flat_map_iter(|c| values.groups_of_tile(c).iter().map(|&g| g as usize))
+                .collect();
+            a.par_sort_unstable();
+            a.dedup();
+            a.into_par_iter().filter(|&g| reachable(g)).collect()
         }
-        needed
-    });
-    let reach: Vec<bool> = values
-        .groups
-        .par_iter()
-        .enumerate()
-        .map(|(g, (_, bound))| {
-            needed.as_ref().is_none_or(|n| n[g]) && bound.is_some_and(|b| deformed || b.reachable_from(cam))
-        })
-        .collect();
+        None => (0..groups).into_par_iter().filter(|&g| reachable(g)).collect(),
+    };
+    let mut reach = vec![false; groups];
+    for &g in &active {
+        reach[g] = true;
+    }
     // Stale values from an earlier frame are never read: every cell a live tile reads is written.
     dep_off.resize(values.dep_cells.len(), [0.0; 3]);
-    let mut slices = Vec::with_capacity(groups);
-    let mut rest = dep_off.as_mut_slice();
-    for (range, _) in &values.groups {
-        let (head, tail) = rest.split_at_mut(range.len());
-        slices.push(Some(head));
-        rest = tail;
+    let mut slices: Vec<(usize, &mut [[f32; 3]])> = Vec::with_capacity(active.len());
+    let (mut rest, mut at) = (dep_off.as_mut_slice(), 0usize);
+    for &g in &active {
+        let range = values.groups[g].0.clone();
+        let (_, tail) = rest.split_at_mut(range.start - at);
+        let (head, tail) = tail.split_at_mut(range.len());
+        slices.push((g, head));
+        (rest, at) = (tail, range.end);
     }
-    // Reachable groups, in two passes per group: first every cell's taps, then the array reads,
-    // independent of each other so that many cache misses into the (large) dependent layer are
-    // in flight at once. A group changes when any cell's lookup runs.
     // Groups with a cell close enough to be looked up per texel (deformed: their bounds do not
     // hold, every cell is checked); usually none, and then the pass below is the per-cell one.
-    let near: Vec<bool> = (0..groups)
-        .into_par_iter()
-        .map(|g| {
-            reach[g]
-                && match &values.groups[g].1 {
-                    Some(bound) if !deformed => {
-                        values.group_side[g] * n as f32 > FINE * ((cam - bound.centre).length() - bound.radius)
-                    }
-                    _ => true,
-                }
-        })
-        .collect();
+    let near = |g: usize| match &values.groups[g].1 {
+        Some(bound) if !deformed => {
+            values.group_side[g] * n as f32 > FINE * ((cam - bound.centre).length() - bound.radius)
+        }
+        _ => true,
+    };
     let fine_at = |d: usize, centre: Vec3| values.rest_side[d] * n as f32 > FINE * (cam - centre).length();
     let frame_centre = |d: usize| {
         if deformed {
@@ -699,17 +695,16 @@ fn dependent_offsets(
     // Reachable groups, in two passes per group: first every cell's taps, then the array reads,
     // independent of each other so that many cache misses into the (large) dependent layer are
     // in flight at once. A group changes when any cell's lookup runs, or a cell is per texel.
-    let changed: Vec<bool> = slices
+    let looked_up: Vec<(usize, bool, bool)> = slices
         .par_iter_mut()
-        .enumerate()
         .map_init(Vec::new, |looked, (g, slice)| {
-            let Some(slice) = slice.as_deref_mut().filter(|_| reach[g]) else { return false };
+            let g = *g;
             looked.clear();
-            let mut any_fine = false;
+            let (is_near, mut any_fine) = (near(g), false);
             for (j, d) in values.groups[g].0.clone().enumerate() {
                 let (frame, centre) = frame_centre(d);
                 slice[j] = [0.0; 3];
-                if near[g] && fine_at(d, centre) {
+                if is_near && fine_at(d, centre) {
                     any_fine = true;
                 } else if let Some(taps) = lookup(n, values.extent[d], &frame, centre, cam) {
                     looked.push((j, d, taps));
@@ -720,13 +715,18 @@ fn dependent_offsets(
                 let off = offset_at(layer, values.dep_cells[*d].0, taps, indep);
                 slice[*j] = ((1.0 - b) * off).to_array();
             }
-            !looked.is_empty() || any_fine
+            (g, !looked.is_empty() || any_fine, is_near)
         })
         .collect();
-    let fine: Vec<(usize, FineCell)> = (0..groups)
-        .into_par_iter()
-        .filter(|&g| near[g])
-        .flat_map_iter(|g| {
+    drop(slices);
+    let mut changed = vec![false; groups];
+    for &(g, c, _) in &looked_up {
+        changed[g] = c;
+    }
+    let fine: Vec<(usize, FineCell)> = looked_up
+        .par_iter()
+        .filter(|x| x.2)
+        .flat_map_iter(|&(g, _, _)| {
             values.groups[g].0.clone().filter_map(move |d| {
                 let (frame, centre) = frame_centre(d);
                 fine_at(d, centre).then(|| {
@@ -736,19 +736,20 @@ fn dependent_offsets(
             })
         })
         .collect();
-    let tile_live: Vec<bool> =
-        (0..tiles).map(|c| values.groups_of_tile(c).iter().any(|&g| changed[g as usize])).collect();
+    let tile_live: Vec<bool> = (0..tiles)
+        .into_par_iter()
+        .map(|c| wanted.is_none_or(|t| t[c]) && values.groups_of_tile(c).iter().any(|&g| changed[g as usize]))
+        .collect();
     // Groups that were not looked up but that a live tile reads add nothing.
-    let mut fill = vec![false; groups];
-    for c in (0..tiles).filter(|&c| tile_live[c]) {
-        for &g in values.groups_of_tile(c) {
-            fill[g as usize] = !reach[g as usize];
-        }
+    let mut zero: Vec<usize> = (0..tiles)
+        .filter(|&c| tile_live[c])
+        .flat_map(|c| values.groups_of_tile(c).iter().map(|&g| g as usize))
+        .filter(|&g| !reach[g])
+        .collect();
+    zero.sort_unstable();
+    zero.dedup();
+    for g in zero {
+        dep_off[values.groups[g].0.clone()].fill([0.0; 3]);
     }
-    slices.into_par_iter().enumerate().filter(|(g, _)| fill[*g]).for_each(|(_, slice)| {
-        for o in slice.into_iter().flatten() {
-            *o = [0.0; 3];
-        }
-    });
     (tile_live, fine)
 }
