@@ -456,3 +456,34 @@ def test_outliers_are_kept_in_the_file(surface, occluded, tmp_path) -> None:
     assert [v.distrusted for v in back.saved_views] == pytest.approx([v.distrusted for v in m.saved_views])
     c = occluded[0][3]
     np.testing.assert_array_equal(back.render(c), m.render(c))
+
+
+def test_add_records_decodes_ahead_in_order_and_names_a_photo_it_cannot_read(surface, tmp_path) -> None:
+    """add_records decodes the next photo while it rasterises this one: the views come in the
+    records' order with their own images, as add_view one at a time gives; a photo that cannot
+    be decoded fails with its path, after the views before it were added."""
+    from vdtex.io import ViewRecord
+
+    cams = [cam(3.0, a) for a in (0, 60, 120, 180)]
+    records = []
+    for i, c in enumerate(cams):
+        path = tmp_path / f"p{i}.png"
+        vdtex.save_image(path, flat((0.2 * i, 0.5, 0.8 - 0.2 * i)))
+        records.append(ViewRecord(name=path.name, camera=c, image_path=path))
+    m = vdtex.Model(surface)
+    views = m.add_records(records, dependent=[1])
+    assert [v.kind for v in views] == ["independent", "both", "independent", "independent"]
+    one = vdtex.Model(surface)
+    for i, rec in enumerate(records):
+        one.add_view(
+            rec.image, rec.camera, kind="both" if i == 1 else "independent", extreme_points="auto" if i == 1 else None
+        )
+    m.build()
+    one.build()
+    for c in cams:
+        assert np.array_equal(m.render(c), one.render(c))
+    (tmp_path / "p2.png").write_bytes(b"not a png")
+    m = vdtex.Model(surface)
+    with pytest.raises(vdtex.FormatError, match="p2.png"):
+        m.add_records(records)
+    assert len(m.views) == 2

@@ -52,7 +52,7 @@ def capture_model(
     Parameters
     ----------
     records : sequence of ViewRecord
-        The photos, decoded one at a time.
+        The photos, the next decoded while one is rasterised (two in memory at most).
     mesh : str, PathLike or Surface
         An OBJ file, read with ``layers``, or a surface (its own layers are used).
     settings : Settings, optional

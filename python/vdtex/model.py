@@ -24,6 +24,7 @@ from __future__ import annotations
 import os
 import warnings
 from collections.abc import Collection, Sequence
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from enum import IntEnum
 from pathlib import Path
@@ -203,7 +204,7 @@ class Model:
         progress: ProgressCallback | bool | None = None,
     ) -> list[View]:
         """Add calibrated photos (from :func:`vdtex.io.read_colmap` or :func:`vdtex.io.read_transforms`),
-        decoding one image at a time.
+        decoding the next image while this one is rasterised (two at most in memory).
 
         Parameters
         ----------
@@ -233,13 +234,21 @@ class Model:
         progress = progress_callback(progress)
         if progress:
             progress("adding views", 0, len(records))
-        for i, rec in enumerate(records):
-            if i in dependent:
-                views.append(self.add_view(rec.image, rec.camera, kind=kind, extreme_points="auto"))
-            else:
-                views.append(self.add_view(rec.image, rec.camera))
-            if progress:
-                progress("adding views", i + 1, len(records))
+        # The next photo is decoded on a second thread while this one is rasterised (both
+        # release the GIL): at most two decoded photos are held at a time.
+        with ThreadPoolExecutor(max_workers=1, thread_name_prefix="vdtex-decode") as decoder:
+            pending = decoder.submit(lambda r: r.image, records[0]) if records else None
+            for i, rec in enumerate(records):
+                assert pending is not None
+                image = pending.result()
+                pending = decoder.submit(lambda r: r.image, records[i + 1]) if i + 1 < len(records) else None
+                if i in dependent:
+                    views.append(self.add_view(image, rec.camera, kind=kind, extreme_points="auto"))
+                else:
+                    views.append(self.add_view(image, rec.camera))
+                del image
+                if progress:
+                    progress("adding views", i + 1, len(records))
         return views
 
     def remove_view(self, view: View) -> None:
