@@ -1,6 +1,7 @@
 //! Refilling what the frame shows (DESIGN.md §5): a render refills only the tiles of the cells
 //! its camera can see, and a draw from another camera first fills what that one sees and the
-//! refill left out. Either way the image equals the one drawn with the whole atlas refilled.
+//! refill left out. Either way the image equals the one drawn with the whole atlas refilled, in
+//! every mode, deformed or not.
 
 #[path = "../../../benches/scene.rs"]
 mod scene;
@@ -14,9 +15,10 @@ use vdtex_core::{Camera, Surface};
 
 const SIZE: (u32, u32) = (200, 150);
 
-/// The image of `model`'s whole atlas for `refill` (and its deformation), drawn from `draw`.
-fn drawn_whole(model: &Model, refill: &Camera, draw: &Camera, vertices: Option<&[Vec3]>) -> Vec<[f32; 4]> {
-    let tex = model.texture(refill, Mode::Full, vertices, None).expect("texture");
+/// The image of `model`'s whole atlas for `refill` in `mode` (and its deformation), drawn from
+/// `draw`.
+fn drawn_whole(model: &Model, mode: Mode, refill: &Camera, draw: &Camera, vertices: Option<&[Vec3]>) -> Vec<[f32; 4]> {
+    let tex = model.texture(refill, mode, vertices, None).expect("texture");
     let atlas = model.atlas().expect("atlas");
     let mut scene = Scene::new(model.surface(), &atlas).expect("scene");
     scene.upload(&tex.rgba, None).expect("upload");
@@ -55,10 +57,13 @@ fn a_render_refills_what_its_camera_sees_and_draws_what_the_whole_atlas_would() 
                 "zoomed in" => assert!(seen < all / 3, "{name}: {seen} of {all}"),
                 _ => assert!(seen < 2 * all / 3, "{name}: {seen} of {all}"),
             }
-            let (_, _, img) = model.render(&cam, Mode::Full, vertices, None, None).expect("render");
-            let want = drawn_whole(&model, &cam, &cam, vertices);
-            assert!(max_difference(&img, &want) <= 1.0 / 255.0, "{name} {}", max_difference(&img, &want));
-            assert!(img.iter().filter(|p| p[3] > 0.0).count() > 500, "{name}: the torus is in the frame");
+            for mode in [Mode::Full, Mode::Independent, Mode::Dependent, Mode::Coverage] {
+                let (_, _, img) = model.render(&cam, mode, vertices, None, None).expect("render");
+                let want = drawn_whole(&model, mode, &cam, &cam, vertices);
+                let d = max_difference(&img, &want);
+                assert!(d <= 1.0 / 255.0, "{name} {mode:?}: {d}");
+                assert!(img.iter().filter(|p| p[3] > 0.0).count() > 500, "{name}: the torus is in the frame");
+            }
         }
         // The viewer's drag: refilled for one camera, drawn from others (each first fills what it
         // sees that the refill left out, for the refill's camera).
@@ -66,7 +71,7 @@ fn a_render_refills_what_its_camera_sees_and_draws_what_the_whole_atlas_would() 
         model.refill(&cams[2].1, Mode::Full, vertices, None).expect("refill");
         for (name, cam) in &cams {
             let (_, _, img) = model.draw(cam, vertices, None).expect("draw");
-            let want = drawn_whole(&model, &cams[2].1, cam, vertices);
+            let want = drawn_whole(&model, Mode::Full, &cams[2].1, cam, vertices);
             assert!(max_difference(&img, &want) <= 1.0 / 255.0, "drawn from {name} {}", max_difference(&img, &want));
         }
     }
