@@ -372,9 +372,10 @@ impl Model {
         threads: Option<usize>,
     ) -> Result<(u32, u32, Vec<[f32; 4]>)> {
         let mut scratch = lock(&self.render.scratch)?;
-        let (_, seen) = self.refill_locked(&mut scratch, camera, mode, vertices, threads)?;
+        let deformed = vertices.map(|v| self.surface.deformed(v)).transpose()?;
+        let (_, seen) = self.refill_locked(&mut scratch, camera, mode, (vertices, deformed.as_ref()), threads)?;
         // The refill filled what this camera sees: nothing is missing.
-        self.draw_seen(camera, vertices, size, Some(seen))
+        self.draw_seen(camera, deformed.as_ref(), size, Some(seen))
     }
 
     /// Refills the texture for `camera` and puts it on the GPU, where [`Model::draw`] draws it
@@ -388,24 +389,25 @@ impl Model {
         threads: Option<usize>,
     ) -> Result<(f64, f32)> {
         let mut scratch = lock(&self.render.scratch)?;
-        Ok(self.refill_locked(&mut scratch, camera, mode, vertices, threads)?.0)
+        let deformed = vertices.map(|v| self.surface.deformed(v)).transpose()?;
+        Ok(self.refill_locked(&mut scratch, camera, mode, (vertices, deformed.as_ref()), threads)?.0)
     }
 
-    /// Refills the tiles `camera` sees into `rgba` and uploads them; returns the camera depth and
-    /// blend value, and the cells seen.
+    /// Refills the tiles `camera` sees into `rgba` and uploads them, on the surface the moved
+    /// `vertices` make (`deformed`, made from them once by the caller); returns the camera depth
+    /// and blend value, and the cells seen.
     fn refill_locked(
         &self,
         rgba: &mut Vec<[f32; 4]>,
         camera: &Camera,
         mode: Mode,
-        vertices: Option<&[Vec3]>,
+        (vertices, deformed): (Option<&[Vec3]>, Option<&Surface>),
         threads: Option<usize>,
     ) -> Result<((f64, f32), Vec<bool>)> {
         let atlas = self.atlas()?;
         rgba.resize((atlas.size() as usize).pow(2), [0.0; 4]);
-        let deformed = vertices.map(|v| self.surface.deformed(v)).transpose()?;
-        let seen = self.visible_cells(deformed.as_ref(), camera);
-        let out = self.texture_tiles(camera, mode, deformed.as_ref(), threads, rgba, Some(&seen))?;
+        let seen = self.visible_cells(deformed, camera);
+        let out = self.texture_tiles(camera, mode, deformed, threads, rgba, Some(&seen))?;
         let mut gpu = lock(&self.render.scene)?;
         if gpu.scene.is_none() {
             gpu.scene = Some(Scene::new(&self.surface, &atlas)?);
@@ -456,24 +458,25 @@ impl Model {
         vertices: Option<&[Vec3]>,
         size: Option<(u32, u32)>,
     ) -> Result<(u32, u32, Vec<[f32; 4]>)> {
-        self.draw_seen(camera, vertices, size, None)
+        let deformed = vertices.map(|v| self.surface.deformed(v)).transpose()?;
+        self.draw_seen(camera, deformed.as_ref(), size, None)
     }
 
-    /// [`Model::draw`] of the cells `seen` (given where a refill for this camera just found them).
+    /// [`Model::draw`] on the surface `deformed` (else at rest) of the cells `seen` (given where a
+    /// refill for this camera just found them).
     fn draw_seen(
         &self,
         camera: &Camera,
-        vertices: Option<&[Vec3]>,
+        deformed: Option<&Surface>,
         size: Option<(u32, u32)>,
         seen: Option<Vec<bool>>,
     ) -> Result<(u32, u32, Vec<[f32; 4]>)> {
-        let deformed = vertices.map(|v| self.surface.deformed(v)).transpose()?;
-        let seen = seen.unwrap_or_else(|| self.visible_cells(deformed.as_ref(), camera));
+        let seen = seen.unwrap_or_else(|| self.visible_cells(deformed, camera));
         let mut gpu = lock(&self.render.scene)?;
         self.fill_missing(&mut gpu, &seen)?;
         let atlas = self.atlas()?;
         match gpu.scene.as_mut() {
-            Some(s) if s.is_filled() => s.draw(camera, size, deformed.as_ref().map(|d| (d, &*atlas)), Some(&seen)),
+            Some(s) if s.is_filled() => s.draw(camera, size, deformed.map(|d| (d, &*atlas)), Some(&seen)),
             _ => Err(Error::Value("no texture to draw yet: refill one first (or render)".into())),
         }
     }
