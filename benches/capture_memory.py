@@ -31,8 +31,9 @@ DATA = Path(__file__).resolve().parents[2] / "shared" / "data"
 MESH = DATA / "spot" / "spot_triangulated.obj"
 
 
-def cameras(n: int, size: int, radius: float, centre: np.ndarray, start: float = 0.0) -> list:
-    """n cameras on a golden spiral over the upper 80 % of a sphere about `centre`."""
+def cameras(n: int, size: int | tuple[int, int], radius: float, centre: np.ndarray, start: float = 0.0) -> list:
+    """n cameras on a golden spiral over the upper 80 % of a sphere about `centre`, of `size`
+    pixels (an int: square)."""
     import vdtex
 
     out = []
@@ -42,7 +43,11 @@ def cameras(n: int, size: int, radius: float, centre: np.ndarray, start: float =
         a = (i + start) * math.pi * (3.0 - math.sqrt(5.0))
         eye = centre + radius * np.array([r * math.cos(a), y, r * math.sin(a)])
         up = (0.0, 0.0, 1.0) if abs(y) > 0.99 else (0.0, 1.0, 0.0)
-        out.append(vdtex.Camera.look_at(eye, centre, fov_y_deg=40.0, size=(size, size), up=up))
+        out.append(
+            vdtex.Camera.look_at(
+                eye, centre, fov_y_deg=40.0, size=(size, size) if isinstance(size, int) else size, up=up
+            )
+        )
     return out
 
 

@@ -79,11 +79,11 @@ fn model(surface: &Arc<Surface>, mesh: &GpuMesh) -> Model {
     let mut m = Model::new(surface.clone(), settings).expect("model");
     for i in 0..VIEWS {
         let v = View::new(surface, mesh, camera(i, SIZE), image(i, SIZE), ViewKind::Independent, 2).expect("view");
-        m.add_view(Arc::new(RwLock::new(v)), Extreme::None, FadeCurve::Smoothstep).expect("add");
+        m.add_view(Arc::new(RwLock::new(v)), Extreme::None, FadeCurve::Smoothstep, None).expect("add");
     }
     let d = DEPENDENT_SIZE;
     let v = View::new(surface, mesh, camera(VIEWS, d), image(VIEWS, d), ViewKind::Dependent, 2).expect("view");
-    m.add_view(Arc::new(RwLock::new(v)), Extreme::None, FadeCurve::Smoothstep).expect("add");
+    m.add_view(Arc::new(RwLock::new(v)), Extreme::None, FadeCurve::Smoothstep, None).expect("add");
     m
 }
 
@@ -95,12 +95,12 @@ fn capture(surface: &Arc<Surface>, mesh: &GpuMesh) -> Model {
     let mut m = Model::new(surface.clone(), settings).expect("model");
     for i in 0..VIEWS {
         let v = View::new(surface, mesh, camera(i, SIZE), image(i, SIZE), ViewKind::Independent, 2).expect("view");
-        m.add_view(Arc::new(RwLock::new(v)), Extreme::None, FadeCurve::Smoothstep).expect("add");
+        m.add_view(Arc::new(RwLock::new(v)), Extreme::None, FadeCurve::Smoothstep, None).expect("add");
     }
     for i in 0..CAPTURE_VIEWS {
         let cam = scene::ring_camera(i, CAPTURE_VIEWS, 3.0, SIZE);
         let v = View::new(surface, mesh, cam, image(20 + i, SIZE), ViewKind::Dependent, 2).expect("view");
-        m.add_view(Arc::new(RwLock::new(v)), Extreme::Auto, FadeCurve::Smoothstep).expect("add");
+        m.add_view(Arc::new(RwLock::new(v)), Extreme::Auto, FadeCurve::Smoothstep, None).expect("add");
     }
     m
 }
@@ -167,7 +167,7 @@ fn benches(c: &mut Criterion) {
         b.iter(|| {
             let mut fresh = Model::new(surface.clone(), *m.settings()).expect("model");
             for mv in m.views() {
-                fresh.add_view(mv.view.clone(), mv.extreme.clone(), mv.fade.clone()).expect("add");
+                fresh.add_view(mv.view.clone(), mv.extreme.clone(), mv.fade.clone(), None).expect("add");
             }
             black_box(fresh.build(&mut |_, _, _| {}).expect("build"))
         })

@@ -87,7 +87,7 @@ pub fn model(
             if i < independent { (ViewKind::Independent, Extreme::None) } else { (ViewKind::Dependent, Extreme::Auto) };
         let cam = ring_camera(i * 7 % total, total, 3.5, size);
         let v = View::new(surface, &mesh, cam, image(i, size), kind, 2).expect("view");
-        m.add_view(Arc::new(RwLock::new(v)), extreme, FadeCurve::Smoothstep).expect("add");
+        m.add_view(Arc::new(RwLock::new(v)), extreme, FadeCurve::Smoothstep, None).expect("add");
     }
     m.build(&mut |_, _, _| {}).expect("build");
     m

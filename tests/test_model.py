@@ -480,10 +480,93 @@ def test_add_records_decodes_ahead_in_order_and_names_a_photo_it_cannot_read(sur
         )
     m.build()
     one.build()
+    # The photos stream (their rasters released), so the model is one of photos alone, as with
+    # add_view(keep_raster=False); keeping them, it is add_view's.
+    assert not any(v.keeps_raster for v in m.views) and all(v.keeps_raster for v in one.views)
+    kept = vdtex.Model(surface)
+    kept.add_records(records, dependent=[1], keep_raster=True)
+    kept.build()
+    released = vdtex.Model(surface)
+    for i, rec in enumerate(records):
+        both = i == 1
+        released.add_view(
+            rec.image,
+            rec.camera,
+            kind="both" if both else "independent",
+            extreme_points="auto" if both else None,
+            keep_raster=False,
+        )
+    released.build()
     for c in cams:
-        assert np.array_equal(m.render(c), one.render(c))
+        assert np.array_equal(m.render(c), released.render(c))
+        assert np.array_equal(kept.render(c), one.render(c))
     (tmp_path / "p2.png").write_bytes(b"not a png")
     m = vdtex.Model(surface)
     with pytest.raises(vdtex.FormatError, match="p2.png"):
         m.add_records(records)
     assert len(m.views) == 2
+
+
+def every_layer_equal(a: vdtex.Model, b: vdtex.Model) -> None:
+    for k in range(a.surface.layers + 1):
+        la, lb = a.layer(k), b.layer(k)
+        assert np.array_equal(la.independent, lb.independent), k
+        assert np.array_equal(la.weight, lb.weight), k
+        assert np.array_equal(la.provenance, lb.provenance), k
+        assert np.array_equal(la.dependent_cells, lb.dependent_cells), k
+        assert np.array_equal(la.dependent, lb.dependent), k
+
+
+def test_views_that_release_their_rasters_build_the_same_model(surface, exposed) -> None:
+    """keep_raster=False drops a view's id pixels: each build rasterises it again (exposure
+    "auto" and outliers "reject" too), and the model equals one whose views keep theirs, bit for
+    bit, before and after a view is repainted; the views hold a fraction of the memory."""
+    _, cams, photos = exposed
+    models = []
+    for keep in (True, False):
+        m = vdtex.Model(surface, exposure="auto", outliers="reject")
+        for p, c in zip(photos, cams):
+            m.add_view(p, c, kind="both", extreme_points="auto", keep_raster=keep)
+        models.append(m.build())
+    kept, released = models
+    assert all(v.keeps_raster for v in kept.views) and not any(v.keeps_raster for v in released.views)
+    every_layer_equal(kept, released)
+    assert np.array_equal(kept.render(cams[1]), released.render(cams[1]))
+    assert np.array_equal(kept.views[2].image, released.views[2].image)
+    assert released.views[2].num_samples == kept.views[2].num_samples
+    # These float photos keep 16 bytes a pixel; their id pixels were 8 bytes each, four a covered
+    # pixel (half the image).
+    assert sum(v.nbytes for v in released.views) < sum(v.nbytes for v in kept.views) * 0.6
+    for m in models:
+        m.views[3].image = np.ascontiguousarray(photos[3][::-1])
+        m.build()
+    every_layer_equal(kept, released)
+    assert np.array_equal(kept.views[3].image, released.views[3].image)
+
+
+def test_a_photo_that_changed_or_went_missing_since_it_was_added_fails_the_build_by_name(surface, tmp_path) -> None:
+    """add_records keeps no photo in memory: a build decodes each again, and one whose pixels
+    changed since it was added, or that is gone, fails the build with its path; the model stays
+    unbuilt and builds once the photo is back."""
+    from vdtex.io import ViewRecord
+
+    records = []
+    for i, a in enumerate((0, 90, 180, 270)):
+        path = tmp_path / f"p{i}.png"
+        vdtex.save_image(path, pattern() * (0.8 + 0.1 * i))
+        records.append(ViewRecord(name=path.name, camera=cam(3.0, a), image_path=path))
+    m = vdtex.Model(surface)
+    m.add_records(records, dependent="all")
+    original = (tmp_path / "p2.png").read_bytes()
+    vdtex.save_image(tmp_path / "p2.png", pattern() * 0.5)
+    with pytest.raises(vdtex.VdtexError, match=r"p2\.png.*not the one its view was made from"):
+        m.build()
+    assert not m.is_built
+    (tmp_path / "p2.png").unlink()
+    with pytest.raises(FileNotFoundError, match=r"p2\.png"):
+        m.build()
+    (tmp_path / "p2.png").write_bytes(original)
+    m.build()
+    kept = vdtex.Model(surface)
+    kept.add_records(records, dependent="all", keep_raster=True)
+    every_layer_equal(kept.build(), m)

@@ -45,6 +45,7 @@ def capture_model(
     kind: Literal["both", "dependent"] = "both",
     progress: ProgressCallback | bool | None = None,
     build: bool = True,
+    keep_raster: bool = False,
     **overrides: Any,
 ) -> Model:
     """A model of the photos ``records`` on ``mesh``, built.
@@ -70,6 +71,9 @@ def capture_model(
         See :mod:`vdtex.progress`.
     build : bool
         Build before returning.
+    keep_raster : bool
+        See :meth:`Model.add_records`: False (default), the photos keep neither id pixels nor
+        images, and each build decodes and rasterises them again one at a time.
     **overrides
         Fields of :class:`vdtex.Settings` to change. ``supersample="auto"``:
         :func:`auto_supersample` from the photos' size; ``dependent_layers="auto"``:
@@ -110,7 +114,7 @@ def capture_model(
     model = Model(surface, s)
     model.layers_note = note
     bars = progress_callback(progress)
-    model.add_records(records, dependent=dep, kind=kind, progress=bars)
+    model.add_records(records, dependent=dep, kind=kind, progress=bars, keep_raster=keep_raster)
     if build:
         model.build(progress=bars)
     return model

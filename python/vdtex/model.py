@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import os
 import warnings
-from collections.abc import Collection, Sequence
+from collections.abc import Callable, Collection, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from enum import IntEnum
@@ -144,6 +144,7 @@ class Model:
         mask: npt.ArrayLike | None = None,
         extreme_points: Literal["auto", "nearest"] | npt.ArrayLike | None = None,
         fade: Literal["linear", "smoothstep"] | npt.ArrayLike = "smoothstep",
+        keep_raster: bool = True,
     ) -> View:
         """Rasterise and add a view.
 
@@ -165,13 +166,36 @@ class Model:
         fade : "linear", "smoothstep" or (m, 2) float control points from (0, 0) to (1, 1)
             How the view's weight falls from its own direction (1) to its polygon's edge (0)
             (explicit and "nearest" extreme points; "auto" fades are linear).
+        keep_raster : bool
+            True (default, for painting): the view keeps its id pixels (8 bytes each, four per
+            image pixel at supersample 2) for the fastest repaint in place. False: its
+            contributions are made now and it keeps only its image; each build rasterises it
+            again (DESIGN.md §3, "Streaming photos"). :meth:`add_records` keeps not even the
+            image.
 
         Returns
         -------
         View
             Setting its ``image`` later (painting) updates this model at the next build.
         """
+        return self._add_view(image, camera, kind, mask, extreme_points, fade, keep_raster, None)
+
+    def _add_view(
+        self,
+        image: npt.ArrayLike,
+        camera: Camera,
+        kind: Kind,
+        mask: npt.ArrayLike | None,
+        extreme_points: Literal["auto", "nearest"] | npt.ArrayLike | None,
+        fade: Literal["linear", "smoothstep"] | npt.ArrayLike,
+        keep_raster: bool,
+        source: tuple[Callable[[], np.ndarray], str] | None,
+    ) -> View:
+        """:meth:`add_view`; a released view's image comes back from ``source`` (a reader of
+        the array the view was made from, and the name errors give), else it is kept."""
         self._check_editable()
+        if not isinstance(keep_raster, (bool, np.bool_)):
+            raise InputError(f"keep_raster must be True or False, got {keep_raster!r}")
         shape = np.shape(image)
         if len(shape) == 3 and shape[0] > 0 and shape[1] > 0:
             # The id-pixel cache and the kept image, refused before rasterising if too large.
@@ -189,7 +213,8 @@ class Model:
                 ViewWarning,
                 stacklevel=2,
             )
-        vid = self._inner.add_view(view._inner, extreme_points, fade)
+        read, name = source if source is not None else (None, None)
+        vid = self._inner.add_view(view._inner, extreme_points, fade, bool(keep_raster), read, name)
         self._views[vid] = view
         self._extremes[vid] = extreme_points  # type: ignore[assignment]
         self._ids[id(view)] = vid
@@ -202,6 +227,7 @@ class Model:
         dependent: Collection[int] | Literal["all", "none"] = (),
         kind: Literal["both", "dependent"] = "both",
         progress: ProgressCallback | bool | None = None,
+        keep_raster: bool = False,
     ) -> list[View]:
         """Add calibrated photos (from :func:`vdtex.io.read_colmap` or :func:`vdtex.io.read_transforms`),
         decoding the next image while this one is rasterised (two at most in memory).
@@ -217,6 +243,13 @@ class Model:
             independent base coat.
         progress : callable(stage, done, total), True for a bar on stderr, or None
             See :mod:`vdtex.progress`.
+        keep_raster : bool
+            False (default): a photo keeps neither its id pixels nor its image once added; each
+            build decodes it from its file again and rasterises it again, one photo at a time
+            (the next decoded beside), so memory does not grow with the photos' pixels
+            (DESIGN.md §3, "Streaming photos"). The files must stay as they were: a changed one
+            fails the build, naming it. True: every photo keeps its raster, as
+            :meth:`add_view` does.
 
         Returns
         -------
@@ -242,10 +275,12 @@ class Model:
                 assert pending is not None
                 image = pending.result()
                 pending = decoder.submit(lambda r: r.image, records[i + 1]) if i + 1 < len(records) else None
+                source = None if keep_raster else (_reader(rec), str(rec.image_path))
                 if i in dependent:
-                    views.append(self.add_view(image, rec.camera, kind=kind, extreme_points="auto"))
+                    v = self._add_view(image, rec.camera, kind, None, "auto", "smoothstep", keep_raster, source)
                 else:
-                    views.append(self.add_view(image, rec.camera))
+                    v = self._add_view(image, rec.camera, "independent", None, None, "smoothstep", keep_raster, source)
+                views.append(v)
                 del image
                 if progress:
                     progress("adding views", i + 1, len(records))
@@ -722,6 +757,11 @@ def _check_out(out: object, size: int) -> None:
         raise InputError(f"out: expected {want}, got {out.dtype} with shape {out.shape}")
     if not out.flags.c_contiguous or not out.flags.writeable:
         raise InputError(f"out: expected {want}, got one that is not C-contiguous or not writable")
+
+
+def _reader(record: ViewRecord) -> Callable[[], np.ndarray]:
+    """The array a record's view is made from, decoded again (a released view's source)."""
+    return lambda: View._checked(record.image, None, record.camera)
 
 
 def _vertices(vertices: npt.ArrayLike | None) -> npt.NDArray[np.float32] | None:

@@ -100,10 +100,23 @@ class View:
         return self._inner.num_samples
 
     @property
+    def keeps_raster(self) -> bool:
+        """Whether the view keeps its id pixels and image. A model's ``add_view(...,
+        keep_raster=False)`` and ``add_records`` release them: builds rasterise the view again,
+        its image from its photo on disk or kept by itself (DESIGN.md §3, "Streaming photos")."""
+        return self._inner.keeps_raster
+
+    @property
+    def nbytes(self) -> int:
+        """Bytes the view holds: its id pixels and image, or what a released view keeps."""
+        return self._inner.nbytes
+
+    @property
     def image(self) -> npt.NDArray[np.float32]:
-        """(H, W, 4) float32 RGBA in [0, 1] (a copy of what the view holds). Setting it (painting)
-        recomputes the cell colours from the cache without rasterising again; the mask comes from
-        the new image's alpha."""
+        """(H, W, 4) float32 RGBA in [0, 1] (a copy of what the view holds; a released view's
+        photo is decoded again). Setting it (painting) recomputes the cell colours from the cache
+        without rasterising again (a released view: at the next build); the mask comes from the
+        new image's alpha."""
         return self._inner.image
 
     @image.setter

@@ -60,20 +60,27 @@ pub fn layer(views: &[&View], layers: u32) -> u32 {
 /// channel, from the views' raw colours (whatever gains they have now). A view that shares no
 /// well-exposed cell with another gets 1.
 pub fn gains(views: &[&View], k: u32) -> Result<Vec<[f32; 3]>> {
-    // Per view its usable cells at layer k: (key, ln rgb), ascending keys.
-    let cells: Vec<Vec<(u64, [f64; 3])>> = views
-        .par_iter()
-        .map(|v| {
-            let c = v.raw_cell_colors(k)?;
-            Ok(c.keys
-                .iter()
-                .zip(&c.rgb)
-                .zip(&c.mask)
-                .filter(|((_, rgb), m)| **m >= WHOLE && rgb.iter().all(|x| (LOW..=HIGH).contains(x)))
-                .map(|((key, rgb), _)| (*key, rgb.map(|x| (x as f64).ln())))
-                .collect())
-        })
-        .collect::<Result<_>>()?;
+    // Released views come back one at a time, for their cells at layer k alone.
+    let cells = crate::view::map_restored(views, |_, v| usable_cells(v, k))?;
+    Ok(gains_of(&cells))
+}
+
+/// A view's usable cells at layer `k` for [`gains_of`]: (key, ln rgb), ascending keys, of the
+/// cells it sees whole and well exposed.
+pub fn usable_cells(v: &View, k: u32) -> Result<Vec<(u64, [f64; 3])>> {
+    let c = v.raw_cell_colors(k)?;
+    Ok(c.keys
+        .iter()
+        .zip(&c.rgb)
+        .zip(&c.mask)
+        .filter(|((_, rgb), m)| **m >= WHOLE && rgb.iter().all(|x| (LOW..=HIGH).contains(x)))
+        .map(|((key, rgb), _)| (*key, rgb.map(|x| (x as f64).ln())))
+        .collect())
+}
+
+/// [`gains`] from each view's [`usable_cells`].
+pub fn gains_of(cells: &[Vec<(u64, [f64; 3])>]) -> Vec<[f32; 3]> {
+    let n_views = cells.len();
     // Observations grouped by cell: (cell index, view, ln rgb), cells seen by two views or more.
     let mut all: Vec<(u64, u32, [f64; 3])> =
         cells.iter().enumerate().flat_map(|(v, c)| c.iter().map(move |(k, y)| (*k, v as u32, *y))).collect();
@@ -89,10 +96,10 @@ pub fn gains(views: &[&View], k: u32) -> Result<Vec<[f32; 3]>> {
         }
         i = j;
     }
-    let mut out = vec![[1.0f32; 3]; views.len()];
+    let mut out = vec![[1.0f32; 3]; n_views];
     // The channels are independent: solved side by side (the same result on any thread count).
     let solved: Vec<Vec<Option<f64>>> =
-        (0..3).into_par_iter().map(|ch| solve(&obs, n_cells as usize, views.len(), ch)).collect();
+        (0..3).into_par_iter().map(|ch| solve(&obs, n_cells as usize, n_views, ch)).collect();
     for (ch, b) in solved.into_iter().enumerate() {
         for (v, bv) in b.into_iter().enumerate() {
             if let Some(bv) = bv {
@@ -100,7 +107,7 @@ pub fn gains(views: &[&View], k: u32) -> Result<Vec<[f32; 3]>> {
             }
         }
     }
-    Ok(out)
+    out
 }
 
 /// The views' log gains b of channel `ch` (None for a view with no observation), median 0.

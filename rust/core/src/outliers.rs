@@ -120,9 +120,11 @@ struct Observation {
 
 /// Per view, its trust map: one byte per image pixel (255: trusted), empty where every pixel
 /// is trusted. From the views' colours at layer `k` with their gains.
-pub fn trust(surface: &Surface, views: &[&View], k: u32) -> Result<Vec<Vec<u8>>> {
+/// With each map its [`View::distrusted_of`]. Released views are restored twice, one at a time:
+/// for their cells at layers k and k + 1, then for the pixels of the cells rejected.
+pub fn trust(surface: &Surface, views: &[&View], k: u32) -> Result<Vec<(Vec<u8>, f64)>> {
     let per_view: Vec<Vec<Observation>> =
-        views.par_iter().enumerate().map(|(vi, v)| observations(surface, v, vi as u32, k)).collect::<Result<_>>()?;
+        crate::view::map_restored(views, |vi, v| observations(surface, v, vi as u32, k))?;
     let mut all: Vec<Observation> = per_view.into_iter().flatten().collect();
     all.par_sort_unstable_by_key(|o| (o.key, o.view));
     let groups = group_starts(&all);
@@ -137,11 +139,20 @@ pub fn trust(surface: &Surface, views: &[&View], k: u32) -> Result<Vec<Vec<u8>>>
             r.1.push(*w);
         }
     }
-    Ok(views
-        .par_iter()
-        .zip(rejected.par_iter())
-        .map(|(v, (keys, w))| if keys.is_empty() { Vec::new() } else { pixel_trust(v, k, keys, w) })
-        .collect())
+    // Views with nothing rejected are not restored again.
+    let with: Vec<usize> = (0..views.len()).filter(|&i| !rejected[i].0.is_empty()).collect();
+    let some: Vec<&View> = with.iter().map(|&i| views[i]).collect();
+    let maps = crate::view::map_restored(&some, |j, v| {
+        let (keys, w) = &rejected[with[j]];
+        let t = pixel_trust(v, k, keys, w)?;
+        let d = v.distrusted_of(&t);
+        Ok((t, d))
+    })?;
+    let mut out = vec![(Vec::new(), 0.0); views.len()];
+    for (i, m) in with.into_iter().zip(maps) {
+        out[i] = m;
+    }
+    Ok(out)
 }
 
 /// The view's cells at layer `k` with their colours, masks, directions and contrasts.
@@ -251,7 +262,7 @@ fn distance(a: &[f32; 3], b: &[f32; 3]) -> f32 {
 /// The view's trust per pixel: the least weight of the cells its id pixels fall in (`keys`
 /// ascending at layer `k`, weights `w`), grown over the occluder ([`grow`]), then the least
 /// within [`WIDEN`] pixels.
-fn pixel_trust(v: &View, k: u32, keys: &[u64], w: &[f32]) -> Vec<u8> {
+fn pixel_trust(v: &View, k: u32, keys: &[u64], w: &[f32]) -> Result<Vec<u8>> {
     let (width, height) = v.camera().size();
     let mut t = vec![255u8; width as usize * height as usize];
     let mut seen = vec![false; t.len()];
@@ -266,10 +277,10 @@ fn pixel_trust(v: &View, k: u32, keys: &[u64], w: &[f32]) -> Vec<u8> {
             let b = (w[i] * 255.0).round() as u8;
             t[pixel] = t[pixel].min(b);
         }
-    });
+    })?;
     grow(&mut t, &seen, width as usize, |p| v.image().rgba(p));
     widen(&mut t, width as usize, WIDEN);
-    t
+    Ok(t)
 }
 
 /// Rejected pixels (trust 0) spread their trust to the pixels of the object

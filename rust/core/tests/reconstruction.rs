@@ -48,7 +48,7 @@ fn scene() -> Scene {
 
 fn add(m: &mut Model, s: &Scene, camera: Camera, rgb: [f32; 3], kind: ViewKind, extreme: Extreme) -> Arc<RwLock<View>> {
     let v = Arc::new(RwLock::new(View::new(&s.surface, &s.mesh, camera, plain(rgb), kind, 2).expect("view")));
-    m.add_view(v.clone(), extreme, FadeCurve::Smoothstep).expect("add view");
+    m.add_view(v.clone(), extreme, FadeCurve::Smoothstep, None).expect("add view");
     v
 }
 

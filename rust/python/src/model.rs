@@ -3,7 +3,7 @@
 use crate::camera::PyCamera;
 use crate::errors::IntoPy;
 use crate::surface::PySurface;
-use crate::view::PyView;
+use crate::view::{PySource, PyView};
 use numpy::ndarray::{Array2, Array3, Array4};
 use numpy::{
     IntoPyArray, PyArray1, PyArray2, PyArray3, PyArray4, PyArrayMethods, PyReadonlyArray2, PyUntypedArrayMethods,
@@ -12,10 +12,11 @@ use pyo3::prelude::*;
 use pyo3::types::PyDict;
 use std::sync::{Arc, RwLock};
 use vdtex_core::directions::fade::FadeCurve;
-use vdtex_core::model::{Extreme, Model};
+use vdtex_core::model::{Extreme, Model, Release};
 use vdtex_core::names::Named;
 use vdtex_core::pyramid::{Pyramid, upsample};
 use vdtex_core::texture::recon::Mode;
+use vdtex_core::view::ImageSource;
 
 /// The layers a capture needs (`layers="auto"`) with `settings` (name → value; "auto"
 /// hemisphere counts as the default n): (layers, highest dependent layer, each camera's depth,
@@ -103,6 +104,9 @@ impl PyModel {
     fn lock_mut(&self) -> PyResult<std::sync::RwLockWriteGuard<'_, Model>> {
         self.inner.write().map_err(|_| crate::errors::input_err("model lock poisoned"))
     }
+    fn lock_core_mut(&self) -> vdtex_core::Result<std::sync::RwLockWriteGuard<'_, Model>> {
+        self.inner.write().map_err(|_| vdtex_core::Error::Value("model lock poisoned".into()))
+    }
     /// The lock as a core error, for use inside `py.detach`.
     fn lock_core(&self) -> vdtex_core::Result<std::sync::RwLockReadGuard<'_, Model>> {
         self.inner.read().map_err(|_| vdtex_core::Error::Value("model lock poisoned".into()))
@@ -130,10 +134,33 @@ impl PyModel {
     fn settings<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
         crate::settings::to_dict(py, self.lock()?.settings())
     }
-    /// Adds a view; returns its id in this model.
-    fn add_view(&self, view: &PyView, extreme_points: &Bound<'_, PyAny>, fade: &Bound<'_, PyAny>) -> PyResult<u64> {
+    /// Adds a view; returns its id in this model. `keep_raster=False` releases its raster once
+    /// its contributions are made; builds rasterise it again, its image from `source()` (an
+    /// (H, W, 4) array; errors name `source_name`), or kept when there is no source.
+    #[pyo3(signature = (view, extreme_points, fade, keep_raster=true, source=None, source_name=None))]
+    #[allow(clippy::too_many_arguments)]
+    fn add_view(
+        &self,
+        py: Python<'_>,
+        view: &PyView,
+        extreme_points: &Bound<'_, PyAny>,
+        fade: &Bound<'_, PyAny>,
+        keep_raster: bool,
+        source: Option<Py<PyAny>>,
+        source_name: Option<String>,
+    ) -> PyResult<u64> {
         let (e, f) = (extreme_of(extreme_points)?, curve_of(fade)?);
-        self.lock_mut()?.add_view(view.inner.clone(), e, f).py_err()
+        let release = if keep_raster {
+            None
+        } else {
+            let source = source.map(|read| {
+                let name = source_name.unwrap_or_else(|| "the view's image source".into());
+                Arc::new(PySource { read, name }) as Arc<dyn ImageSource>
+            });
+            Some(Release { source, mesh: view.mesh.clone() })
+        };
+        let inner = view.inner.clone();
+        py.detach(|| self.lock_core_mut()?.add_view(inner, e, f, release)).py_err()
     }
     fn remove_view(&self, id: u64) -> PyResult<()> {
         self.lock_mut()?.remove_view(id).py_err()

@@ -8,12 +8,14 @@ use numpy::{IntoPyArray, PyArray1, PyArray2, PyReadonlyArray3};
 use pyo3::prelude::*;
 use std::sync::{Arc, RwLock};
 use vdtex_core::names::Named;
-use vdtex_core::view::{Image, View, ViewKind};
+use vdtex_core::view::{Image, ImageSource, View, ViewKind};
 
 #[pyclass(module = "vdtex._vdtex", name = "View", frozen)]
 pub struct PyView {
     /// Shared with the models the view was added to, so painting it reaches them.
     pub inner: Arc<RwLock<View>>,
+    /// The surface it was rasterised against, uploaded: a model rasterises it again with it.
+    pub mesh: Arc<vdtex_core::gpu::GpuMesh>,
 }
 
 /// (H, W, 4) uint8 or float32 RGBA (alpha = mask) → a core image; uint8 stays 8-bit.
@@ -45,6 +47,37 @@ fn image_of(a: &Bound<'_, PyAny>) -> PyResult<Image> {
     Image::new(w as u32, h as u32, rgba).py_err()
 }
 
+/// A released view's image from Python: `read()` gives the (H, W, 4) array the view was made
+/// from (a photo decoded again); errors name `name`.
+pub struct PySource {
+    pub read: Py<PyAny>,
+    pub name: String,
+}
+
+impl ImageSource for PySource {
+    fn image(&self) -> vdtex_core::Result<Image> {
+        Python::attach(|py| {
+            let a = self.read.call0(py).map_err(|e| self.error(py, e))?;
+            image_of(a.bind(py)).map_err(|e| self.error(py, e))
+        })
+    }
+    fn name(&self) -> String {
+        self.name.clone()
+    }
+}
+
+impl PySource {
+    /// A Python error as the core's: a missing file stays one, anything else names the photo.
+    fn error(&self, py: Python<'_>, e: PyErr) -> vdtex_core::Error {
+        let msg = e.value(py).to_string();
+        if e.is_instance_of::<pyo3::exceptions::PyFileNotFoundError>(py) {
+            let source = std::io::Error::new(std::io::ErrorKind::NotFound, msg);
+            return vdtex_core::Error::Io { path: self.name.clone().into(), source };
+        }
+        vdtex_core::Error::Format(format!("{}: {msg}", self.name))
+    }
+}
+
 fn kind_of(kind: &str) -> PyResult<ViewKind> {
     ViewKind::parse(kind).py_err()
 }
@@ -73,8 +106,9 @@ impl PyView {
         let mesh = py.detach(|| surface.gpu_mesh())?;
         let s = surface.inner.clone();
         let cam = camera.inner;
-        let v = py.detach(move || View::new(&s, &mesh, cam, image, kind, supersample)).py_err()?;
-        Ok(PyView { inner: Arc::new(RwLock::new(v)) })
+        let m = mesh.clone();
+        let v = py.detach(move || View::new(&s, &m, cam, image, kind, supersample)).py_err()?;
+        Ok(PyView { inner: Arc::new(RwLock::new(v)), mesh })
     }
     #[getter]
     fn depth(&self) -> PyResult<f64> {
@@ -87,6 +121,17 @@ impl PyView {
     #[getter]
     fn num_samples(&self) -> PyResult<usize> {
         Ok(self.read()?.num_samples())
+    }
+    /// Whether the view keeps its id pixels and image (a model's `add_view(keep_raster=False)`
+    /// releases them).
+    #[getter]
+    fn keeps_raster(&self) -> PyResult<bool> {
+        Ok(self.read()?.keeps_raster())
+    }
+    /// Bytes the view holds.
+    #[getter]
+    fn nbytes(&self) -> PyResult<usize> {
+        Ok(self.read()?.bytes())
     }
     #[getter]
     fn kind(&self) -> PyResult<&'static str> {
@@ -105,7 +150,8 @@ impl PyView {
     #[getter]
     fn image<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, numpy::PyArray3<f32>>> {
         let v = self.read()?;
-        let img = v.image();
+        // A released view's image comes back from its source (a photo decoded again).
+        let img = v.source_image().py_err()?;
         let data: Vec<f32> = (0..img.len()).flat_map(|i| img.rgba(i)).collect();
         let a = numpy::ndarray::Array3::from_shape_vec((img.height as usize, img.width as usize, 4), data)
             .map_err(|e| crate::errors::input_err(e.to_string()))?;
@@ -124,7 +170,10 @@ impl PyView {
         py: Python<'py>,
         k: u32,
     ) -> PyResult<(Bound<'py, PyArray1<i64>>, Bound<'py, PyArray2<f32>>, Bound<'py, PyArray1<f32>>)> {
-        let c = py.detach(|| self.read()?.cell_colors(k).py_err())?;
+        let c = py.detach(|| {
+            let v = self.read()?;
+            v.restored().and_then(|v| v.cell_colors(k)).py_err()
+        })?;
         let m = c.keys.len();
         let keys: Vec<i64> = c.keys.into_iter().map(|k| k as i64).collect();
         Ok((

@@ -14,7 +14,7 @@ use crate::pyramid::fill::{self, BaseWeights, IndependentPart};
 use crate::pyramid::reimage::update;
 use crate::pyramid::splat::{SplatView, Strength, Validity};
 use crate::pyramid::{DependentLayer, IndependentLayer, Pyramid, assemble};
-use crate::view::{View, ViewKind};
+use crate::view::{View, ViewKind, map_restored};
 use rayon::prelude::*;
 use std::sync::Arc;
 
@@ -34,51 +34,66 @@ impl Model {
         Ok(out)
     }
 
-    /// One view's contributions with this model's settings.
-    pub(super) fn parts_of(&self, v: &View) -> Result<Parts> {
+    /// One view's contributions with this model's settings, from its raster; `streamed`: the
+    /// view does not keep its raster (its independent parts are then made at each build).
+    pub(super) fn parts_of(&self, v: &View, streamed: bool) -> Result<Parts> {
         let lod = self.lod();
         // Dependent views fill the layers of their depth itself (see recon::texture).
         let dependent = |v: &View| fill::dependent_parts(&self.surface, v, 0.0, self.dependent_top());
         Ok(match v.kind() {
+            ViewKind::Independent if streamed => Parts::Streamed(None, Vec::new()),
             ViewKind::Independent => {
                 let base = BaseWeights::new(&self.surface, v, self.settings.weighting);
                 Parts::Independent(fill::independent_parts(v, lod, &base)?)
             }
             ViewKind::Dependent => Parts::Dependent(dependent(v)?),
             // Made when a build needs them (see `build`).
-            ViewKind::Both => Parts::Both(None, dependent(v)?),
+            ViewKind::Both => Parts::Streamed(None, dependent(v)?),
         })
     }
 
-    /// The contributions of the views at `stale` (indices), made again: in parallel over views
-    /// (each also parallel inside); the results do not depend on the order they finish in.
+    /// The contributions of the views at `stale` (indices), made again: in parallel over the
+    /// views that keep their rasters (each also parallel inside), one at a time over released
+    /// ones; the results do not depend on the order they finish in.
     pub(super) fn fresh_parts(&self, stale: &[usize]) -> Result<Vec<(u64, Cached)>> {
-        stale
-            .par_iter()
-            .map(|&i| {
-                let mv = &self.views[i];
-                let v = read(&mv.view)?;
-                Ok((mv.id, Cached { generation: v.generation(), parts: self.parts_of(&v)? }))
+        let guards: Vec<_> = stale.iter().map(|&i| read(&self.views[i].view)).collect::<Result<_>>()?;
+        let views: Vec<&View> = guards.iter().map(|g| &**g).collect();
+        // A released independent view has nothing to cache: no raster is needed for it.
+        let need: Vec<usize> =
+            (0..views.len()).filter(|&j| views[j].keeps_raster() || views[j].kind().dependent()).collect();
+        let some: Vec<&View> = need.iter().map(|&j| views[j]).collect();
+        let made = map_restored(&some, |j, v| self.parts_of(v, !some[j].keeps_raster()))?;
+        let mut parts: Vec<Option<Parts>> = (0..views.len()).map(|_| None).collect();
+        for (j, p) in need.into_iter().zip(made) {
+            parts[j] = Some(p);
+        }
+        Ok(stale
+            .iter()
+            .zip(&views)
+            .zip(parts)
+            .map(|((&i, v), p)| {
+                let parts = p.unwrap_or(Parts::Streamed(None, Vec::new()));
+                (self.views[i].id, Cached { generation: v.generation(), parts })
             })
-            .collect()
+            .collect())
     }
 
     /// Makes again the independent parts of photos (kind `Both`) that the last build dropped.
     pub(super) fn restore_photo_parts(&mut self) -> Result<()> {
         let missing: Vec<usize> = (0..self.views.len())
-            .filter(|&i| matches!(self.cache.get(&self.views[i].id).map(|c| &c.parts), Some(Parts::Both(None, _))))
+            .filter(|&i| matches!(self.cache.get(&self.views[i].id).map(|c| &c.parts), Some(Parts::Streamed(None, _))))
             .collect();
         let lod = self.lod();
-        let made: Vec<(u64, Vec<IndependentPart>)> = missing
-            .par_iter()
-            .map(|&i| {
-                let v = read(&self.views[i].view)?;
-                let base = BaseWeights::new(&self.surface, &v, self.settings.weighting);
-                Ok((self.views[i].id, fill::independent_parts(&v, lod, &base)?))
-            })
-            .collect::<Result<_>>()?;
+        let guards: Vec<_> = missing.iter().map(|&i| read(&self.views[i].view)).collect::<Result<_>>()?;
+        let views: Vec<&View> = guards.iter().map(|g| &**g).collect();
+        let parts = map_restored(&views, |_, v| {
+            let base = BaseWeights::new(&self.surface, v, self.settings.weighting);
+            fill::independent_parts(v, lod, &base)
+        })?;
+        drop(guards);
+        let made: Vec<(u64, Vec<IndependentPart>)> = missing.iter().map(|&i| self.views[i].id).zip(parts).collect();
         for (id, p) in made {
-            if let Some(Cached { parts: Parts::Both(slot, _), .. }) = self.cache.get_mut(&id) {
+            if let Some(Cached { parts: Parts::Streamed(slot, _), .. }) = self.cache.get_mut(&id) {
                 *slot = Some(p);
             }
         }
@@ -114,8 +129,8 @@ impl Model {
                 let views: Vec<&View> = guards.iter().map(|g| &**g).collect();
                 outliers::trust(&self.surface, &views, outliers::layer(&views, self.surface.layers()))?
             };
-            for (mv, t) in self.views.iter().zip(trust) {
-                write(&mv.view)?.set_trust(t)?;
+            for (mv, (t, distrusted)) in self.views.iter().zip(trust) {
+                write(&mv.view)?.set_trust(t, distrusted)?;
             }
         }
         Ok(())
@@ -161,17 +176,31 @@ impl Model {
         let advice = self.lowering_advice(&estimate);
         self.estimate = estimate;
         self.estimate.check("this build", new, self.settings.memory_limit, &advice)?;
-        let fresh = self.fresh_parts(&stale)?;
+        // In-place repaints of independent views need the sums and every view's parts; a model
+        // without such views (a capture of photos) keeps neither: its photos stream through
+        // the accumulation one at a time, their independent parts made for it and dropped.
+        let mut repaintable = false;
+        for mv in &self.views {
+            let v = read(&mv.view)?;
+            repaintable |= v.kind() == ViewKind::Independent && v.keeps_raster();
+        }
+        // There, photos that released their rasters get their new parts in the accumulation's
+        // own pass over them: one raster per photo, not two.
+        let mut deferred = Vec::new();
+        for &i in stale.iter().filter(|_| !repaintable) {
+            let v = read(&self.views[i].view)?;
+            if v.kind() == ViewKind::Both && !v.keeps_raster() {
+                deferred.push(i);
+            }
+        }
+        let now: Vec<usize> = stale.iter().copied().filter(|i| !deferred.contains(i)).collect();
+        let fresh = self.fresh_parts(&now)?;
         progress("views", total, total);
         self.cache.extend(fresh);
         progress("independent", 0, 1);
         let unseen = self.settings.unseen_color;
         self.pyramid = None;
         self.reimage.slots.clear();
-        // In-place repaints of independent views need the sums and every view's parts; a model
-        // without such views (a capture of photos) keeps neither: its photos stream through
-        // the accumulation one at a time, their independent parts made for it and dropped.
-        let repaintable = self.views.iter().any(|mv| matches!(self.cache[&mv.id].parts, Parts::Independent(_)));
         let summed: Vec<IndependentLayer> = if repaintable {
             self.restore_photo_parts()?;
             let ind_parts: Vec<&[IndependentPart]> =
@@ -180,19 +209,39 @@ impl Model {
             self.reimage.sums.iter().map(fill::Sums::to_layer).collect()
         } else {
             self.reimage.sums = Vec::new();
-            let guards: Vec<_> = self
-                .views
-                .iter()
-                .filter(|mv| matches!(self.cache[&mv.id].parts, Parts::Both(..)))
-                .map(|mv| read(&mv.view))
-                .collect::<Result<_>>()?;
+            let mut members = Vec::new();
+            for (i, mv) in self.views.iter().enumerate() {
+                let v = read(&mv.view)?;
+                if v.kind() == ViewKind::Both || (v.kind() == ViewKind::Independent && !v.keeps_raster()) {
+                    members.push(i);
+                }
+            }
+            let guards: Vec<_> = members.iter().map(|&i| read(&self.views[i].view)).collect::<Result<_>>()?;
             let views: Vec<&View> = guards.iter().map(|g| &**g).collect();
             let base: Vec<BaseWeights> =
                 views.par_iter().map(|v| BaseWeights::new(&surface, v, self.settings.weighting)).collect();
-            fill::accumulate_streamed(&views, &base, None, self.lod(), layers, surface.num_base_cells())?
+            let mut made = Vec::with_capacity(deferred.len());
+            let summed = fill::accumulate_streamed(
+                &views,
+                &base,
+                None,
+                self.lod(),
+                layers,
+                surface.num_base_cells(),
+                |j, v| {
+                    if deferred.contains(&members[j]) {
+                        let parts = self.parts_of(v, true)?;
+                        made.push((self.views[members[j]].id, Cached { generation: v.generation(), parts }));
+                    }
+                    Ok(())
+                },
+            )?;
+            drop(guards);
+            self.cache.extend(made);
+            summed
         };
         for c in self.cache.values_mut() {
-            if let Parts::Both(p, _) = &mut c.parts {
+            if let Parts::Streamed(p, _) = &mut c.parts {
                 *p = None;
             }
         }

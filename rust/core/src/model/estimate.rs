@@ -21,6 +21,8 @@ struct Counts {
     dependent: Vec<u64>,
     base: Vec<u32>,
     is_dependent: bool,
+    /// Its independent lists are made for each build and dropped (a photo, or a released view).
+    streamed: bool,
 }
 
 impl Model {
@@ -76,16 +78,23 @@ impl Model {
                 let kind = v.kind();
                 let ind = if kind.independent() { count(fill::independent_shares(&v, lod)) } else { Vec::new() };
                 let dep = if kind.dependent() { count(fill::shares(&v, 0.0, top)) } else { Vec::new() };
-                Ok(Counts { independent: ind, dependent: dep, base: v.base_cells(), is_dependent: kind.dependent() })
+                let streamed = kind == crate::view::ViewKind::Both || (kind.independent() && !v.keeps_raster());
+                Ok(Counts {
+                    independent: ind,
+                    dependent: dep,
+                    base: v.base_cells(),
+                    is_dependent: kind.dependent(),
+                    streamed,
+                })
             })
             .collect::<Result<_, crate::Error>>()?;
         // New: the stale views' lists; photos' independent lists are made for the build and, in a
         // model of photos alone, stream through it one view at a time.
-        let repaintable = per_view.iter().any(|c| !c.is_dependent);
+        let repaintable = per_view.iter().any(|c| !c.is_dependent && !c.streamed);
         let mut new_lists = 0u64;
         let mut one_photo = 0u64;
         for (i, c) in per_view.iter().enumerate() {
-            let photo = c.is_dependent && !c.independent.is_empty();
+            let photo = c.streamed && !c.independent.is_empty();
             let own = c.dependent.iter().sum::<u64>() + if photo { 0 } else { c.independent.iter().sum::<u64>() };
             if stale.contains(&i) {
                 new_lists += own * ENTRY;

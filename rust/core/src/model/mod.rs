@@ -12,7 +12,7 @@ use crate::geometry::surface::Surface;
 use crate::pyramid::Pyramid;
 use crate::pyramid::splat;
 use crate::settings::{HemisphereSize, Settings};
-use crate::view::View;
+use crate::view::{ImageSource, View};
 use glam::{DVec3, Vec2};
 use rayon::prelude::*;
 use std::collections::HashMap;
@@ -52,6 +52,13 @@ pub(super) enum Resolved {
     Whole,
     Partition,
     Polygon(Vec<DVec3>),
+}
+
+/// How a view added to a model releases its raster: where its image comes back from (none:
+/// the view keeps its image) and the surface uploaded for rasterising it again.
+pub struct Release {
+    pub source: Option<Arc<dyn ImageSource>>,
+    pub mesh: Arc<crate::gpu::GpuMesh>,
 }
 
 /// Extreme points placed by `Auto`.
@@ -136,8 +143,16 @@ impl Model {
         self.render.invalidate();
     }
 
-    /// Adds a rasterised view; returns its id. Explicit extreme points are checked here.
-    pub fn add_view(&mut self, view: Arc<RwLock<View>>, extreme: Extreme, fade: FadeCurve) -> Result<u64> {
+    /// Adds a rasterised view; returns its id. Explicit extreme points are checked here. With
+    /// `release`, the view's contributions are made now and its raster is released
+    /// ([`View::release`]): builds rasterise it again from `release`'s source.
+    pub fn add_view(
+        &mut self,
+        view: Arc<RwLock<View>>,
+        extreme: Extreme,
+        fade: FadeCurve,
+        release: Option<Release>,
+    ) -> Result<u64> {
         self.check_editable()?;
         {
             let v = read(&view)?;
@@ -156,6 +171,19 @@ impl Model {
             }
         }
         let id = self.next_id;
+        if let Some(r) = release {
+            let made = {
+                let v = read(&view)?;
+                match v.keeps_raster() {
+                    true => Some((v.generation(), self.parts_of(&v, true)?)),
+                    false => None,
+                }
+            };
+            if let Some((generation, parts)) = made {
+                self.cache.insert(id, Cached { generation, parts });
+            }
+            write(&view)?.release(r.source, self.surface.clone(), r.mesh);
+        }
         self.next_id += 1;
         self.views.push(ModelView { id, view, extreme, fade });
         self.set_pyramid(None);

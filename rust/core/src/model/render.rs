@@ -198,8 +198,15 @@ impl Model {
             views.iter().map(|v| fill::BaseWeights::new(&self.surface, v, self.settings.weighting)).collect();
         let layers = self.surface.layers();
         let lod = crate::geometry::lod::Lod::new(0.0, 1);
-        let summed =
-            fill::accumulate_streamed(&views, &base, Some(&paint), lod, layers, self.surface.num_base_cells())?;
+        let summed = fill::accumulate_streamed(
+            &views,
+            &base,
+            Some(&paint),
+            lod,
+            layers,
+            self.surface.num_base_cells(),
+            |_, _| Ok(()),
+        )?;
         drop(guards);
         let independent = crate::pyramid::assemble::fill_gaps(&self.surface, summed, false);
         let p = Arc::new(Pyramid {

@@ -197,7 +197,9 @@ pub fn dependent_parts(surface: &Surface, view: &View, bias: f64, cap: u32) -> R
 /// into a dense buffer per layer over the cells of the layer-0 cells the views see. The peak
 /// holds those buffers, however many photos there are; the sums are f32, deterministic (view
 /// order). `base` holds each view's base weights; `paint`, if given, one colour per view that
-/// replaces its cells' colours (the coverage pyramid), their weights kept.
+/// replaces its cells' colours (the coverage pyramid), their weights kept. `visit(i, view)` sees
+/// each view with its raster first (what else a caller makes of a released view, made in the
+/// same pass).
 pub fn accumulate_streamed(
     views: &[&View],
     base: &[BaseWeights],
@@ -205,6 +207,7 @@ pub fn accumulate_streamed(
     lod: Lod,
     layers: u32,
     num_base: usize,
+    mut visit: impl FnMut(usize, &View) -> Result<()>,
 ) -> Result<Vec<IndependentLayer>> {
     const UNSEEN: u32 = u32::MAX;
     let mut slot = vec![UNSEEN; num_base];
@@ -223,15 +226,17 @@ pub fn accumulate_streamed(
     let shares: Vec<Vec<(u32, f32)>> = views.iter().map(|v| independent_shares(v, lod)).collect();
     // One dense buffer per layer some view fills, made when first needed.
     let mut bufs: Vec<Vec<[f32; 4]>> = (0..=layers).map(|_| Vec::new()).collect();
-    for (i, v) in views.iter().enumerate() {
+    // Released views are rasterised again one at a time (the next beside this one's sums).
+    crate::view::for_each_restored(views, |i, v| {
+        visit(i, v)?;
         let s: Vec<(u32, f32)> = shares[i].iter().copied().filter(|p| p.0 <= layers).collect();
         for &(k, _) in &s {
             if bufs[k as usize].is_empty() {
                 bufs[k as usize] = vec![[0.0; 4]; seen.len() << (2 * k)];
             }
         }
-        add_into(v, &s, &base[i], paint.map(|p| p[i]), &slot, &mut bufs)?;
-    }
+        add_into(v, &s, &base[i], paint.map(|p| p[i]), &slot, &mut bufs)
+    })?;
     let mut out = Vec::with_capacity(layers as usize + 1);
     for (k, buf) in bufs.into_iter().enumerate() {
         let per = 1usize << (2 * k);

@@ -12,6 +12,9 @@ use crate::gpu::{GpuMesh, rasterize_tiles};
 use crate::gpu::{Ids, Output};
 use rayon::prelude::*;
 
+mod stream;
+pub use stream::{ImageSource, Restored, fingerprint, for_each_restored, map_restored};
+
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum ViewKind {
     /// Contributes to the view-independent colour pyramid.
@@ -135,6 +138,11 @@ pub struct View {
     /// Per image pixel, how much the model trusts it, of 255 (`outliers="reject"`,
     /// [`crate::outliers`]): its alpha is scaled by it. Empty: every pixel trusted.
     trust: Vec<u8>,
+    /// The share of the pixels it sees that its trust map counts less than fully.
+    distrusted: f64,
+    /// Set once the raster is released ([`View::release`]): the id pixels, hits and image are
+    /// then empty, and what the view needs of them is kept here or made again.
+    released: Option<Box<stream::Released>>,
 }
 
 /// [`View::hits`] from the samples.
@@ -212,6 +220,8 @@ impl View {
             hits,
             gain: [1.0; 3],
             trust: Vec::new(),
+            distrusted: 0.0,
+            released: None,
         })
     }
 
@@ -227,12 +237,13 @@ impl View {
     pub fn generation(&self) -> u64 {
         self.generation
     }
+    /// The image the view keeps; empty for a released view (see [`View::source_image`]).
     pub fn image(&self) -> &Image {
         &self.image
     }
     /// Number of covered id pixels.
     pub fn num_samples(&self) -> usize {
-        self.samples.len()
+        self.released_summary().map_or(self.samples.len(), |s| s.0)
     }
     /// The layer whose cells each cover one image pixel (DESIGN.md §3), in [0, L].
     pub fn depth(&self) -> f64 {
@@ -280,7 +291,9 @@ impl View {
     /// Replaces the image (painting): colours are recomputed from the cache, without rasterising.
     pub fn set_image(&mut self, image: Image) -> Result<()> {
         check_size(&self.camera, &image)?;
-        self.image = image;
+        if let Some(image) = self.replace_released_image(image) {
+            self.image = image;
+        }
         self.generation += 1;
         Ok(())
     }
@@ -305,27 +318,35 @@ impl View {
 
     /// The share of the pixels it sees that count less than fully ([`View::set_trust`]).
     pub fn distrusted(&self) -> f64 {
-        if self.trust.is_empty() {
+        self.distrusted
+    }
+
+    /// [`View::distrusted`] of a trust map, from this view's raster (0 without one).
+    pub fn distrusted_of(&self, trust: &[u8]) -> f64 {
+        if trust.is_empty() || self.hits.is_empty() {
             return 0.0;
         }
         let seen = self.hits.iter().filter(|h| **h > 0).count().max(1);
-        let low = self.hits.iter().zip(&self.trust).filter(|(h, t)| **h > 0 && **t < 255).count();
+        let low = self.hits.iter().zip(trust).filter(|(h, t)| **h > 0 && **t < 255).count();
         low as f64 / seen as f64
     }
 
     /// Reads each pixel's alpha scaled by `trust` (of 255; one per image pixel, or empty for
     /// every pixel trusted) from now on: pixels of a photo that show an occluder
-    /// ([`crate::outliers`]). A model redoes the view at its next build when the map changed.
-    pub fn set_trust(&mut self, trust: Vec<u8>) -> Result<()> {
-        if !trust.is_empty() && trust.len() != self.image.len() {
+    /// ([`crate::outliers`]); `distrusted` is [`View::distrusted_of`] the map. A model redoes the
+    /// view at its next build when the map changed.
+    pub fn set_trust(&mut self, trust: Vec<u8>, distrusted: f64) -> Result<()> {
+        let (w, h) = self.camera.size();
+        let pixels = w as usize * h as usize;
+        if !trust.is_empty() && trust.len() != pixels {
             return Err(Error::Value(format!(
-                "trust has {} pixels, expected one per image pixel ({}) or none",
-                trust.len(),
-                self.image.len()
+                "trust has {} pixels, expected one per image pixel ({pixels}) or none",
+                trust.len()
             )));
         }
         let trust = if trust.iter().all(|t| *t == 255) { Vec::new() } else { trust };
         if trust != self.trust {
+            self.distrusted = if trust.is_empty() { 0.0 } else { distrusted };
             self.trust = trust;
             self.generation += 1;
         }
@@ -334,16 +355,29 @@ impl View {
 
     /// Calls `f(key, pixel)` for each id pixel in key order, with its cell's key at layer `k`
     /// (at most L) and its image pixel (y·W + x).
-    pub fn for_each_sample(&self, k: u32, mut f: impl FnMut(u64, usize)) {
+    pub fn for_each_sample(&self, k: u32, mut f: impl FnMut(u64, usize)) -> Result<()> {
+        self.check_raster()?;
         let shift = self.pixel_bits + 2 * (self.layers - k.min(self.layers));
         let mask = (1u64 << self.pixel_bits) - 1;
         for s in &self.samples {
             f(s >> shift, (s & mask) as usize);
         }
+        Ok(())
+    }
+
+    /// Refuses a step that needs the raster on a released view (it must be [`View::restored`]).
+    fn check_raster(&self) -> Result<()> {
+        match self.keeps_raster() {
+            true => Ok(()),
+            false => Err(Error::Value("this view's raster was released; restore it first (View::restored)".into())),
+        }
     }
 
     /// Bytes the view holds: its cache and its image.
     pub fn bytes(&self) -> usize {
+        if !self.keeps_raster() {
+            return self.released_bytes() + self.trust.len();
+        }
         let px = match &self.image.pixels {
             Pixels::U8(_) => 4,
             Pixels::F32(_) => 16,
@@ -353,6 +387,9 @@ impl View {
 
     /// How many cells of layer `k` the view sees (at least one id pixel).
     pub fn cells_at(&self, k: u32) -> usize {
+        if let Some((_, _, cells)) = self.released_summary() {
+            return cells[k.min(self.layers) as usize];
+        }
         let shift = self.pixel_bits + 2 * (self.layers - k.min(self.layers));
         if self.samples.is_empty() {
             return 0;
@@ -362,6 +399,9 @@ impl View {
 
     /// The layer-0 cells the view sees (at least one id pixel), ascending.
     pub fn base_cells(&self) -> Vec<u32> {
+        if let Some((_, base, _)) = self.released_summary() {
+            return base.to_vec();
+        }
         let shift = self.pixel_bits + 2 * self.layers;
         let r = runs(&self.samples, shift);
         r[..r.len() - 1].iter().map(|&i| (self.samples[i] >> shift) as u32).collect()
@@ -449,6 +489,7 @@ impl View {
     /// The cache cut into chunks at cell boundaries of the coarsest of layers `ks`, for passes
     /// over the view's cells in parallel: each chunk holds whole cells of every layer asked for.
     pub fn cell_chunks(&self, ks: &[u32]) -> Result<CellChunks<'_>> {
+        self.check_raster()?;
         if let Some(&k) = ks.iter().find(|&&k| k > self.layers) {
             return Err(Error::Value(format!("layer must be in 0..={}, got {k}", self.layers)));
         }
