@@ -60,10 +60,10 @@ def make(work: Path) -> None:
         img = source.render(c)
         rgb = np.clip(img[..., :3] * 255.0 + 0.5, 0, 255).astype(np.uint8)
         Image.fromarray(rgb).save(work / "images" / name, quality=92)
-        fx, fy, cx, cy = c.K[0, 0], c.K[1, 1], c.K[0, 2], c.K[1, 2]
+        fx, fy, cx, cy = (float(c.K[i, j]) for i, j in ((0, 0), (1, 1), (0, 2), (1, 2)))
         lines_c.append(f"{i + 1} PINHOLE {SIZE[0]} {SIZE[1]} {fx!r} {fy!r} {cx!r} {cy!r}")
         q = _quaternion(c.R)
-        t = c.t
+        t = [float(x) for x in c.t]
         lines_i.append(f"{i + 1} {q[0]!r} {q[1]!r} {q[2]!r} {q[3]!r} {t[0]!r} {t[1]!r} {t[2]!r} {i + 1} {name}\n")
         print(f"photo {i + 1}/{TOTAL}", file=sys.stderr, flush=True)
     (work / "sparse" / "cameras.txt").write_text("\n".join(lines_c) + "\n")
@@ -77,7 +77,7 @@ def _quaternion(r: np.ndarray) -> tuple[float, float, float, float]:
     x = math.copysign(math.sqrt(max(0.0, 1.0 + r[0, 0] - r[1, 1] - r[2, 2])) / 2, r[2, 1] - r[1, 2])
     y = math.copysign(math.sqrt(max(0.0, 1.0 - r[0, 0] + r[1, 1] - r[2, 2])) / 2, r[0, 2] - r[2, 0])
     z = math.copysign(math.sqrt(max(0.0, 1.0 - r[0, 0] - r[1, 1] + r[2, 2])) / 2, r[1, 0] - r[0, 1])
-    return w, x, y, z
+    return float(w), float(x), float(y), float(z)
 
 
 def _guard(limit: int) -> None:

@@ -259,6 +259,11 @@ def test_layers_from_the_data_follow_the_deepest_view() -> None:
     assert f"{deepest:.2f}" in choice.reason
     small = vdtex.auto_layers(mesh, records, memory_limit=64 << 20)
     assert small.layers < choice.layers and "memory" in small.reason
+    # Streamed photos hold two rasters at a time, not every one: many photos need no lower layers.
+    many = records * 20
+    kept = vdtex.auto_layers(mesh, many, memory_limit=256 << 20)
+    streamed = vdtex.auto_layers(mesh, many, memory_limit=256 << 20, keep_raster=False)
+    assert kept.layers < streamed.layers == choice.layers and "memory" in kept.reason
     m = vdtex.capture_model(records[:4], mesh, layers="auto", dependent=[0, 1], build=False)
     assert m.surface.layers == choice.layers or m.layers_note
     assert m.layers_note and "hemisphere arrays up to layer" in m.layers_note

@@ -98,6 +98,7 @@ def capture_model(
             records,
             s,
             dependent=bool(dep),
+            keep_raster=keep_raster,
         )
         if surface is None:
             surface = Surface.from_obj(mesh, layers=choice.layers)  # type: ignore[arg-type]

@@ -36,6 +36,7 @@ def auto_layers(
     settings: Settings | None = None,
     *,
     dependent: bool = False,
+    keep_raster: bool = True,
     **overrides: Any,
 ) -> LayerChoice:
     """The layers a model of these views needs.
@@ -58,12 +59,17 @@ def auto_layers(
         least 0).
     dependent : bool
         Whether the views are view-dependent (their hemisphere arrays count).
+    keep_raster : bool
+        Whether the views keep their rasters (``add_view``'s default: all of them count), or are
+        streamed (``add_records``'s default, :func:`vdtex.capture_model`: two at a time count).
     """
     s = settings_of(settings, overrides)
     surface = mesh if isinstance(mesh, Surface) else Surface.from_obj(mesh, layers=0)
     cams = [c if isinstance(c, Camera) else c.camera for c in cameras]
     cores = [c._inner for c in cams]
-    layers, top, depths, reason = _vdtex.auto_layers(surface._inner, cores, s._core(), bool(dependent))
+    layers, top, depths, reason = _vdtex.auto_layers(
+        surface._inner, cores, s._core(), bool(dependent), bool(keep_raster)
+    )
     return LayerChoice(int(layers), int(top), [float(d) for d in depths], reason)
 
 

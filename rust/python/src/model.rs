@@ -28,11 +28,12 @@ pub fn auto_layers(
     cameras: Vec<PyRef<'_, PyCamera>>,
     settings: &Bound<'_, PyDict>,
     dependent: bool,
+    keep_raster: bool,
 ) -> PyResult<(u32, u32, Vec<f64>, String)> {
     let cams: Vec<vdtex_core::Camera> = cameras.iter().map(|c| c.inner).collect();
     let settings = crate::settings::from_dict(settings)?;
     let s = surface.inner.clone();
-    let c = py.detach(|| vdtex_core::model::auto_layers(&s, &cams, &settings, dependent)).py_err()?;
+    let c = py.detach(|| vdtex_core::model::auto_layers(&s, &cams, &settings, dependent, keep_raster)).py_err()?;
     Ok((c.layers, c.dependent_layers, c.depths, c.reason))
 }
 

@@ -54,7 +54,13 @@ const SHARE_WORTH_A_LAYER: f64 = 0.25;
 /// `memory_limit`) next to the views' caches: every cell of the layer-0 cells some camera faces
 /// at the top layer (flood fill reaches them), and below it those or two per id pixel, whichever
 /// is fewer. `surface` is the mesh at any L.
-pub fn auto_layers(surface: &Surface, cameras: &[Camera], settings: &Settings, dependent: bool) -> Result<LayerChoice> {
+pub fn auto_layers(
+    surface: &Surface,
+    cameras: &[Camera],
+    settings: &Settings,
+    dependent: bool,
+    keep_raster: bool,
+) -> Result<LayerChoice> {
     let Settings { supersample, lod_bias, texels_per_cell, dependent_layers, memory_limit, .. } = *settings;
     let hemisphere = match settings.hemisphere {
         HemisphereSize::Fixed(n) => n,
@@ -76,7 +82,10 @@ pub fn auto_layers(surface: &Surface, cameras: &[Camera], settings: &Settings, d
     let want = ((reach - SHARE_WORTH_A_LAYER).ceil() as i64).clamp(1, MAX_LAYERS as i64) as u32;
     let s2 = (supersample * supersample) as u64;
     let id_pixels: u64 = cameras.iter().map(|c| c.size().0 as u64 * c.size().1 as u64 * s2).sum();
-    let caches = id_pixels * 8;
+    // Views that keep their rasters hold them all; streamed ones (DESIGN.md §3) two at a time,
+    // each twice while it is sorted.
+    let largest = cameras.iter().map(|c| c.size().0 as u64 * c.size().1 as u64 * s2).max().unwrap_or(0);
+    let caches = if keep_raster { id_pixels * 8 } else { 2 * largest * 16 };
     let budget = memory_limit.or_else(|| available().map(|a| a / 2));
     let base = faced_base_cells(surface, cameras);
     let cells = |k: u32| (base << (2 * k)).min(2 * id_pixels);

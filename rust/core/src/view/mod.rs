@@ -12,6 +12,7 @@ use crate::gpu::{GpuMesh, rasterize_tiles};
 use crate::gpu::{Ids, Output};
 use rayon::prelude::*;
 
+mod sort;
 mod stream;
 pub use stream::{ImageSource, Restored, fingerprint, for_each_restored, map_restored};
 
@@ -180,29 +181,35 @@ impl View {
                 key_bits + pixel_bits
             )));
         }
-        let mut samples: Vec<u64> = Vec::new();
+        // Per tile, its rows in a few pieces decoded in parallel; the pieces are sorted together.
+        let mut pieces: Vec<Vec<u64>> = Vec::new();
         rasterize_tiles(mesh, &camera, s, DEFAULT_MAX_TILE, Output::Compact, |t| {
             let rows: Vec<Ids<'_>> = (0..t.height).map(|y| t.row(y)).collect::<Result<_>>()?;
-            let part: Vec<u64> = rows
-                .par_iter()
+            let per = rows.len().div_ceil(4 * rayon::current_num_threads()).max(1);
+            let part: Vec<Vec<u64>> = rows
+                .par_chunks(per)
                 .enumerate()
-                .flat_map_iter(|(y, row)| {
-                    let Ids::Compact(row) = *row else { unreachable!("compact output") };
-                    let yy = t.y0 + y as u32;
-                    row.iter().enumerate().filter_map(move |(x, &id)| {
-                        let (c, u, v) = decode_compact(id)?;
-                        let xx = t.x0 + x as u32;
-                        let pixel = ((yy / s) * w + xx / s) as u64;
-                        Some((cells::key_at(c, u, v, layers) << pixel_bits) | pixel)
-                    })
+                .map(|(c, rows)| {
+                    let mut out = Vec::new();
+                    for (i, row) in rows.iter().enumerate() {
+                        let Ids::Compact(row) = *row else { unreachable!("compact output") };
+                        let yy = t.y0 + (c * per + i) as u32;
+                        out.extend(row.iter().enumerate().filter_map(|(x, &id)| {
+                            let (c, u, v) = decode_compact(id)?;
+                            let xx = t.x0 + x as u32;
+                            let pixel = ((yy / s) * w + xx / s) as u64;
+                            Some((cells::key_at(c, u, v, layers) << pixel_bits) | pixel)
+                        }));
+                    }
+                    out
                 })
                 .collect();
-            samples.extend(part);
+            pieces.extend(part);
             Ok(())
         })?;
         // Equal samples (id pixels of one image pixel in one cell) are interchangeable, so the
         // order is deterministic.
-        samples.par_sort_unstable();
+        let samples = sort::sorted(pieces, pixel_bits + 2 * layers, surface.num_base_cells());
         let depth = depth_of(&samples, pixel_bits, layers, supersample);
         let mean_z = mean_depth(surface, &camera, &samples, pixel_bits + 2 * layers);
         let hits = hits_of(&samples, pixel_bits, image.len());
