@@ -523,12 +523,17 @@ def test_views_that_release_their_rasters_build_the_same_model(surface, exposed)
     bit, before and after a view is repainted; the views hold a fraction of the memory."""
     _, cams, photos = exposed
     models = []
+    seen: list[tuple[str, int, int]] = []
     for keep in (True, False):
         m = vdtex.Model(surface, exposure="auto", outliers="reject")
         for p, c in zip(photos, cams):
             m.add_view(p, c, kind="both", extreme_points="auto", keep_raster=keep)
-        models.append(m.build())
+        models.append(m.build(progress=None if keep else lambda *a: seen.append(a)))
     kept, released = models
+    # The calibration's stages, then one step per photo as it is rasterised again and summed.
+    stages = [s for s, _, _ in seen]
+    assert stages.index("exposure") < stages.index("outliers") < stages.index("independent")
+    assert [d for s, d, _ in seen if s == "independent"][-len(photos) :] == list(range(1, len(photos) + 1))
     assert all(v.keeps_raster for v in kept.views) and not any(v.keeps_raster for v in released.views)
     every_layer_equal(kept, released)
     assert np.array_equal(kept.render(cams[1]), released.render(cams[1]))

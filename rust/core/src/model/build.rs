@@ -105,7 +105,7 @@ impl Model {
     /// with `outliers="reject"`, every view's trust map from its neighbours' agreement
     /// ([`outliers::trust`], with the gains). A view whose gain or trust changed is redone by
     /// this build.
-    fn calibrate(&mut self) -> Result<()> {
+    fn calibrate(&mut self, progress: Progress<'_>) -> Result<()> {
         let (exposure, outliers) = (self.settings.exposure, self.settings.outliers);
         let ids: Vec<u64> = self.views.iter().map(|v| v.id).collect();
         if (exposure == Exposure::Off && outliers == Outliers::Keep)
@@ -114,6 +114,7 @@ impl Model {
             return Ok(());
         }
         if exposure == Exposure::Auto {
+            progress("exposure", 0, 1);
             let gains = {
                 let guards: Vec<_> = self.views.iter().map(|mv| read(&mv.view)).collect::<Result<_>>()?;
                 let views: Vec<&View> = guards.iter().map(|g| &**g).collect();
@@ -124,6 +125,7 @@ impl Model {
             }
         }
         if outliers == Outliers::Reject {
+            progress("outliers", 0, 1);
             let trust = {
                 let guards: Vec<_> = self.views.iter().map(|mv| read(&mv.view)).collect::<Result<_>>()?;
                 let views: Vec<&View> = guards.iter().map(|g| &**g).collect();
@@ -141,7 +143,7 @@ impl Model {
         if let Some(p) = self.loaded_pyramid() {
             return Ok(p); // a loaded model is built and has nothing to rebuild from
         }
-        self.calibrate()?;
+        self.calibrate(progress)?;
         // Valid only for a re-image of its view alone (put back where nothing changed).
         let terms = self.reimage.terms.take();
         let surface = self.surface.clone();
@@ -233,6 +235,8 @@ impl Model {
                         let parts = self.parts_of(v, true)?;
                         made.push((self.views[members[j]].id, Cached { generation: v.generation(), parts }));
                     }
+                    // Per photo: streamed ones are decoded and rasterised again here.
+                    progress("independent", j + 1, members.len());
                     Ok(())
                 },
             )?;
