@@ -177,6 +177,21 @@ def test_a_capture_with_no_photos_says_so(
     assert not (tmp_path / "m.vdt").exists()
 
 
+def test_a_photo_that_cannot_be_read_fails_the_build_by_name_and_writes_no_file(
+    capsys: pytest.CaptureFixture[str], scene: dict[str, Path], tmp_path: Path
+) -> None:
+    """`vdtex build` streams the photos (none kept in memory): one that cannot be decoded stops
+    it with that photo's path, and no model file is left, not even a partial one."""
+    images = tmp_path / "images"
+    shutil.copytree(scene["images"], images)
+    (images / "003.png").write_bytes(b"not a png at all")
+    out = tmp_path / "m.vdt"
+    args = ["--colmap", scene["sparse"], "--images", images, "--masks", scene["masks"], "--mesh", scene["mesh.obj"]]
+    code, _, err = run(capsys, "build", "-q", *args, "--dependent", "all", "-o", out)
+    assert_one_line_error(code, err, "build", contains=str(images / "003.png"))
+    assert not out.exists() and [p.name for p in tmp_path.iterdir()] == ["images"]
+
+
 # ----- commands ----------------------------------------------------------------------------------
 
 

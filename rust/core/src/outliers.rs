@@ -2,7 +2,7 @@
 //! clutter that stand in front of the object in some photos, and would be averaged into its
 //! colours. Each photo's colour of a cell is checked against the photos that look at the cell
 //! from the nearest directions: a colour that none of them comes near is the photo's own, not
-//! the surface's, and its pixels count less ([`crate::view::View::set_trust`]), in the base coat
+//! the surface's, and its pixels count less ([`crate::view::View::set_rejected`]), in the base coat
 //! and the hemisphere arrays alike.
 //!
 //! Per cell (at a layer where the median photo's cell covers about [`PIXELS_PER_CELL`] pixels)
@@ -22,12 +22,13 @@
 //!
 //! A photo's weight at a cell is 1 up to one tolerance and falls to 0 at two ([`weight`]). The
 //! weights go to the photo's pixels, rejected pixels grow over the connected pixels of their
-//! colour ([`GROW`]: the occluder's outline, where cells are seen at grazing angles), and the
-//! result is widened by [`WIDEN`] pixels. A highlight seen by one photo alone cannot be told
+//! colour ([`crate::view::trust::GROW`]: the occluder's outline, where cells are seen at grazing angles), and the
+//! result is widened by [`crate::view::trust::WIDEN`] pixels. A highlight seen by one photo alone cannot be told
 //! from an occluder.
 
 use crate::error::Result;
 use crate::geometry::surface::Surface;
+use crate::view::trust::{Rejected, distance};
 use crate::view::{CLIPPED, View};
 use glam::{Vec2, Vec3};
 use rayon::prelude::*;
@@ -70,12 +71,6 @@ pub const MIN_COS: f32 = 0.5;
 pub const SUPPORT: f32 = 0.4;
 /// A photo's cell counts as a neighbour's support where it sees this much of the cell (its mask).
 pub const SEEN: f32 = 0.5;
-/// Growth reaches pixels this near in colour to the seed (largest channel difference, of 1).
-pub const GROW_COLOUR: f32 = 0.08;
-/// Growth reaches at most this many pixels from the seeds.
-pub const GROW: usize = 24;
-/// Rejected pixels are widened by this many pixels in the photo.
-pub const WIDEN: usize = 2;
 
 /// The layer the photos are compared at: [`PIXELS_PER_CELL`] pixels a cell for the median
 /// photo, at most `layers`.
@@ -118,11 +113,11 @@ struct Observation {
     cos: f32,
 }
 
-/// Per view, its trust map: one byte per image pixel (255: trusted), empty where every pixel
-/// is trusted. From the views' colours at layer `k` with their gains.
-/// With each map its [`View::distrusted_of`]. Released views are restored twice, one at a time:
-/// for their cells at layers k and k + 1, then for the pixels of the cells rejected.
-pub fn trust(surface: &Surface, views: &[&View], k: u32) -> Result<Vec<(Vec<u8>, f64)>> {
+/// Per view, the cells whose colours its neighbours do not support, with their weights (None:
+/// every cell trusted), from the views' colours at layer `k` with their gains. The pixels follow
+/// from them where the view's raster is ([`View::set_rejected`], [`crate::view::trust`]):
+/// released views are restored once here, for their cells at layers k and k + 1.
+pub fn trust(surface: &Surface, views: &[&View], k: u32) -> Result<Vec<Option<Rejected>>> {
     let per_view: Vec<Vec<Observation>> =
         crate::view::map_restored(views, |vi, v| observations(surface, v, vi as u32, k))?;
     let mut all: Vec<Observation> = per_view.into_iter().flatten().collect();
@@ -131,28 +126,15 @@ pub fn trust(surface: &Surface, views: &[&View], k: u32) -> Result<Vec<(Vec<u8>,
     // Per observation its weight, cell by cell (independent: the same on any thread count).
     let weights: Vec<f32> = groups.par_windows(2).flat_map_iter(|g| cell_weights(&all[g[0]..g[1]])).collect();
     // Per view, the cells whose weight is below 1, ascending.
-    let mut rejected: Vec<(Vec<u64>, Vec<f32>)> = vec![(Vec::new(), Vec::new()); views.len()];
+    let mut rejected: Vec<Option<Rejected>> = vec![None; views.len()];
     for (o, w) in all.iter().zip(&weights) {
         if *w < 1.0 {
-            let r = &mut rejected[o.view as usize];
-            r.0.push(o.key);
-            r.1.push(*w);
+            let r = rejected[o.view as usize].get_or_insert_with(|| Rejected { layer: k, ..Default::default() });
+            r.keys.push(o.key);
+            r.weights.push(*w);
         }
     }
-    // Views with nothing rejected are not restored again.
-    let with: Vec<usize> = (0..views.len()).filter(|&i| !rejected[i].0.is_empty()).collect();
-    let some: Vec<&View> = with.iter().map(|&i| views[i]).collect();
-    let maps = crate::view::map_restored(&some, |j, v| {
-        let (keys, w) = &rejected[with[j]];
-        let t = pixel_trust(v, k, keys, w)?;
-        let d = v.distrusted_of(&t);
-        Ok((t, d))
-    })?;
-    let mut out = vec![(Vec::new(), 0.0); views.len()];
-    for (i, m) in with.into_iter().zip(maps) {
-        out[i] = m;
-    }
-    Ok(out)
+    Ok(rejected)
 }
 
 /// The view's cells at layer `k` with their colours, masks, directions and contrasts.
@@ -254,104 +236,6 @@ fn median(v: &mut [f32]) -> f32 {
     *v.select_nth_unstable_by(mid, f32::total_cmp).1
 }
 
-/// The largest channel difference of two colours.
-fn distance(a: &[f32; 3], b: &[f32; 3]) -> f32 {
-    (0..3).map(|c| (a[c] - b[c]).abs()).fold(0.0, f32::max)
-}
-
-/// The view's trust per pixel: the least weight of the cells its id pixels fall in (`keys`
-/// ascending at layer `k`, weights `w`), grown over the occluder ([`grow`]), then the least
-/// within [`WIDEN`] pixels.
-fn pixel_trust(v: &View, k: u32, keys: &[u64], w: &[f32]) -> Result<Vec<u8>> {
-    let (width, height) = v.camera().size();
-    let mut t = vec![255u8; width as usize * height as usize];
-    let mut seen = vec![false; t.len()];
-    let mut i = 0;
-    v.for_each_sample(k, |key, pixel| {
-        seen[pixel] = true;
-        // Samples come in key order: the cursor only moves forward.
-        while i < keys.len() && keys[i] < key {
-            i += 1;
-        }
-        if i < keys.len() && keys[i] == key {
-            let b = (w[i] * 255.0).round() as u8;
-            t[pixel] = t[pixel].min(b);
-        }
-    })?;
-    grow(&mut t, &seen, width as usize, |p| v.image().rgba(p));
-    widen(&mut t, width as usize, WIDEN);
-    Ok(t)
-}
-
-/// Rejected pixels (trust 0) spread their trust to the pixels of the object
-/// connected to them whose colour is within [`GROW_COLOUR`] of theirs, up to [`GROW`] pixels
-/// away: an occluder is a shape of its own colour, and where it reaches the object's outline
-/// the cells, seen at grazing angles, are too uncertain to reject it by themselves.
-fn grow(t: &mut [u8], seen: &[bool], width: usize, rgba: impl Fn(usize) -> [f32; 4]) {
-    let height = t.len() / width.max(1);
-    // Breadth first from every seed at once, each pixel reached keeping its seed's colour.
-    let mut front: Vec<(usize, [f32; 3], u8)> = (0..t.len())
-        .filter(|&p| seen[p] && t[p] == 0)
-        .map(|p| {
-            let c = rgba(p);
-            (p, [c[0], c[1], c[2]], t[p])
-        })
-        .collect();
-    let mut reached = vec![false; t.len()];
-    front.iter().for_each(|f| reached[f.0] = true);
-    for _ in 0..GROW {
-        let mut next = Vec::new();
-        for &(p, colour, trust) in &front {
-            let (x, y) = (p % width, p / width);
-            let around = [
-                (x > 0).then(|| p - 1),
-                (x + 1 < width).then(|| p + 1),
-                (y > 0).then(|| p - width),
-                (y + 1 < height).then(|| p + width),
-            ];
-            for q in around.into_iter().flatten() {
-                if reached[q] || !seen[q] {
-                    continue;
-                }
-                let c = rgba(q);
-                if distance(&colour, &[c[0], c[1], c[2]]) <= GROW_COLOUR {
-                    reached[q] = true;
-                    t[q] = t[q].min(trust);
-                    next.push((q, colour, trust));
-                }
-            }
-        }
-        if next.is_empty() {
-            break;
-        }
-        front = next;
-    }
-}
-
-/// A running minimum over (2r + 1) × (2r + 1) pixels, separably, in place.
-fn widen(t: &mut [u8], width: usize, r: usize) {
-    if r == 0 || width == 0 {
-        return;
-    }
-    let height = t.len() / width;
-    let mut row = vec![0u8; width.max(height)];
-    for y in 0..height {
-        let line = &mut t[y * width..(y + 1) * width];
-        row[..width].copy_from_slice(line);
-        for x in 0..width {
-            line[x] = *row[x.saturating_sub(r)..(x + r + 1).min(width)].iter().min().unwrap_or(&255);
-        }
-    }
-    for x in 0..width {
-        for y in 0..height {
-            row[y] = t[y * width + x];
-        }
-        for y in 0..height {
-            t[y * width + x] = *row[y.saturating_sub(r)..(y + r + 1).min(height)].iter().min().unwrap_or(&255);
-        }
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -418,40 +302,11 @@ mod tests {
     }
 
     #[test]
-    fn rejection_grows_over_the_occluders_colour_and_stops_at_the_object() {
-        // A 12 × 4 image: an occluder of colour 0.9 over x < 8, the object (0.3) beyond; the
-        // object is seen everywhere but column 5 of row 0. One pixel is rejected.
-        let (w, h) = (12, 4);
-        let grey = |p: usize| if p % w < 8 { 0.9 } else { 0.3 };
-        let seen: Vec<bool> = (0..w * h).map(|p| p != 5).collect();
-        let mut t = vec![255u8; w * h];
-        t[w + 1] = 0;
-        grow(&mut t, &seen, w, |p| [grey(p); 4]);
-        for p in 0..w * h {
-            let want = if p % w < 8 && seen[p] { 0 } else { 255 };
-            assert_eq!(t[p], want, "pixel ({}, {})", p % w, p / w);
-        }
-    }
-
-    #[test]
     fn the_weight_falls_from_one_to_zero_between_one_and_two_tolerances() {
         assert_eq!(weight(0.5), 1.0);
         assert_eq!(weight(1.0), 1.0);
         assert!((weight(1.5) - 0.5625).abs() < 1e-6);
         assert_eq!(weight(2.0), 0.0);
         assert_eq!(weight(f32::INFINITY), 0.0);
-    }
-
-    #[test]
-    fn widening_takes_the_least_within_the_radius() {
-        let mut t = vec![255u8; 7 * 5];
-        t[2 * 7 + 3] = 10;
-        widen(&mut t, 7, 1);
-        for y in 0..5 {
-            for x in 0..7 {
-                let near = (1..=3).contains(&y) && (2..=4).contains(&x);
-                assert_eq!(t[y * 7 + x], if near { 10 } else { 255 }, "({x}, {y})");
-            }
-        }
     }
 }

@@ -126,13 +126,21 @@ impl Model {
         }
         if outliers == Outliers::Reject {
             progress("outliers", 0, 1);
-            let trust = {
+            let (rejected, maps) = {
                 let guards: Vec<_> = self.views.iter().map(|mv| read(&mv.view)).collect::<Result<_>>()?;
                 let views: Vec<&View> = guards.iter().map(|g| &**g).collect();
-                outliers::trust(&self.surface, &views, outliers::layer(&views, self.surface.layers()))?
+                let rejected = outliers::trust(&self.surface, &views, outliers::layer(&views, self.surface.layers()))?;
+                // The maps of the views that keep their rasters, in parallel; released ones make
+                // theirs when a build restores them.
+                let maps: Vec<Option<Vec<u8>>> = views
+                    .par_iter()
+                    .zip(&rejected)
+                    .map(|(v, r)| v.keeps_raster().then(|| v.trust_map(r.as_ref())).transpose())
+                    .collect::<Result<_>>()?;
+                (rejected, maps)
             };
-            for (mv, (t, distrusted)) in self.views.iter().zip(trust) {
-                write(&mv.view)?.set_trust(t, distrusted)?;
+            for ((mv, r), map) in self.views.iter().zip(rejected).zip(maps) {
+                write(&mv.view)?.set_rejected(r, map)?;
             }
         }
         Ok(())

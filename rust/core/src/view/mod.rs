@@ -14,6 +14,7 @@ use rayon::prelude::*;
 
 mod sort;
 mod stream;
+pub mod trust;
 pub use stream::{ImageSource, Restored, fingerprint, for_each_restored, map_restored};
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -139,8 +140,12 @@ pub struct View {
     /// Per image pixel, how much the model trusts it, of 255 (`outliers="reject"`,
     /// [`crate::outliers`]): its alpha is scaled by it. Empty: every pixel trusted.
     trust: Vec<u8>,
-    /// The share of the pixels it sees that its trust map counts less than fully.
-    distrusted: f64,
+    /// The cells its trust map comes from ([`View::set_rejected`]); a released view keeps these
+    /// and makes its map again with its raster.
+    rejected: Option<trust::Rejected>,
+    /// The share of the pixels it sees that its trust map counts less than fully (f64 bits: a
+    /// released view learns it when it is restored).
+    distrusted: std::sync::atomic::AtomicU64,
     /// Set once the raster is released ([`View::release`]): the id pixels, hits and image are
     /// then empty, and what the view needs of them is kept here or made again.
     released: Option<Box<stream::Released>>,
@@ -227,7 +232,8 @@ impl View {
             hits,
             gain: [1.0; 3],
             trust: Vec::new(),
-            distrusted: 0.0,
+            rejected: None,
+            distrusted: std::sync::atomic::AtomicU64::new(0),
             released: None,
         })
     }
@@ -323,13 +329,14 @@ impl View {
         Ok(())
     }
 
-    /// The share of the pixels it sees that count less than fully ([`View::set_trust`]).
+    /// The share of the pixels it sees that count less than fully ([`View::set_rejected`]); a
+    /// released view's is known once a build has restored it.
     pub fn distrusted(&self) -> f64 {
-        self.distrusted
+        f64::from_bits(self.distrusted.load(std::sync::atomic::Ordering::Relaxed))
     }
 
     /// [`View::distrusted`] of a trust map, from this view's raster (0 without one).
-    pub fn distrusted_of(&self, trust: &[u8]) -> f64 {
+    fn distrusted_of(&self, trust: &[u8]) -> f64 {
         if trust.is_empty() || self.hits.is_empty() {
             return 0.0;
         }
@@ -338,26 +345,41 @@ impl View {
         low as f64 / seen as f64
     }
 
-    /// Reads each pixel's alpha scaled by `trust` (of 255; one per image pixel, or empty for
-    /// every pixel trusted) from now on: pixels of a photo that show an occluder
-    /// ([`crate::outliers`]); `distrusted` is [`View::distrusted_of`] the map. A model redoes the
-    /// view at its next build when the map changed.
-    pub fn set_trust(&mut self, trust: Vec<u8>, distrusted: f64) -> Result<()> {
-        let (w, h) = self.camera.size();
-        let pixels = w as usize * h as usize;
-        if !trust.is_empty() && trust.len() != pixels {
-            return Err(Error::Value(format!(
-                "trust has {} pixels, expected one per image pixel ({pixels}) or none",
-                trust.len()
-            )));
+    /// The trust map of `rejected` from this view's raster ([`trust::pixel_trust`]); empty for
+    /// none. For a view that keeps its raster, to hand to [`View::set_rejected`].
+    pub fn trust_map(&self, rejected: Option<&trust::Rejected>) -> Result<Vec<u8>> {
+        let Some(r) = rejected else { return Ok(Vec::new()) };
+        let t = trust::pixel_trust(self, r)?;
+        Ok(if t.iter().all(|t| *t == 255) { Vec::new() } else { t })
+    }
+
+    /// Reads each pixel's alpha scaled by its trust (of 255) from now on: the pixels of the cells
+    /// `rejected` by the other photos' agreement ([`crate::outliers`]) count less. `map` is
+    /// [`View::trust_map`] of it, made beforehand (in parallel over views), or None to make it
+    /// here; a released view makes it whenever it is restored. A model redoes the view at its
+    /// next build when the cells changed.
+    pub fn set_rejected(&mut self, rejected: Option<trust::Rejected>, map: Option<Vec<u8>>) -> Result<()> {
+        if rejected == self.rejected {
+            return Ok(());
         }
-        let trust = if trust.iter().all(|t| *t == 255) { Vec::new() } else { trust };
-        if trust != self.trust {
-            self.distrusted = if trust.is_empty() { 0.0 } else { distrusted };
-            self.trust = trust;
-            self.generation += 1;
+        if self.keeps_raster() {
+            let t = match map {
+                Some(t) => t,
+                None => self.trust_map(rejected.as_ref())?,
+            };
+            self.set_distrusted(self.distrusted_of(&t));
+            self.trust = t;
+        } else {
+            self.trust = Vec::new();
+            self.set_distrusted(0.0);
         }
+        self.rejected = rejected;
+        self.generation += 1;
         Ok(())
+    }
+
+    fn set_distrusted(&self, d: f64) {
+        self.distrusted.store(d.to_bits(), std::sync::atomic::Ordering::Relaxed);
     }
 
     /// Calls `f(key, pixel)` for each id pixel in key order, with its cell's key at layer `k`

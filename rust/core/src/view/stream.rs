@@ -117,8 +117,12 @@ impl View {
         }
         v.generation = self.generation;
         v.gain = self.gain;
-        v.trust = self.trust.clone();
-        v.distrusted = self.distrusted;
+        // Its trust map, made again from the cells rejected (and what it distrusts, told back).
+        v.trust = v.trust_map(self.rejected.as_ref())?;
+        v.rejected = self.rejected.clone();
+        let d = v.distrusted_of(&v.trust);
+        v.set_distrusted(d);
+        self.set_distrusted(d);
         Ok(Restored::Made(Box::new(v)))
     }
 
