@@ -480,8 +480,9 @@ def test_add_records_decodes_ahead_in_order_and_names_a_photo_it_cannot_read(sur
         )
     m.build()
     one.build()
-    # The photos stream (their rasters released), so the model is one of photos alone, as with
-    # add_view(keep_raster=False); keeping them, it is add_view's.
+    # The photos stream (their rasters released); as photos, never repainted in place, they make a
+    # model of photos alone, as add_view(keep_raster=False) does, whether or not they keep their
+    # rasters. add_view's views, kept for painting, make add_view's model.
     assert not any(v.keeps_raster for v in m.views) and all(v.keeps_raster for v in one.views)
     kept = vdtex.Model(surface)
     kept.add_records(records, dependent=[1], keep_raster=True)
@@ -499,7 +500,9 @@ def test_add_records_decodes_ahead_in_order_and_names_a_photo_it_cannot_read(sur
     released.build()
     for c in cams:
         assert np.array_equal(m.render(c), released.render(c))
-        assert np.array_equal(kept.render(c), one.render(c))
+        assert np.array_equal(kept.render(c), m.render(c))
+    assert all(v.keeps_raster for v in kept.views)
+    assert not np.array_equal(one.render(cams[0]), m.render(cams[0]))  # the capture's gap rule
     (tmp_path / "p2.png").write_bytes(b"not a png")
     m = vdtex.Model(surface)
     with pytest.raises(vdtex.FormatError, match="p2.png"):

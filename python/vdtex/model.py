@@ -190,9 +190,11 @@ class Model:
         fade: Literal["linear", "smoothstep"] | npt.ArrayLike,
         keep_raster: bool,
         source: tuple[Callable[[], np.ndarray], str] | None,
+        photo: bool = False,
     ) -> View:
         """:meth:`add_view`; a released view's image comes back from ``source`` (a reader of
-        the array the view was made from, and the name errors give), else it is kept."""
+        the array the view was made from, and the name errors give), else it is kept. A ``photo``
+        (:meth:`add_records`) is never repainted in place, whether or not it keeps its raster."""
         self._check_editable()
         if not isinstance(keep_raster, (bool, np.bool_)):
             raise InputError(f"keep_raster must be True or False, got {keep_raster!r}")
@@ -214,7 +216,7 @@ class Model:
                 stacklevel=2,
             )
         read, name = source if source is not None else (None, None)
-        vid = self._inner.add_view(view._inner, extreme_points, fade, bool(keep_raster), read, name)
+        vid = self._inner.add_view(view._inner, extreme_points, fade, bool(keep_raster), read, name, photo)
         self._views[vid] = view
         self._extremes[vid] = extreme_points  # type: ignore[assignment]
         self._ids[id(view)] = vid
@@ -249,7 +251,8 @@ class Model:
             (the next decoded beside), so memory does not grow with the photos' pixels
             (DESIGN.md §3, "Streaming photos"). The files must stay as they were: a changed one
             fails the build, naming it. True: every photo keeps its raster, as
-            :meth:`add_view` does.
+            :meth:`add_view` does: builds are faster, the model is the same (photos are never
+            repainted in place either way).
 
         Returns
         -------
@@ -277,9 +280,11 @@ class Model:
                 pending = decoder.submit(lambda r: r.image, records[i + 1]) if i + 1 < len(records) else None
                 source = None if keep_raster else (_reader(rec), str(rec.image_path))
                 if i in dependent:
-                    v = self._add_view(image, rec.camera, kind, None, "auto", "smoothstep", keep_raster, source)
+                    v = self._add_view(image, rec.camera, kind, None, "auto", "smoothstep", keep_raster, source, True)
                 else:
-                    v = self._add_view(image, rec.camera, "independent", None, None, "smoothstep", keep_raster, source)
+                    v = self._add_view(
+                        image, rec.camera, "independent", None, None, "smoothstep", keep_raster, source, True
+                    )
                 views.append(v)
                 del image
                 if progress:

@@ -135,10 +135,11 @@ impl PyModel {
     fn settings<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
         crate::settings::to_dict(py, self.lock()?.settings())
     }
-    /// Adds a view; returns its id in this model. `keep_raster=False` releases its raster once
-    /// its contributions are made; builds rasterise it again, its image from `source()` (an
-    /// (H, W, 4) array; errors name `source_name`), or kept when there is no source.
-    #[pyo3(signature = (view, extreme_points, fade, keep_raster=true, source=None, source_name=None))]
+    /// Adds a view; returns its id in this model. `photo` (or `keep_raster=False`): a photo, never
+    /// repainted in place. `keep_raster=False` releases its raster once its contributions are
+    /// made; builds rasterise it again, its image from `source()` (an (H, W, 4) array; errors
+    /// name `source_name`), or kept when there is no source.
+    #[pyo3(signature = (view, extreme_points, fade, keep_raster=true, source=None, source_name=None, photo=false))]
     #[allow(clippy::too_many_arguments)]
     fn add_view(
         &self,
@@ -149,16 +150,17 @@ impl PyModel {
         keep_raster: bool,
         source: Option<Py<PyAny>>,
         source_name: Option<String>,
+        photo: bool,
     ) -> PyResult<u64> {
         let (e, f) = (extreme_of(extreme_points)?, curve_of(fade)?);
-        let release = if keep_raster {
+        let release = if keep_raster && !photo {
             None
         } else {
             let source = source.map(|read| {
                 let name = source_name.unwrap_or_else(|| "the view's image source".into());
                 Arc::new(PySource { read, name }) as Arc<dyn ImageSource>
             });
-            Some(Release { source, mesh: view.mesh.clone() })
+            Some(Release { source, mesh: view.mesh.clone(), keep_raster })
         };
         let inner = view.inner.clone();
         py.detach(|| self.lock_core_mut()?.add_view(inner, e, f, release)).py_err()

@@ -58,11 +58,11 @@ impl Model {
     pub(super) fn fresh_parts(&self, stale: &[usize]) -> Result<Vec<(u64, Cached)>> {
         let guards: Vec<_> = stale.iter().map(|&i| read(&self.views[i].view)).collect::<Result<_>>()?;
         let views: Vec<&View> = guards.iter().map(|g| &**g).collect();
-        // A released independent view has nothing to cache: no raster is needed for it.
-        let need: Vec<usize> =
-            (0..views.len()).filter(|&j| views[j].keeps_raster() || views[j].kind().dependent()).collect();
+        // A streamed independent view has nothing to cache: no raster is needed for it.
+        let streams: Vec<bool> = stale.iter().zip(&views).map(|(&i, v)| self.views[i].streams(v)).collect();
+        let need: Vec<usize> = (0..views.len()).filter(|&j| !streams[j] || views[j].kind().dependent()).collect();
         let some: Vec<&View> = need.iter().map(|&j| views[j]).collect();
-        let made = map_restored(&some, |j, v| self.parts_of(v, !some[j].keeps_raster()))?;
+        let made = map_restored(&some, |j, v| self.parts_of(v, streams[need[j]]))?;
         let mut parts: Vec<Option<Parts>> = (0..views.len()).map(|_| None).collect();
         for (j, p) in need.into_iter().zip(made) {
             parts[j] = Some(p);
@@ -192,7 +192,7 @@ impl Model {
         let mut repaintable = false;
         for mv in &self.views {
             let v = read(&mv.view)?;
-            repaintable |= v.kind() == ViewKind::Independent && v.keeps_raster();
+            repaintable |= v.kind() == ViewKind::Independent && !mv.streams(&v);
         }
         // There, photos that released their rasters get their new parts in the accumulation's
         // own pass over them: one raster per photo, not two.
@@ -222,7 +222,7 @@ impl Model {
             let mut members = Vec::new();
             for (i, mv) in self.views.iter().enumerate() {
                 let v = read(&mv.view)?;
-                if v.kind() == ViewKind::Both || (v.kind() == ViewKind::Independent && !v.keeps_raster()) {
+                if mv.streams(&v) {
                     members.push(i);
                 }
             }

@@ -78,7 +78,7 @@ impl Model {
                 let kind = v.kind();
                 let ind = if kind.independent() { count(fill::independent_shares(&v, lod)) } else { Vec::new() };
                 let dep = if kind.dependent() { count(fill::shares(&v, 0.0, top)) } else { Vec::new() };
-                let streamed = kind == crate::view::ViewKind::Both || (kind.independent() && !v.keeps_raster());
+                let streamed = mv.streams(&v);
                 Ok(Counts {
                     independent: ind,
                     dependent: dep,

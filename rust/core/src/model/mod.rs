@@ -54,11 +54,14 @@ pub(super) enum Resolved {
     Polygon(Vec<DVec3>),
 }
 
-/// How a view added to a model releases its raster: where its image comes back from (none:
-/// the view keeps its image) and the surface uploaded for rasterising it again.
+/// A photo added to a model: never repainted in place (its independent contributions are made
+/// for each build, DESIGN.md §4), and, unless `keep_raster`, its raster released: where its
+/// image comes back from (none: the view keeps its image) and the surface uploaded for
+/// rasterising it again.
 pub struct Release {
     pub source: Option<Arc<dyn ImageSource>>,
     pub mesh: Arc<crate::gpu::GpuMesh>,
+    pub keep_raster: bool,
 }
 
 /// Extreme points placed by `Auto`.
@@ -69,6 +72,8 @@ pub struct ModelView {
     pub view: Arc<RwLock<View>>,
     pub extreme: Extreme,
     pub fade: FadeCurve,
+    /// Added as a photo ([`Release`]): its independent parts are made for each build.
+    pub photo: bool,
 }
 
 pub struct Model {
@@ -96,6 +101,15 @@ fn read(v: &RwLock<View>) -> Result<std::sync::RwLockReadGuard<'_, View>> {
 
 fn write(v: &RwLock<View>) -> Result<std::sync::RwLockWriteGuard<'_, View>> {
     v.write().map_err(|_| Error::Value("a view's lock is poisoned".into()))
+}
+
+impl ModelView {
+    /// Whether its independent contributions are made for each build and dropped (a capture's
+    /// photo, or a view without its raster), rather than kept for repainting in place.
+    pub(super) fn streams(&self, v: &View) -> bool {
+        use crate::view::ViewKind;
+        v.kind() == ViewKind::Both || (v.kind() == ViewKind::Independent && (self.photo || !v.keeps_raster()))
+    }
 }
 
 impl Model {
@@ -144,8 +158,9 @@ impl Model {
     }
 
     /// Adds a rasterised view; returns its id. Explicit extreme points are checked here. With
-    /// `release`, the view's contributions are made now and its raster is released
-    /// ([`View::release`]): builds rasterise it again from `release`'s source.
+    /// `release` the view is a photo; unless it keeps its raster, its contributions are made now
+    /// and its raster is released ([`View::release`]): builds rasterise it again from
+    /// `release`'s source.
     pub fn add_view(
         &mut self,
         view: Arc<RwLock<View>>,
@@ -171,7 +186,8 @@ impl Model {
             }
         }
         let id = self.next_id;
-        if let Some(r) = release {
+        let photo = release.is_some();
+        if let Some(r) = release.filter(|r| !r.keep_raster) {
             let made = {
                 let v = read(&view)?;
                 match v.keeps_raster() {
@@ -185,7 +201,7 @@ impl Model {
             write(&view)?.release(r.source, self.surface.clone(), r.mesh);
         }
         self.next_id += 1;
-        self.views.push(ModelView { id, view, extreme, fade });
+        self.views.push(ModelView { id, view, extreme, fade, photo });
         self.set_pyramid(None);
         Ok(id)
     }
