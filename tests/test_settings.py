@@ -234,15 +234,18 @@ USES = {
     "supersample": {"python/vdtex/capture.py", "python/vdtex/model.py", "python/vdtex/view.py",
                     "python/vdtex/raster.py", "python/vdtex/paint.py", "python/vdtex/plot.py",
                     "python/vdtex/demo.py", "python/vdtex/_vdtex.pyi", "rust/python/src/view.rs",
-                    "rust/python/src/gpu.rs"},  # "auto" resolved by a capture; a view's and a raster's own
+                    "rust/python/src/gpu.rs", "python/vdtex/distributed.py"},
+    # "auto" resolved by a capture; a view's and a raster's own (on a cluster's workers too)
     "unseen_color": {"rust/python/src/model.rs"},  # the pyramid's, for materialised layers
     "texels_per_cell": {"python/vdtex/model.py", "rust/python/src/model.rs"},  # Model.texels_per_cell: the T in use
     "lod_bias": {"python/vdtex/model.py"},  # DEFAULT_LOD_BIAS
     "dependent_layers": {"python/vdtex/capture.py", "python/vdtex/layers.py",
                          "rust/python/src/model.rs"},  # "auto" resolved by a capture; LayerChoice
     "partition": {"python/vdtex/cli/export.py"},  # str.partition
-    "exposure": {"python/vdtex/eval.py"},  # a held-out photo's own exposure fitted when scoring
-    "outliers": {"python/vdtex/cli/info.py"},  # each photo's share of outlier pixels, when rejected
+    # a held-out photo's own exposure fitted when scoring; the pass a build on a cluster runs for it
+    "exposure": {"python/vdtex/eval.py", "python/vdtex/distributed.py"},
+    # each photo's share of outlier pixels, when rejected; the pass a build on a cluster runs for it
+    "outliers": {"python/vdtex/cli/info.py", "python/vdtex/distributed.py"},
 }  # fmt: skip
 
 

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
@@ -63,6 +64,10 @@ class Camera:
         if tt.shape != (3,):
             raise InputError(f"t must have shape (3,), got {tt.shape}")
         self._inner = _vdtex.Camera(k, r, tt, _size(size))
+
+    def __reduce__(self) -> tuple[Any, tuple[Any, ...]]:
+        # Records travel to a cluster's workers (vdtex.distributed).
+        return (_camera, (self.K, self.R, self.t, self.size))
 
     @classmethod
     def _wrap(cls, inner: _vdtex.Camera) -> Camera:
@@ -226,3 +231,8 @@ def orbit(
         d = math.cos(el) * (math.cos(az) * b + math.sin(az) * a) + math.sin(el) * u
         out.append(Camera.look_at(g + radius * d, g, u, fov_y_deg=fov_y_deg, size=size))
     return out
+
+
+def _camera(K: ArrayF, R: ArrayF, t: ArrayF, size: tuple[int, int]) -> Camera:
+    """A pickled camera back."""
+    return Camera(K, R, t, size=size)

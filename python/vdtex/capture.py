@@ -46,6 +46,7 @@ def capture_model(
     progress: ProgressCallback | bool | None = None,
     build: bool = True,
     keep_raster: bool = False,
+    client: Any = None,
     **overrides: Any,
 ) -> Model:
     """A model of the photos ``records`` on ``mesh``, built.
@@ -74,6 +75,9 @@ def capture_model(
     keep_raster : bool
         See :meth:`Model.add_records`: False (default), the photos keep neither id pixels nor
         images, and each build decodes and rasterises them again one at a time.
+    client : distributed.Client, optional
+        Add and build on a Dask cluster (:mod:`vdtex.distributed`): the workers read and
+        rasterise the photos from the records' paths, none of their pixels reach this process.
     **overrides
         Fields of :class:`vdtex.Settings` to change. ``supersample="auto"``:
         :func:`auto_supersample` from the photos' size; ``dependent_layers="auto"``:
@@ -115,9 +119,9 @@ def capture_model(
     model = Model(surface, s)
     model.layers_note = note
     bars = progress_callback(progress)
-    model.add_records(records, dependent=dep, kind=kind, progress=bars, keep_raster=keep_raster)
+    model.add_records(records, dependent=dep, kind=kind, progress=bars, keep_raster=keep_raster, client=client)
     if build:
-        model.build(progress=bars)
+        model.build(progress=bars, client=client)
     return model
 
 

@@ -33,16 +33,17 @@ from typing import TYPE_CHECKING, Any, Literal, NamedTuple
 import numpy as np
 import numpy.typing as npt
 
-from . import _vdtex
+from . import _vdtex, distributed
 from .blend import BlendPoint, blend_point
 from .camera import MAX_SIZE, Camera
+from .distributed import PER_TASK
 from .errors import InputError, ViewWarning, integer
 from .gpu import ensure_runtime_dir
 from .paint import paint_template
 from .progress import ProgressCallback, progress_callback
 from .settings import Settings, settings_of
 from .surface import Surface
-from .view import Kind, View
+from .view import Kind, View, reader
 
 if TYPE_CHECKING:
     from .io import ViewRecord
@@ -127,6 +128,11 @@ class Model:
         self._blend_points: list[BlendPoint] = []
         self._blend_falloff: tuple[float | None, float | None] = (None, None)
         self._views: dict[int, View] = {}
+        # The photo of each view added by add_records: a build on a cluster reads it there.
+        self._records: dict[int, ViewRecord] = {}
+        #: Of the last build on a cluster, per pass, the bytes sent to the workers and received
+        #: back (:mod:`vdtex.distributed`); empty otherwise.
+        self.last_transfer: dict[str, tuple[int, int]] = {}
         self._extremes: dict[int, Literal["auto", "nearest"] | npt.NDArray[np.float64] | None] = {}
         self._ids: dict[int, int] = {}  # (Model.load sets this state without __init__: keep it in step)
 
@@ -230,6 +236,7 @@ class Model:
         kind: Literal["both", "dependent"] = "both",
         progress: ProgressCallback | bool | None = None,
         keep_raster: bool = False,
+        client: Any = None,
     ) -> list[View]:
         """Add calibrated photos (from :func:`vdtex.io.read_colmap` or :func:`vdtex.io.read_transforms`),
         decoding the next image while this one is rasterised (two at most in memory).
@@ -253,6 +260,10 @@ class Model:
             fails the build, naming it. True: every photo keeps its raster, as
             :meth:`add_view` does: builds are faster, the model is the same (photos are never
             repainted in place either way).
+        client : distributed.Client, optional
+            Rasterise the photos on a Dask cluster's workers, which read them from the records'
+            paths (:mod:`vdtex.distributed`); the model keeps each as a released view (not with
+            ``keep_raster``).
 
         Returns
         -------
@@ -266,8 +277,11 @@ class Model:
         if kind not in ("both", "dependent"):
             raise InputError(f'kind must be "both" or "dependent", got {kind!r}')
         dependent = set(dependent)
-        views = []
         progress = progress_callback(progress)
+        kinds: list[Kind] = [kind if i in dependent else "independent" for i in range(len(records))]
+        if client is not None:
+            return self._add_remote(records, kinds, progress, keep_raster, client)
+        views = []
         if progress:
             progress("adding views", 0, len(records))
         # The next photo is decoded on a second thread while this one is rasterised (both
@@ -278,17 +292,40 @@ class Model:
                 assert pending is not None
                 image = pending.result()
                 pending = decoder.submit(lambda r: r.image, records[i + 1]) if i + 1 < len(records) else None
-                source = None if keep_raster else (_reader(rec), str(rec.image_path))
-                if i in dependent:
-                    v = self._add_view(image, rec.camera, kind, None, "auto", "smoothstep", keep_raster, source, True)
-                else:
-                    v = self._add_view(
-                        image, rec.camera, "independent", None, None, "smoothstep", keep_raster, source, True
-                    )
+                source = None if keep_raster else (reader(rec), str(rec.image_path))
+                extremes = "auto" if i in dependent else None
+                v = self._add_view(image, rec.camera, kinds[i], None, extremes, "smoothstep", keep_raster, source, True)
+                self._records[self._ids[id(v)]] = rec
                 views.append(v)
                 del image
                 if progress:
                     progress("adding views", i + 1, len(records))
+        return views
+
+    def _add_remote(
+        self,
+        records: Sequence[ViewRecord],
+        kinds: list[Kind],
+        progress: ProgressCallback | None,
+        keep_raster: bool,
+        client: Any,
+    ) -> list[View]:
+        """:meth:`add_records` on a cluster: the photos rasterised there, kept here as summaries."""
+        self._check_editable()
+        if keep_raster:
+            raise InputError("keep_raster=True keeps the photos' rasters here; with a client they stay on the workers")
+        supersample = int(self._settings.supersample)
+        summaries = distributed.summaries(client, self.surface, records, kinds, supersample, progress)
+        views = []
+        for rec, kind, summary in zip(records, kinds, summaries):
+            view = View._from_summary(self.surface, rec.camera, kind, supersample, summary, rec)
+            extremes = None if kind == "independent" else "auto"
+            vid = self._inner.add_view(view._inner, extremes, "smoothstep", False, None, None, True)
+            self._views[vid] = view
+            self._extremes[vid] = extremes  # type: ignore[assignment]
+            self._ids[id(view)] = vid
+            self._records[vid] = rec
+            views.append(view)
         return views
 
     def remove_view(self, view: View) -> None:
@@ -299,6 +336,7 @@ class Model:
             raise InputError(f"{view!r} is not a view of this model")
         self._inner.remove_view(vid)
         del self._views[vid]
+        self._records.pop(vid, None)
         self._extremes.pop(vid, None)
 
     def extreme_points(self, view: View) -> Literal["auto", "nearest"] | npt.NDArray[np.float64] | None:
@@ -328,7 +366,9 @@ class Model:
         """The views, in the order they were added."""
         return list(self._views.values())
 
-    def build(self, progress: ProgressCallback | bool | None = None) -> Model:
+    def build(
+        self, progress: ProgressCallback | bool | None = None, *, client: Any = None, per_task: int = PER_TASK
+    ) -> Model:
         """Build or update the pyramids (only views that changed are redone).
 
         Re-imaging independent views (the same cameras and masks, new colours) updates the built
@@ -341,8 +381,29 @@ class Model:
         ----------
         progress : callable(stage, done, total), True for a bar on stderr, or None
             See :mod:`vdtex.progress`.
+        client : distributed.Client, optional
+            Run the passes over the photos on a Dask cluster (:mod:`vdtex.distributed`): every
+            view must be a photo added by :meth:`add_records` without its raster, whose file
+            the workers can read.
+        per_task : int
+            With ``client``, photos a task takes. The model depends on it (the order its sums
+            are added in), not on the number of workers.
         """
-        self._inner.build(progress_callback(progress))
+        callback = progress_callback(progress)
+        if client is None or not self._views:
+            self._inner.build(callback)
+            return self
+        distributed.check_client(client)
+        per_task = integer(per_task, "per_task", 1, 1 << 20)
+        missing = [i for i, vid in enumerate(self._views) if vid not in self._records]
+        if missing:
+            raise InputError(
+                f"view {missing[0]} was not added by add_records: a build on a cluster reads every photo from its file"
+            )
+        records = [self._records[vid] for vid in self._views]
+        workers = distributed.Workers(client, self.surface, records, callback, per_task)
+        self._inner.build(callback, workers, per_task)
+        self.last_transfer = dict(workers.sent)
         return self
 
     @property
@@ -659,7 +720,8 @@ class Model:
         m._inner = inner
         m._blend_points = [BlendPoint(tuple(q), tuple(d), float(v)) for q, d, v in info["blend_points"]]
         m._blend_falloff = (info["c_v"], info["c_p"])
-        m._views, m._extremes, m._ids = {}, {}, {}
+        m._views, m._extremes, m._ids, m._records = {}, {}, {}, {}
+        m.last_transfer = {}
         m._settings = Settings(**info["settings"])
         m._source = p
         m._saved_views = tuple(_saved_view(v) for v in info["views"])
@@ -762,11 +824,6 @@ def _check_out(out: object, size: int) -> None:
         raise InputError(f"out: expected {want}, got {out.dtype} with shape {out.shape}")
     if not out.flags.c_contiguous or not out.flags.writeable:
         raise InputError(f"out: expected {want}, got one that is not C-contiguous or not writable")
-
-
-def _reader(record: ViewRecord) -> Callable[[], np.ndarray]:
-    """The array a record's view is made from, decoded again (a released view's source)."""
-    return lambda: View._checked(record.image, None, record.camera)
 
 
 def _vertices(vertices: npt.ArrayLike | None) -> npt.NDArray[np.float32] | None:

@@ -9,7 +9,8 @@ where N_k < 1, clamped to [0, L] — the exact form of the report's linear appro
 
 from __future__ import annotations
 
-from typing import Literal
+from collections.abc import Callable
+from typing import Any, Literal
 
 import numpy as np
 import numpy.typing as npt
@@ -61,6 +62,19 @@ class View:
         self.camera = camera
         ensure_runtime_dir()
         self._inner = _vdtex.View(surface._inner, camera._inner, rgba, kind, int(supersample))
+
+    @classmethod
+    def _from_summary(
+        cls, surface: Surface, camera: Camera, kind: str, supersample: int, summary: bytes, record: Any
+    ) -> View:
+        """A released view made from a worker's summary of ``record``'s photo
+        (:mod:`vdtex.distributed`), read again from its file when a build needs it."""
+        v = cls.__new__(cls)
+        v.surface, v.camera = surface, camera
+        v._inner = _vdtex.View.from_summary(
+            surface._inner, camera._inner, kind, supersample, summary, reader(record), str(record.image_path)
+        )
+        return v
 
     @staticmethod
     def _checked(
@@ -143,3 +157,9 @@ class View:
 
 
 __all__ = ["View"]
+
+
+def reader(record: Any) -> Callable[[], np.ndarray]:
+    """The array a record's (:class:`vdtex.io.ViewRecord`) view is made from, decoded again: a
+    released view's source."""
+    return lambda: View._checked(record.image, None, record.camera)

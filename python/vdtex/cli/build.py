@@ -3,8 +3,11 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import time
+from collections.abc import Iterator
 from pathlib import Path
+from typing import Any
 
 from ..errors import FileError, InputError
 from .args import Command, add_capture_args, add_model_args, int_at_least, model_options
@@ -32,6 +35,13 @@ def add(command: Command) -> None:
         help="leave out the views with index %% K == 0 (0, K, 2K, ...; 0-based, in the capture's order) and "
         "print their names, for evaluating elsewhere; 0 (default) uses every view",
     )
+    b.add_argument(
+        "--scheduler",
+        metavar="ADDRESS",
+        help="build on the Dask cluster of this scheduler (such as tcp://10.0.0.5:8786; needs "
+        "'vdtex[distributed]'): its workers read and rasterise the photos from the paths given here, "
+        "which they must reach",
+    )
     b.set_defaults(func=run)
 
 
@@ -57,13 +67,15 @@ def run(args: argparse.Namespace) -> None:
         print(f"held out {len(held)} of {len(records)} views (index % {args.holdout} == 0): {shown}")
     out.parent.mkdir(parents=True, exist_ok=True)
     bar = say.bar()
-    model = capture_model(
-        [records[i] for i in use],
-        args.mesh,
-        dependent={j for j, i in enumerate(use) if i in dep},
-        progress=bar,
-        **model_options(args),
-    )
+    with _client(args.scheduler) as client:
+        model = capture_model(
+            [records[i] for i in use],
+            args.mesh,
+            dependent={j for j, i in enumerate(use) if i in dep},
+            progress=bar,
+            client=client,
+            **model_options(args),
+        )
     surface = model.surface
     say(f"mesh {args.mesh}: {surface.num_base_cells} layer-0 cells, layers 0..{surface.layers}")
     if model.layers_note:
@@ -74,3 +86,21 @@ def run(args: argparse.Namespace) -> None:
         f"wrote {out} ({human_bytes(out.stat().st_size)}): {views_summary(kinds)}, layers 0..{surface.layers}, "
         f"{time.perf_counter() - t_start:.1f} s"
     )
+
+
+@contextlib.contextmanager
+def _client(address: str | None) -> Iterator[Any]:
+    """A client of the scheduler at ``address`` (None: no cluster), closed after the build."""
+    if address is None:
+        yield None
+        return
+    try:
+        from distributed import Client
+    except ImportError:
+        raise InputError("--scheduler needs Dask's distributed: pip install 'vdtex[distributed]'") from None
+    try:
+        client = Client(address, timeout="20s")  # type: ignore[no-untyped-call]
+    except (OSError, ValueError, TimeoutError) as e:
+        raise InputError(f"--scheduler {address}: cannot reach a Dask scheduler there ({e})") from None
+    with client:
+        yield client

@@ -27,6 +27,7 @@
 //! from an occluder.
 
 use crate::error::Result;
+use crate::files::persist::{Decoder, Encoder};
 use crate::geometry::surface::Surface;
 use crate::view::trust::{Rejected, distance};
 use crate::view::{CLIPPED, View};
@@ -98,8 +99,8 @@ pub fn weight(t: f32) -> f32 {
 }
 
 /// One photo's colour of one cell.
-#[derive(Clone, Copy, Debug)]
-struct Observation {
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Observation {
     key: u64,
     view: u32,
     rgb: [f32; 3],
@@ -120,13 +121,19 @@ struct Observation {
 pub fn trust(surface: &Surface, views: &[&View], k: u32) -> Result<Vec<Option<Rejected>>> {
     let per_view: Vec<Vec<Observation>> =
         crate::view::map_restored(views, |vi, v| observations(surface, v, vi as u32, k))?;
+    Ok(consensus(per_view, k))
+}
+
+/// [`trust`] from the views' observations (made here or by a build's workers), view by view.
+pub fn consensus(per_view: Vec<Vec<Observation>>, k: u32) -> Vec<Option<Rejected>> {
+    let n = per_view.len();
     let mut all: Vec<Observation> = per_view.into_iter().flatten().collect();
     all.par_sort_unstable_by_key(|o| (o.key, o.view));
     let groups = group_starts(&all);
     // Per observation its weight, cell by cell (independent: the same on any thread count).
     let weights: Vec<f32> = groups.par_windows(2).flat_map_iter(|g| cell_weights(&all[g[0]..g[1]])).collect();
     // Per view, the cells whose weight is below 1, ascending.
-    let mut rejected: Vec<Option<Rejected>> = vec![None; views.len()];
+    let mut rejected: Vec<Option<Rejected>> = vec![None; n];
     for (o, w) in all.iter().zip(&weights) {
         if *w < 1.0 {
             let r = rejected[o.view as usize].get_or_insert_with(|| Rejected { layer: k, ..Default::default() });
@@ -134,11 +141,48 @@ pub fn trust(surface: &Surface, views: &[&View], k: u32) -> Result<Vec<Option<Re
             r.weights.push(*w);
         }
     }
-    Ok(rejected)
+    rejected
 }
 
-/// The view's cells at layer `k` with their colours, masks, directions and contrasts.
-fn observations(surface: &Surface, v: &View, vi: u32, k: u32) -> Result<Vec<Observation>> {
+/// Observations as bytes (a build's workers send them): per observation its key, view, colour,
+/// mask, direction, contrast and cosine.
+pub fn write_observations(e: &mut Encoder<'_>, obs: &[Observation]) -> std::io::Result<()> {
+    e.vec(&obs.iter().map(|o| o.key).collect::<Vec<u64>>())?;
+    e.slice(&obs.iter().map(|o| o.view).collect::<Vec<u32>>())?;
+    let f: Vec<[f32; 9]> = obs
+        .iter()
+        .map(|o| [o.rgb[0], o.rgb[1], o.rgb[2], o.mask, o.dir.x, o.dir.y, o.dir.z, o.contrast, o.cos])
+        .collect();
+    e.slice(&f)
+}
+
+/// [`write_observations`]' bytes back, of views below `views`.
+pub fn read_observations(d: &mut Decoder<'_>, views: usize) -> Result<Vec<Observation>> {
+    let keys: Vec<u64> = d.vec("observation keys")?;
+    let view: Vec<u32> = d.slice(keys.len(), "observation views")?;
+    let f: Vec<[f32; 9]> = d.slice(keys.len(), "observations")?;
+    if let Some(v) = view.iter().find(|&&v| v as usize >= views) {
+        return Err(d.corrupt(format!("an observation of view {v}, of {views}")));
+    }
+    Ok(keys
+        .into_iter()
+        .zip(view)
+        .zip(f)
+        .map(|((key, view), f)| Observation {
+            key,
+            view,
+            rgb: [f[0], f[1], f[2]],
+            mask: f[3],
+            dir: Vec3::new(f[4], f[5], f[6]),
+            contrast: f[7],
+            cos: f[8],
+        })
+        .collect())
+}
+
+/// The view's cells at layer `k` with their colours, masks, directions and contrasts (`vi`: its
+/// index among the build's views).
+pub fn observations(surface: &Surface, v: &View, vi: u32, k: u32) -> Result<Vec<Observation>> {
     let finer = k < surface.layers();
     let mut colours = if finer { v.untrusted_cell_colors_at(&[k, k + 1])? } else { v.untrusted_cell_colors_at(&[k])? };
     let children = if finer { colours.pop().unwrap_or_default() } else { Default::default() };

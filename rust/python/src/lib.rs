@@ -13,6 +13,7 @@ mod gpu;
 mod image;
 mod model;
 mod persist;
+mod remote;
 mod settings;
 mod surface;
 mod view;
@@ -39,6 +40,11 @@ fn _vdtex(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(settings::settings_fields, m)?)?;
     m.add_function(wrap_pyfunction!(settings::check_settings, m)?)?;
     m.add_function(wrap_pyfunction!(settings::report_settings, m)?)?;
+    m.add_function(wrap_pyfunction!(remote::surface_bytes, m)?)?;
+    m.add_function(wrap_pyfunction!(remote::surface_from_bytes, m)?)?;
+    m.add_function(wrap_pyfunction!(remote::answer, m)?)?;
+    m.add_function(wrap_pyfunction!(remote::add_sums, m)?)?;
+    m.add_function(wrap_pyfunction!(remote::view_summary, m)?)?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     m.add("DEPENDENT_LAYERS_BELOW_DEPTH", vdtex_core::model::DEPENDENT_LAYERS_BELOW_DEPTH)?;
     Ok(())

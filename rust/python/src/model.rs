@@ -171,10 +171,19 @@ impl PyModel {
     fn is_built(&self) -> PyResult<bool> {
         self.lock()?.is_built().py_err()
     }
-    /// Builds the pyramids; `progress(stage, done, total)` is called along the way.
-    #[pyo3(signature = (progress=None))]
-    fn build(&self, py: Python<'_>, progress: Option<Py<PyAny>>) -> PyResult<()> {
+    /// Builds the pyramids; `progress(stage, done, total)` is called along the way. With
+    /// `workers` (`vdtex.distributed`), its passes over the photos run there, `per_task`
+    /// photos a task.
+    #[pyo3(signature = (progress=None, workers=None, per_task=4))]
+    fn build(
+        &self,
+        py: Python<'_>,
+        progress: Option<Py<PyAny>>,
+        workers: Option<Py<PyAny>>,
+        per_task: usize,
+    ) -> PyResult<()> {
         let mut failed: Option<PyErr> = None;
+        let mut remote = workers.map(|object| crate::remote::PyWorkers { object, failed: None });
         let r = py.detach(|| {
             let mut m = self.inner.write().map_err(|_| vdtex_core::Error::Value("model lock poisoned".into()))?;
             let mut cb = |stage: &str, done: usize, total: usize| {
@@ -186,9 +195,12 @@ impl PyModel {
                     });
                 }
             };
-            m.build(&mut cb).map(|_| ())
+            match remote.as_mut() {
+                None => m.build(&mut cb).map(|_| ()),
+                Some(w) => m.build_on(Some((w, per_task)), &mut cb).map(|_| ()),
+            }
         });
-        if let Some(e) = failed {
+        if let Some(e) = failed.or_else(|| remote.and_then(|w| w.failed)) {
             return Err(e);
         }
         r.py_err()

@@ -110,6 +110,30 @@ impl PyView {
         let v = py.detach(move || View::new(&s, &m, cam, image, kind, supersample)).py_err()?;
         Ok(PyView { inner: Arc::new(RwLock::new(v)), mesh })
     }
+    /// A released view made from a worker's summary of it (`view_summary`) and its camera,
+    /// its image coming back from `source()` (errors naming `source_name`).
+    #[staticmethod]
+    #[pyo3(signature = (surface, camera, kind, supersample, summary, source, source_name))]
+    #[allow(clippy::too_many_arguments)]
+    fn from_summary(
+        py: Python<'_>,
+        surface: &PySurface,
+        camera: &PyCamera,
+        kind: &str,
+        supersample: u32,
+        summary: Vec<u8>,
+        source: Py<PyAny>,
+        source_name: String,
+    ) -> PyResult<Self> {
+        let kind = kind_of(kind)?;
+        let summary = vdtex_core::model::remote::summary_from_bytes(&summary).py_err()?;
+        let mesh = py.detach(|| surface.gpu_mesh())?;
+        let source = Arc::new(PySource { read: source, name: source_name }) as Arc<dyn ImageSource>;
+        let v =
+            View::from_summary(summary, camera.inner, kind, supersample, source, surface.inner.clone(), mesh.clone())
+                .py_err()?;
+        Ok(PyView { inner: Arc::new(RwLock::new(v)), mesh })
+    }
     #[getter]
     fn depth(&self) -> PyResult<f64> {
         Ok(self.read()?.depth())

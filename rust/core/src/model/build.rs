@@ -5,6 +5,7 @@
 
 use super::parts::{Cached, Parts};
 use super::reimage::{Changes, Signature};
+use super::remote::Workers;
 use super::{Model, Resolved, read, spacing, write};
 use crate::directions::partition::Rule;
 use crate::error::Result;
@@ -20,6 +21,9 @@ use std::sync::Arc;
 
 /// Build stages reported to a progress callback: (stage, done, total).
 pub type Progress<'a> = &'a mut dyn FnMut(&str, usize, usize);
+
+/// Where a build's passes over the photos run, and how many photos a task takes.
+pub type Remote<'a> = (&'a mut dyn Workers, usize);
 
 impl Model {
     /// Indices of the views whose contributions must be (re)computed: new or re-imaged.
@@ -105,7 +109,7 @@ impl Model {
     /// with `outliers="reject"`, every view's trust map from its neighbours' agreement
     /// ([`outliers::trust`], with the gains). A view whose gain or trust changed is redone by
     /// this build.
-    fn calibrate(&mut self, progress: Progress<'_>) -> Result<()> {
+    fn calibrate(&mut self, progress: Progress<'_>, mut workers: Option<Remote<'_>>) -> Result<()> {
         let (exposure, outliers) = (self.settings.exposure, self.settings.outliers);
         let ids: Vec<u64> = self.views.iter().map(|v| v.id).collect();
         if (exposure == Exposure::Off && outliers == Outliers::Keep)
@@ -118,7 +122,11 @@ impl Model {
             let gains = {
                 let guards: Vec<_> = self.views.iter().map(|mv| read(&mv.view)).collect::<Result<_>>()?;
                 let views: Vec<&View> = guards.iter().map(|g| &**g).collect();
-                exposure::gains(&views, exposure::layer(&views, self.surface.layers()))?
+                let k = exposure::layer(&views, self.surface.layers());
+                match workers.as_mut() {
+                    None => exposure::gains(&views, k)?,
+                    Some((w, per)) => exposure::gains_of(&self.remote_cells(&mut **w, k, *per)?),
+                }
             };
             for (mv, g) in self.views.iter().zip(gains) {
                 write(&mv.view)?.set_gain(g)?;
@@ -129,7 +137,11 @@ impl Model {
             let (rejected, maps) = {
                 let guards: Vec<_> = self.views.iter().map(|mv| read(&mv.view)).collect::<Result<_>>()?;
                 let views: Vec<&View> = guards.iter().map(|g| &**g).collect();
-                let rejected = outliers::trust(&self.surface, &views, outliers::layer(&views, self.surface.layers()))?;
+                let k = outliers::layer(&views, self.surface.layers());
+                let rejected = match workers.as_mut() {
+                    None => outliers::trust(&self.surface, &views, k)?,
+                    Some((w, per)) => outliers::consensus(self.remote_observations(&mut **w, k, *per)?, k),
+                };
                 // The maps of the views that keep their rasters, in parallel; released ones make
                 // theirs when a build restores them.
                 let maps: Vec<Option<Vec<u8>>> = views
@@ -148,10 +160,19 @@ impl Model {
 
     /// Builds (or updates) the pyramids.
     pub fn build(&mut self, progress: Progress<'_>) -> Result<Arc<Pyramid>> {
+        self.build_on(None, progress)
+    }
+
+    /// [`Model::build`], its passes over the photos run by `workers` in groups of a given
+    /// number of photos ([`super::remote`]); then every view must be a released photo.
+    pub fn build_on(&mut self, mut workers: Option<Remote<'_>>, progress: Progress<'_>) -> Result<Arc<Pyramid>> {
         if let Some(p) = self.loaded_pyramid() {
             return Ok(p); // a loaded model is built and has nothing to rebuild from
         }
-        self.calibrate(progress)?;
+        if workers.is_some() {
+            self.check_remote()?;
+        }
+        self.calibrate(progress, workers.as_mut().map(|(w, n)| (&mut **w as &mut dyn Workers, *n)))?;
         // Valid only for a re-image of its view alone (put back where nothing changed).
         let terms = self.reimage.terms.take();
         let surface = self.surface.clone();
@@ -170,7 +191,9 @@ impl Model {
             return Ok(p.clone()); // nothing changed since the last build
         }
         let changes = Changes { stale: &stale, extremes: &extremes, signature: &signature };
-        if let Some(p) = self.reimage(changes, terms)? {
+        // Re-imaging in place is for views that keep their rasters; a build on workers has none.
+        let reimaged = if workers.is_none() { self.reimage(changes, terms)? } else { None };
+        if let Some(p) = reimaged {
             progress("views", total, total);
             progress("done", 1, 1);
             return Ok(p);
@@ -199,7 +222,9 @@ impl Model {
         let mut deferred = Vec::new();
         for &i in stale.iter().filter(|_| !repaintable) {
             let v = read(&self.views[i].view)?;
-            if v.kind() == ViewKind::Both && !v.keeps_raster() {
+            // On workers, dependent-only photos too: no photo is rasterised here.
+            let remote = workers.is_some() && v.kind() == ViewKind::Dependent;
+            if (v.kind() == ViewKind::Both || remote) && !v.keeps_raster() {
                 deferred.push(i);
             }
         }
@@ -211,6 +236,9 @@ impl Model {
         let unseen = self.settings.unseen_color;
         self.pyramid = None;
         self.reimage.slots.clear();
+        // A build on workers makes the coverage pyramid's sums in the same pass (none of its
+        // photos is rasterised here, also not to save it).
+        let mut coverage_sums = None;
         let summed: Vec<IndependentLayer> = if repaintable {
             self.restore_photo_parts()?;
             let ind_parts: Vec<&[IndependentPart]> =
@@ -226,31 +254,40 @@ impl Model {
                     members.push(i);
                 }
             }
-            let guards: Vec<_> = members.iter().map(|&i| read(&self.views[i].view)).collect::<Result<_>>()?;
-            let views: Vec<&View> = guards.iter().map(|g| &**g).collect();
-            let base: Vec<BaseWeights> =
-                views.par_iter().map(|v| BaseWeights::new(&surface, v, self.settings.weighting)).collect();
-            let mut made = Vec::with_capacity(deferred.len());
-            let summed = fill::accumulate_streamed(
-                &views,
-                &base,
-                None,
-                self.lod(),
-                layers,
-                surface.num_base_cells(),
-                |j, v| {
-                    if deferred.contains(&members[j]) {
-                        let parts = self.parts_of(v, true)?;
-                        made.push((self.views[members[j]].id, Cached { generation: v.generation(), parts }));
-                    }
-                    // Per photo: streamed ones are decoded and rasterised again here.
-                    progress("independent", j + 1, members.len());
-                    Ok(())
-                },
-            )?;
-            drop(guards);
-            self.cache.extend(made);
-            summed
+            if let Some((w, per)) = workers.as_mut() {
+                let wants: Vec<bool> = (0..self.views.len()).map(|i| deferred.contains(&i)).collect();
+                let (sums, coverage, made) = self.remote_sums(&mut **w, *per, &wants)?;
+                progress("independent", members.len(), members.len());
+                self.cache.extend(made);
+                coverage_sums = Some(coverage);
+                sums.into_layers()
+            } else {
+                let guards: Vec<_> = members.iter().map(|&i| read(&self.views[i].view)).collect::<Result<_>>()?;
+                let views: Vec<&View> = guards.iter().map(|g| &**g).collect();
+                let base: Vec<BaseWeights> =
+                    views.par_iter().map(|v| BaseWeights::new(&surface, v, self.settings.weighting)).collect();
+                let mut made = Vec::with_capacity(deferred.len());
+                let summed = fill::accumulate_streamed(
+                    &views,
+                    &base,
+                    None,
+                    self.lod(),
+                    layers,
+                    surface.num_base_cells(),
+                    |j, v| {
+                        if deferred.contains(&members[j]) {
+                            let parts = self.parts_of(v, true)?;
+                            made.push((self.views[members[j]].id, Cached { generation: v.generation(), parts }));
+                        }
+                        // Per photo: streamed ones are decoded and rasterised again here.
+                        progress("independent", j + 1, members.len());
+                        Ok(())
+                    },
+                )?;
+                drop(guards);
+                self.cache.extend(made);
+                summed.into_layers()
+            }
         };
         for c in self.cache.values_mut() {
             if let Parts::Streamed(p, _) = &mut c.parts {
@@ -271,6 +308,16 @@ impl Model {
         let dependent_top = self.dependent_top();
         let pyr = Arc::new(Pyramid { hemisphere: n, unseen_color: unseen, independent, dependent, dependent_top });
         self.set_pyramid(Some(pyr.clone()));
+        if let Some(c) = coverage_sums {
+            let coverage = Pyramid {
+                hemisphere: n,
+                unseen_color: unseen,
+                independent: assemble::fill_gaps(&surface, c.into_layers(), false),
+                dependent: Default::default(),
+                dependent_top: surface.layers(),
+            };
+            self.render.preset_coverage(Arc::new(coverage), surface.layers());
+        }
         Ok(pyr)
     }
 

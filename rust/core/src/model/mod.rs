@@ -23,6 +23,7 @@ mod estimate;
 mod layers;
 mod parts;
 mod reimage;
+pub mod remote;
 mod render;
 mod saved;
 pub use build::Progress;

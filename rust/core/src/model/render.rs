@@ -206,7 +206,8 @@ impl Model {
             layers,
             self.surface.num_base_cells(),
             |_, _| Ok(()),
-        )?;
+        )?
+        .into_layers();
         drop(guards);
         let independent = crate::pyramid::assemble::fill_gaps(&self.surface, summed, false);
         let p = Arc::new(Pyramid {

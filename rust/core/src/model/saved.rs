@@ -229,7 +229,7 @@ fn inconsistent(what: &str) -> io::Error {
     io::Error::other(format!("{what}: parallel arrays of different lengths"))
 }
 
-fn write_settings(e: &mut Encoder<'_>, s: &Settings) -> io::Result<()> {
+pub(super) fn write_settings(e: &mut Encoder<'_>, s: &Settings) -> io::Result<()> {
     e.u32(match s.hemisphere {
         HemisphereSize::Auto => 0, // the file's "auto"
         HemisphereSize::Fixed(n) => n,
@@ -274,7 +274,7 @@ fn decode<T: Named>(d: &mut Decoder<'_>, since: u32) -> Result<T> {
     }
 }
 
-fn read_settings(d: &mut Decoder<'_>) -> Result<Settings> {
+pub(super) fn read_settings(d: &mut Decoder<'_>) -> Result<Settings> {
     let hemisphere = d.u32("hemisphere")?;
     let supersample = d.u32("supersample")?;
     let unseen = d.slice::<f32>(3, "unseen colour")?;
@@ -321,7 +321,7 @@ fn read_settings(d: &mut Decoder<'_>) -> Result<Settings> {
     Ok(s)
 }
 
-fn write_mesh(e: &mut Encoder<'_>, surface: &Surface) -> io::Result<()> {
+pub(super) fn write_mesh(e: &mut Encoder<'_>, surface: &Surface) -> io::Result<()> {
     let (mesh, report) = (surface.input_mesh(), surface.report());
     e.u32(surface.layers())?;
     e.u64(report.zero_area_faces as u64)?;
@@ -331,7 +331,7 @@ fn write_mesh(e: &mut Encoder<'_>, surface: &Surface) -> io::Result<()> {
     e.vec(&mesh.face_indices)
 }
 
-fn read_mesh(d: &mut Decoder<'_>) -> Result<Surface> {
+pub(super) fn read_mesh(d: &mut Decoder<'_>) -> Result<Surface> {
     let layers = d.u32("layers")?;
     let zero_area_faces = d.u64("mesh report")? as usize;
     let non_manifold_edges = d.u64("mesh report")? as usize;

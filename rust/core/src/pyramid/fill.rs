@@ -3,6 +3,7 @@
 //! to the hemisphere arrays of the dependent one ([`super::splat`]). Beyond the report, a view's
 //! cells can also be weighted by how well it sees them ([`Weighting::Footprint`]).
 
+use super::partial::{Partial, PartialLayer};
 use super::{Cursor, Entries, IndependentLayer, concat_owned, provenance};
 use crate::error::Result;
 use crate::geometry::lod::Lod;
@@ -192,7 +193,7 @@ pub fn dependent_parts(surface: &Surface, view: &View, bias: f64, cap: u32) -> R
         .collect())
 }
 
-/// The independent view cells of every layer from photos that keep no parts: one view at a
+/// The independent sums of every layer from photos that keep no parts: one view at a
 /// time, its entries at its layers added (one pass over its cache, [`add_into`]), in view order,
 /// into a dense buffer per layer over the cells of the layer-0 cells the views see. The peak
 /// holds those buffers, however many photos there are; the sums are f32, deterministic (view
@@ -208,53 +209,76 @@ pub fn accumulate_streamed(
     layers: u32,
     num_base: usize,
     mut visit: impl FnMut(usize, &View) -> Result<()>,
-) -> Result<Vec<IndependentLayer>> {
-    const UNSEEN: u32 = u32::MAX;
-    let mut slot = vec![UNSEEN; num_base];
-    for v in views {
-        for c in v.base_cells() {
-            slot[c as usize] = 0;
-        }
-    }
-    let mut seen: Vec<u32> = Vec::new();
-    for (c, s) in slot.iter_mut().enumerate() {
-        if *s != UNSEEN {
-            *s = seen.len() as u32;
-            seen.push(c as u32);
-        }
-    }
-    let shares: Vec<Vec<(u32, f32)>> = views.iter().map(|v| independent_shares(v, lod)).collect();
-    // One dense buffer per layer some view fills, made when first needed.
-    let mut bufs: Vec<Vec<[f32; 4]>> = (0..=layers).map(|_| Vec::new()).collect();
+) -> Result<Partial> {
+    let mut sums = StreamedSums::new(views, layers, num_base);
     // Released views are rasterised again one at a time (the next beside this one's sums).
     crate::view::for_each_restored(views, |i, v| {
         visit(i, v)?;
-        let s: Vec<(u32, f32)> = shares[i].iter().copied().filter(|p| p.0 <= layers).collect();
-        for &(k, _) in &s {
-            if bufs[k as usize].is_empty() {
-                bufs[k as usize] = vec![[0.0; 4]; seen.len() << (2 * k)];
+        sums.add(v, &independent_shares(v, lod), &base[i], paint.map(|p| p[i]))
+    })?;
+    Ok(sums.finish())
+}
+
+/// The dense sums of [`accumulate_streamed`], a view at a time.
+pub struct StreamedSums {
+    /// Per layer-0 cell, its place among the seen ones (`u32::MAX`: unseen).
+    slot: Vec<u32>,
+    seen: Vec<u32>,
+    /// One dense buffer per layer some view fills, made when first needed.
+    bufs: Vec<Vec<[f32; 4]>>,
+    layers: u32,
+}
+
+impl StreamedSums {
+    /// Sums over the cells the `views` see, of layers 0..=`layers`.
+    pub fn new(views: &[&View], layers: u32, num_base: usize) -> StreamedSums {
+        const UNSEEN: u32 = u32::MAX;
+        let mut slot = vec![UNSEEN; num_base];
+        for v in views {
+            for c in v.base_cells() {
+                slot[c as usize] = 0;
             }
         }
-        add_into(v, &s, &base[i], paint.map(|p| p[i]), &slot, &mut bufs)
-    })?;
-    let mut out = Vec::with_capacity(layers as usize + 1);
-    for (k, buf) in bufs.into_iter().enumerate() {
-        let per = 1usize << (2 * k);
-        let mut layer = IndependentLayer::default();
-        for (j, cells) in buf.chunks(per).enumerate() {
-            let first = (seen[j] as u64) << (2 * k);
-            for (local, s) in cells.iter().enumerate() {
-                if s[3] > 0.0 {
-                    layer.keys.push(first + local as u64);
-                    layer.rgb.push([s[0] / s[3], s[1] / s[3], s[2] / s[3]]);
-                    layer.weight.push(s[3]);
+        let mut seen: Vec<u32> = Vec::new();
+        for (c, s) in slot.iter_mut().enumerate() {
+            if *s != UNSEEN {
+                *s = seen.len() as u32;
+                seen.push(c as u32);
+            }
+        }
+        StreamedSums { slot, seen, bufs: (0..=layers).map(|_| Vec::new()).collect(), layers }
+    }
+
+    /// Adds a view (one of those it was made for, with its raster) at its `shares`.
+    pub fn add(&mut self, v: &View, shares: &[(u32, f32)], base: &BaseWeights, paint: Option<[f32; 3]>) -> Result<()> {
+        let s: Vec<(u32, f32)> = shares.iter().copied().filter(|p| p.0 <= self.layers).collect();
+        for &(k, _) in &s {
+            if self.bufs[k as usize].is_empty() {
+                self.bufs[k as usize] = vec![[0.0; 4]; self.seen.len() << (2 * k)];
+            }
+        }
+        add_into(v, &s, base, paint, &self.slot, &mut self.bufs)
+    }
+
+    /// The sums of the cells some view reached.
+    pub fn finish(self) -> Partial {
+        let mut out = Partial { layers: Vec::with_capacity(self.layers as usize + 1) };
+        for (k, buf) in self.bufs.into_iter().enumerate() {
+            let per = 1usize << (2 * k);
+            let mut layer = PartialLayer::default();
+            for (j, cells) in buf.chunks(per).enumerate() {
+                let first = (self.seen[j] as u64) << (2 * k);
+                for (local, s) in cells.iter().enumerate() {
+                    if s[3] > 0.0 {
+                        layer.keys.push(first + local as u64);
+                        layer.sums.push(*s);
+                    }
                 }
             }
+            out.layers.push(layer);
         }
-        layer.provenance = vec![provenance::VIEW; layer.keys.len()];
-        out.push(layer);
+        out
     }
-    Ok(out)
 }
 
 /// Adds a view's entries at its `shares` (layer, weight × base weight) into the dense buffers of

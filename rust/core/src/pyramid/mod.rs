@@ -14,6 +14,7 @@ pub mod fill;
 pub mod filter;
 pub mod flood;
 pub mod missed;
+pub mod partial;
 pub mod reimage;
 pub mod splat;
 pub mod upsample;

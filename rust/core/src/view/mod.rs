@@ -14,8 +14,10 @@ use rayon::prelude::*;
 
 mod sort;
 mod stream;
+mod summary;
 pub mod trust;
 pub use stream::{ImageSource, Restored, fingerprint, for_each_restored, map_restored};
+pub use summary::Summary;
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum ViewKind {
@@ -327,6 +329,11 @@ impl View {
             self.generation += 1;
         }
         Ok(())
+    }
+
+    /// The cells its trust map comes from ([`View::set_rejected`]).
+    pub fn rejected(&self) -> Option<&trust::Rejected> {
+        self.rejected.as_ref()
     }
 
     /// The share of the pixels it sees that count less than fully ([`View::set_rejected`]); a

@@ -43,15 +43,15 @@ impl ImageSource for Image {
 
 /// What a released view keeps in place of its raster.
 pub(super) struct Released {
-    source: Arc<dyn ImageSource>,
-    surface: Arc<Surface>,
-    mesh: Arc<GpuMesh>,
+    pub(super) source: Arc<dyn ImageSource>,
+    pub(super) surface: Arc<Surface>,
+    pub(super) mesh: Arc<GpuMesh>,
     /// Of the image's pixels: a source that gives other pixels is refused.
-    fingerprint: u64,
-    num_samples: usize,
+    pub(super) fingerprint: u64,
+    pub(super) num_samples: usize,
     /// The layer-0 cells seen, ascending, and how many cells of each layer 0..=L are seen.
-    base_cells: Vec<u32>,
-    cells_at: Vec<usize>,
+    pub(super) base_cells: Vec<u32>,
+    pub(super) cells_at: Vec<usize>,
 }
 
 /// A view with its raster: the view itself when it keeps it, else made again for the caller.
@@ -99,6 +99,11 @@ impl View {
         }));
         self.samples = Vec::new();
         self.hits = Vec::new();
+    }
+
+    /// The uploaded surface a released view is rasterised again with.
+    pub fn released_mesh(&self) -> Option<Arc<GpuMesh>> {
+        self.released.as_ref().map(|r| r.mesh.clone())
     }
 
     /// The view with its raster: itself, or for a released view its image from its source,
