@@ -9,8 +9,9 @@ passes to the cluster's workers, :data:`PER_TASK` photos a task:
   it sees, a fingerprint of its pixels); the client keeps the photos as released views;
 * ``exposure="auto"`` and ``outliers="reject"``: each photo's cells at a coarse layer, from which
   the client computes the gains and the rejected cells;
-* the sums: each task's photos summed into sparse per-cell sums, added in a tree of tasks on the
-  workers; the client fills the pyramid from the total and splats the photos' dependent lists.
+* the sums: each task's photos summed into sparse per-cell sums, cut into shards by layer-0 cell
+  (about 64 MB each) and added shard by shard in trees of tasks on the workers; the client joins
+  the shards' totals, fills the pyramid's gaps and splats the photos' dependent lists.
 
 Workers read the photos from the paths in the records (they must reach them); no pixel passes
 through the client. Each worker process makes its own wgpu device. A worker that dies is replaced
@@ -88,6 +89,10 @@ def _add(token: str, data: bytes, a: bytes, b: bytes) -> bytes:
 
 def _part(answer: list[bytes], i: int) -> bytes:
     return answer[i]
+
+
+def _sizes(answer: list[bytes]) -> list[int]:
+    return [len(a) for a in answer]
 
 
 class _Cluster:
@@ -174,7 +179,8 @@ class Workers:
         self.cluster = _Cluster(client, surface)
         self.groups = [list(records[i : i + per_task]) for i in range(0, len(records), per_task)]
         self.progress = progress
-        #: Bytes of the last pass: (sent to workers, received back), for benches.
+        #: Per pass, bytes (sent to the workers, received back): "sums" counts the dependent lists
+        #: back, "sums totals" the groups' sums sent into the trees and the totals back.
         self.sent: dict[str, tuple[int, int]] = {}
 
     def _pass(self, stage: str, requests: list[bytes]) -> list[list[bytes]]:
@@ -188,7 +194,7 @@ class Workers:
     def map(self, stage: str, requests: list[bytes]) -> list[bytes]:
         return [a[0] for a in self._pass(stage, requests)]
 
-    def sums(self, requests: list[bytes]) -> tuple[bytes, list[bytes]]:
+    def sums(self, requests: list[bytes], shards: int) -> tuple[list[bytes], list[bytes]]:
         from distributed import as_completed
 
         c = self.cluster
@@ -198,15 +204,21 @@ class Workers:
             c.client.submit(_answer, c.token, c.data, r, g, pure=False, retries=0)
             for r, g in zip(requests, self.groups)
         ]
-        lists = [c.client.submit(_part, t, 1, pure=False) for t in tasks]
-        # The sums added in a binary tree whose shape the groups' order fixes.
-        level = [c.client.submit(_part, t, 0, pure=False) for t in tasks]
-        while len(level) > 1:
-            pairs = [
-                c.client.submit(_add, c.token, c.data, level[i], level[i + 1], pure=False)
-                for i in range(0, len(level) - 1, 2)
-            ]
-            level = pairs + level[len(level) - len(level) % 2 :]
+        lists = [c.client.submit(_part, t, shards, pure=False) for t in tasks]
+        # What each group sends into the trees (bytes), told back without its data.
+        sizes_in = [c.client.submit(_sizes, t, pure=False) for t in tasks]
+        # Per shard (a range of layer-0 cells), the groups' sums added in a binary tree whose
+        # shape the groups' order fixes: shards add in parallel, each addition holds one shard.
+        totals = []
+        for s in range(shards):
+            level = [c.client.submit(_part, t, s, pure=False) for t in tasks]
+            while len(level) > 1:
+                pairs = [
+                    c.client.submit(_add, c.token, c.data, level[i], level[i + 1], pure=False)
+                    for i in range(0, len(level) - 1, 2)
+                ]
+                level = pairs + level[len(level) - len(level) % 2 :]
+            totals.append(level[0])
         sizes = {t.key: len(g) for t, g in zip(tasks, self.groups)}
         total, done = sum(sizes.values()), 0
         if self.progress:
@@ -217,7 +229,11 @@ class Workers:
             done += sizes[f.key]
             if self.progress:
                 self.progress("independent", done, total)
-        total_sums = c.client.gather(level[0]) if level else b""
+        # Each shard's total comes to the client as it is ready, one at a time.
+        out_totals = [c.client.gather(t) for t in totals]
+        del totals
         out = list(c.client.gather(lists))
-        self.sent["sums"] = (sum(len(r) for r in requests), len(total_sums) + sum(len(p) for p in out))
-        return total_sums, out
+        tree = sum(sum(x[:-1]) for x in c.client.gather(sizes_in))
+        self.sent["sums"] = (sum(len(r) for r in requests), sum(map(len, out)))
+        self.sent["sums totals"] = (tree, sum(map(len, out_totals)))
+        return out_totals, out

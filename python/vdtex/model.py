@@ -131,7 +131,8 @@ class Model:
         # The photo of each view added by add_records: a build on a cluster reads it there.
         self._records: dict[int, ViewRecord] = {}
         #: Of the last build on a cluster, per pass, the bytes sent to the workers and received
-        #: back (:mod:`vdtex.distributed`); empty otherwise.
+        #: back (:mod:`vdtex.distributed`; of "sums totals": the groups' sums the workers add in
+        #: their trees, and the totals the client receives); empty otherwise.
         self.last_transfer: dict[str, tuple[int, int]] = {}
         self._extremes: dict[int, Literal["auto", "nearest"] | npt.NDArray[np.float64] | None] = {}
         self._ids: dict[int, int] = {}  # (Model.load sets this state without __init__: keep it in step)

@@ -7,12 +7,12 @@ use crate::view::{PySource, PyView};
 use pyo3::prelude::*;
 use pyo3::types::PyBytes;
 use std::sync::Arc;
-use vdtex_core::model::remote::{self, Stage, Workers};
+use vdtex_core::model::remote::{self, Answers, Stage, Workers};
 use vdtex_core::names::Named;
 use vdtex_core::view::ImageSource;
 
 /// The core's [`Workers`] as a Python object with `map(stage, requests) -> list[bytes]` and
-/// `sums(requests) -> (bytes, list[bytes])`. A Python error is kept (the build fails with a
+/// `sums(requests, shards) -> (list[bytes], list[bytes])`. A Python error is kept (the build fails with a
 /// placeholder) and raised as it was once the build returns.
 pub struct PyWorkers {
     pub object: Py<PyAny>,
@@ -37,8 +37,8 @@ impl Workers for PyWorkers {
     fn map(&mut self, stage: Stage, requests: Vec<Vec<u8>>) -> vdtex_core::Result<Vec<Vec<u8>>> {
         self.call(|py, w| w.call_method1("map", (stage.as_str(), bytes_list(requests, py)))?.extract())
     }
-    fn sums(&mut self, requests: Vec<Vec<u8>>) -> vdtex_core::Result<(Vec<u8>, Vec<Vec<u8>>)> {
-        self.call(|py, w| w.call_method1("sums", (bytes_list(requests, py),))?.extract())
+    fn sums(&mut self, requests: Vec<Vec<u8>>, shards: usize) -> vdtex_core::Result<Answers> {
+        self.call(|py, w| w.call_method1("sums", (bytes_list(requests, py), shards))?.extract())
     }
 }
 

@@ -33,6 +33,9 @@ type GroupSums = (Partial, Partial, Vec<Option<Vec<DependentPart>>>);
 /// The photos' sums, added, and the dependent lists made, as the model caches them.
 type RemoteSums = (Partial, Partial, Vec<(u64, Cached)>);
 
+/// The shards' totals and each group's dependent lists, as messages.
+pub type Answers = (Vec<Vec<u8>>, Vec<Vec<u8>>);
+
 /// A pass over the photos that workers run.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Stage {
@@ -51,12 +54,32 @@ impl Named for Stage {
 }
 
 /// Where a build's passes run: `map` answers each request (one group of photos) with the worker's
-/// [`answer`], in order; `sums` answers [`Stage::Sums`] requests with their sums added (a tree
-/// of [`add_sums`], its shape fixed by the groups' order) and each group's dependent lists.
-/// `done(photos)` reports progress as groups finish.
+/// [`answer`], in order. `sums` answers [`Stage::Sums`] requests, each answered with `shards`
+/// shards of sums and then the group's dependent lists, with each shard's sums over the groups
+/// added (a tree of [`add_sums`] per shard, its shape fixed by the groups' order), and each
+/// group's dependent lists.
 pub trait Workers {
     fn map(&mut self, stage: Stage, requests: Vec<Vec<u8>>) -> Result<Vec<Vec<u8>>>;
-    fn sums(&mut self, requests: Vec<Vec<u8>>) -> Result<(Vec<u8>, Vec<Vec<u8>>)>;
+    fn sums(&mut self, requests: Vec<Vec<u8>>, shards: usize) -> Result<Answers>;
+}
+
+/// Bytes of sums a shard holds at most (about): the tree's additions then hold a few of them, and
+/// workers add the shards of a large pyramid in parallel.
+const SHARD_BYTES: u64 = 64 << 20;
+/// The most shards.
+const MAX_SHARDS: u64 = 64;
+
+/// The shards of a surface's sums: its cells at every layer, independent and coverage sums, 24
+/// bytes each, in pieces of [`SHARD_BYTES`].
+pub fn shards(surface: &Surface) -> usize {
+    let cells: u64 = (0..=surface.layers()).map(|k| surface.num_cells(k)).sum();
+    (cells * 48).div_ceil(SHARD_BYTES).clamp(1, MAX_SHARDS.min(surface.num_base_cells() as u64)) as usize
+}
+
+/// The first layer-0 cell of each of `n` shards.
+fn shard_starts(surface: &Surface, n: usize) -> Vec<u32> {
+    let base = surface.num_base_cells() as u64;
+    (0..n as u64).map(|i| (i * base / n as u64) as u32).collect()
 }
 
 /// What error messages call a message that does not decode.
@@ -178,7 +201,8 @@ fn read_parts(d: &mut Decoder<'_>, surface: &Surface) -> Result<Vec<DependentPar
         .collect()
 }
 
-/// A request: the stage, its layer, the settings and the group's photos.
+/// A request: the stage, its layer (of [`Stage::Sums`]: the shards), the settings and the
+/// group's photos.
 fn request(stage: Stage, k: u32, settings: &Settings, photos: &[Photo]) -> Vec<u8> {
     encoded(|e| {
         e.u8(Stage::NAMES.iter().position(|(_, s)| *s == stage).unwrap_or(0) as u8)?;
@@ -190,8 +214,8 @@ fn request(stage: Stage, k: u32, settings: &Settings, photos: &[Photo]) -> Vec<u
 }
 
 /// The worker's side: the answer to `request`, each of its photos' image coming from
-/// `sources` (in the request's order). [`Stage::Sums`] answers with two messages, the sums and
-/// the dependent lists; the others with one.
+/// `sources` (in the request's order). [`Stage::Sums`] answers with a message per shard of sums
+/// and one of the dependent lists; the others with one.
 pub fn answer(
     surface: &Arc<Surface>,
     mesh: &Arc<GpuMesh>,
@@ -212,7 +236,8 @@ pub fn answer(
     if sources.len() != photos.len() {
         return Err(Error::Value(format!("a request of {} photos came with {} sources", photos.len(), sources.len())));
     }
-    if k > surface.layers() {
+    let shards = (k as usize).clamp(1, surface.num_base_cells().max(1));
+    if stage != Stage::Sums && k > surface.layers() {
         return Err(Error::Value(format!("a request for layer {k} of a surface of {} layers", surface.layers())));
     }
     let mut views = Vec::with_capacity(photos.len());
@@ -249,18 +274,25 @@ pub fn answer(
             let wants: Vec<bool> = photos.iter().map(|p| p.parts).collect();
             let paint: Vec<[f32; 3]> = photos.iter().map(|p| p.coverage).collect();
             let (sums, coverage, parts) = group_sums(surface.clone(), settings, views, &wants, &paint)?;
-            vec![
-                encoded(|e| {
-                    sums.write(e)?;
-                    coverage.write(e)
-                }),
-                encoded(|e| {
-                    parts.iter().try_for_each(|p| {
-                        e.u8(p.is_some() as u8)?;
-                        p.as_deref().map_or(Ok(()), |p| write_parts(e, p))
+            let starts = shard_starts(surface, shards);
+            let mut out: Vec<Vec<u8>> = sums
+                .split(&starts)
+                .into_iter()
+                .zip(coverage.split(&starts))
+                .map(|(s, c)| {
+                    encoded(|e| {
+                        s.write(e)?;
+                        c.write(e)
                     })
-                }),
-            ]
+                })
+                .collect();
+            out.push(encoded(|e| {
+                parts.iter().try_for_each(|p| {
+                    e.u8(p.is_some() as u8)?;
+                    p.as_deref().map_or(Ok(()), |p| write_parts(e, p))
+                })
+            }));
+            out
         }
     })
 }
@@ -403,9 +435,19 @@ impl Model {
     /// The photos' independent and coverage sums, added, and the dependent lists of those at
     /// `parts` (made with their cached generation), from the workers.
     pub(super) fn remote_sums(&self, w: &mut dyn Workers, per_task: usize, parts: &[bool]) -> Result<RemoteSums> {
-        let (sums, lists) = w.sums(self.requests(Stage::Sums, 0, per_task, parts)?)?;
-        let (sums, coverage) =
-            decoded(&sums, |d| Ok((Partial::read(d, &self.surface)?, Partial::read(d, &self.surface)?)))?;
+        let n = shards(&self.surface);
+        let (totals, lists) = w.sums(self.requests(Stage::Sums, n as u32, per_task, parts)?, n)?;
+        if totals.len() != n {
+            return Err(Error::Value(format!("the workers answered {} shards of sums, not {n}", totals.len())));
+        }
+        let (mut sums, mut coverage) = (Vec::with_capacity(n), Vec::with_capacity(n));
+        for t in &totals {
+            let (s, c) = decoded(t, |d| Ok((Partial::read(d, &self.surface)?, Partial::read(d, &self.surface)?)))?;
+            sums.push(s);
+            coverage.push(c);
+        }
+        drop(totals);
+        let (sums, coverage) = (Partial::join(sums), Partial::join(coverage));
         let mut made = Vec::new();
         let mut i = 0;
         for (a, g) in lists.iter().zip(self.views.chunks(per_task.max(1))) {

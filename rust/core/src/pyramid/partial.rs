@@ -49,6 +49,36 @@ impl Partial {
             .collect()
     }
 
+    /// The sums in `starts.len()` shards by layer-0 cell: shard i holds the cells of the layer-0
+    /// cells from `starts[i]` to the next start (ascending, the first 0).
+    pub fn split(&self, starts: &[u32]) -> Vec<Partial> {
+        let mut out: Vec<Partial> = starts.iter().map(|_| Partial { layers: Vec::new() }).collect();
+        for (k, l) in self.layers.iter().enumerate() {
+            let cut = |i: usize| match starts.get(i) {
+                Some(&b) => l.keys.partition_point(|&key| key >> (2 * k) < b as u64),
+                None => l.keys.len(),
+            };
+            for (i, shard) in out.iter_mut().enumerate() {
+                let (a, b) = (cut(i), cut(i + 1));
+                shard.layers.push(PartialLayer { keys: l.keys[a..b].to_vec(), sums: l.sums[a..b].to_vec() });
+            }
+        }
+        out
+    }
+
+    /// Shards of [`Partial::split`], in order, joined again.
+    pub fn join(shards: Vec<Partial>) -> Partial {
+        let n = shards.iter().map(|s| s.layers.len()).max().unwrap_or(0);
+        let mut layers: Vec<PartialLayer> = (0..n).map(|_| PartialLayer::default()).collect();
+        for s in shards {
+            for (k, l) in s.layers.into_iter().enumerate() {
+                layers[k].keys.extend(l.keys);
+                layers[k].sums.extend(l.sums);
+            }
+        }
+        Partial { layers }
+    }
+
     /// Bytes it holds (and about what it takes on the wire).
     pub fn bytes(&self) -> usize {
         self.layers.iter().map(|l| l.keys.len() * 24).sum()
@@ -133,6 +163,11 @@ mod tests {
         assert_eq!(c.layers[0].sums[2], [1.0, 2.0, 0.0, 3.0]);
         assert_eq!(c.layers[1].keys, vec![9]);
         assert_eq!(Partial::add(&b, &a), c);
+        let shards = c.split(&[0, 3, 9]);
+        assert_eq!(shards[0].layers[0].keys, vec![1, 2]);
+        assert_eq!(shards[1].layers[0].keys, vec![4]);
+        assert!(shards[2].layers[0].keys.is_empty() && shards[2].layers[1].keys == vec![9]);
+        assert_eq!(Partial::join(shards), c);
         let l = c.into_layers();
         assert_eq!(l[0].rgb[2], [1.0 / 3.0, 2.0 / 3.0, 0.0]);
         assert_eq!(l[0].weight, vec![1.0, 2.0, 3.0]);
