@@ -155,18 +155,20 @@ mod tests {
         let b = Partial {
             layers: vec![
                 PartialLayer { keys: vec![2, 4], sums: vec![[0.0, 2.0, 0.0, 2.0]; 2] },
-                PartialLayer { keys: vec![9], sums: vec![[3.0, 3.0, 3.0, 3.0]] },
+                PartialLayer { keys: vec![40], sums: vec![[3.0, 3.0, 3.0, 3.0]] },
             ],
         };
         let c = Partial::add(&a, &b);
         assert_eq!(c.layers[0].keys, vec![1, 2, 4]);
         assert_eq!(c.layers[0].sums[2], [1.0, 2.0, 0.0, 3.0]);
-        assert_eq!(c.layers[1].keys, vec![9]);
+        assert_eq!(c.layers[1].keys, vec![40]);
         assert_eq!(Partial::add(&b, &a), c);
         let shards = c.split(&[0, 3, 9]);
         assert_eq!(shards[0].layers[0].keys, vec![1, 2]);
         assert_eq!(shards[1].layers[0].keys, vec![4]);
-        assert!(shards[2].layers[0].keys.is_empty() && shards[2].layers[1].keys == vec![9]);
+        // Layer 1's key 40 lies in layer-0 cell 10: the last shard.
+        assert!(shards[2].layers[0].keys.is_empty() && shards[2].layers[1].keys == vec![40]);
+        assert!(shards[0].layers[1].keys.is_empty());
         assert_eq!(Partial::join(shards), c);
         let l = c.into_layers();
         assert_eq!(l[0].rgb[2], [1.0 / 3.0, 2.0 / 3.0, 0.0]);
