@@ -101,3 +101,24 @@ def test_resized_scales_the_intrinsics_so_pixels_see_the_same_points() -> None:
     for bad in ((0, 10), (10, 2**21), (1.5, 10)):
         with pytest.raises(vdtex.InputError, match=r"size must be two integers in 1\.\.="):
             cam.resized(bad)  # type: ignore[arg-type]
+
+
+def test_a_camera_pickles_and_takes_arrays_that_are_not_aligned() -> None:
+    """Records travel to a cluster's workers pickled, and unpickled (or np.frombuffer) arrays may
+    sit at odd addresses: the camera copies them into aligned ones rather than reading them so."""
+    import pickle
+
+    cam = vdtex.Camera.look_at((0.3, 0.2, 3.0), size=(64, 48))
+    back = pickle.loads(pickle.dumps(cam, protocol=5))
+    np.testing.assert_array_equal(back.K, cam.K)
+    np.testing.assert_array_equal(back.R, cam.R)
+    np.testing.assert_array_equal(back.t, cam.t)
+    assert back.size == cam.size
+    raw = bytearray(1 + 8 * 9)
+    k = np.frombuffer(raw, np.float64, count=9, offset=1).reshape(3, 3)
+    assert not k.flags.aligned
+    k_w = k.copy()
+    k_w[:] = cam.K
+    raw[1:] = k_w.tobytes()
+    odd = vdtex.Camera(k, cam.R, cam.t, size=cam.size)
+    np.testing.assert_array_equal(odd.K, cam.K)

@@ -15,6 +15,7 @@ import numpy as np
 import numpy.typing as npt
 
 from . import _vdtex
+from .arrays import core_array
 from .errors import CameraError, InputError
 
 ArrayF = npt.NDArray[np.float64]
@@ -56,7 +57,7 @@ class Camera:
     __slots__ = ("_inner",)
 
     def __init__(self, K: npt.ArrayLike, R: npt.ArrayLike, t: npt.ArrayLike, *, size: Sequence[int]) -> None:
-        k, r, tt = (np.ascontiguousarray(a, np.float64) for a in (K, R, t))
+        k, r, tt = (core_array(a, np.float64) for a in (K, R, t))
         if k.shape != (3, 3):
             raise InputError(f"K must have shape (3, 3), got {k.shape}")
         if r.shape != (3, 3):
@@ -67,7 +68,7 @@ class Camera:
 
     def __reduce__(self) -> tuple[Any, tuple[Any, ...]]:
         # Records travel to a cluster's workers (vdtex.distributed).
-        return (_camera, (self.K, self.R, self.t, self.size))
+        return (_camera, (self.K.tolist(), self.R.tolist(), self.t.tolist(), self.size))
 
     @classmethod
     def _wrap(cls, inner: _vdtex.Camera) -> Camera:
@@ -172,7 +173,7 @@ class Camera:
         depth : (n,) float64
             Camera-space z (positive in front of the camera).
         """
-        p = np.ascontiguousarray(points, np.float64)
+        p = core_array(points, np.float64)
         if p.ndim != 2 or p.shape[1] != 3:
             raise InputError(f"points must have shape (n, 3), got {p.shape}")
         return self._inner.project(p)

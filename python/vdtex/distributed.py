@@ -115,20 +115,28 @@ class _Cluster:
     ) -> list[Any]:
         """``func(token, surface, *args[i])`` for each group, as tasks, in order; ``progress``
         counts the groups' photos as their tasks finish."""
+        futures = [self.client.submit(func, self.token, self.data, *a, pure=False, retries=0) for a in args]
+        self.watch(futures, groups, stage, progress)
+        return list(self.client.gather(futures))
+
+    @staticmethod
+    def watch(
+        futures: Sequence[Any], groups: Sequence[Sequence[Any]], stage: str, progress: ProgressCallback | None
+    ) -> None:
+        """Tells ``progress`` the photos of each group whose task has finished, until all have or
+        one failed (gathering it then raises its error)."""
         from distributed import as_completed
 
-        futures = [self.client.submit(func, self.token, self.data, *a, pure=False, retries=0) for a in args]
         sizes = {f.key: len(g) for f, g in zip(futures, groups)}
         total, done = sum(sizes.values()), 0
         if progress:
             progress(stage, 0, total)
         for f in as_completed(futures):  # type: ignore[no-untyped-call]
             if f.status == "error":
-                break  # gather raises its exception
+                return
             done += sizes[f.key]
             if progress:
                 progress(stage, done, total)
-        return list(self.client.gather(futures))
 
 
 def summaries(
@@ -195,8 +203,6 @@ class Workers:
         return [a[0] for a in self._pass(stage, requests)]
 
     def sums(self, requests: list[bytes], shards: int) -> tuple[list[bytes], list[bytes]]:
-        from distributed import as_completed
-
         c = self.cluster
         if len(requests) != len(self.groups):
             raise InputError(f"{len(requests)} requests for {len(self.groups)} groups of photos")
@@ -219,16 +225,9 @@ class Workers:
                 ]
                 level = pairs + level[len(level) - len(level) % 2 :]
             totals.append(level[0])
-        sizes = {t.key: len(g) for t, g in zip(tasks, self.groups)}
-        total, done = sum(sizes.values()), 0
-        if self.progress:
-            self.progress("independent", 0, total)
-        for f in as_completed(tasks):  # type: ignore[no-untyped-call]
-            if f.status == "error":
-                break
-            done += sizes[f.key]
-            if self.progress:
-                self.progress("independent", done, total)
+        c.watch(tasks, self.groups, "independent", self.progress)
+        # A group's whole answer is dropped from its worker once its shards went into the trees.
+        del tasks
         # Each shard's total comes to the client as it is ready, one at a time.
         out_totals = [c.client.gather(t) for t in totals]
         del totals

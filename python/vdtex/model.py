@@ -34,6 +34,7 @@ import numpy as np
 import numpy.typing as npt
 
 from . import _vdtex, distributed
+from .arrays import core_array
 from .blend import BlendPoint, blend_point
 from .camera import MAX_SIZE, Camera
 from .distributed import PER_TASK
@@ -211,9 +212,9 @@ class Model:
             itemsize = 1 if np.asarray(image).dtype == np.uint8 else 4
             self._inner.check_view_memory(int(shape[1]), int(shape[0]), 4 * itemsize)
         if extreme_points is not None and not isinstance(extreme_points, str):
-            extreme_points = np.ascontiguousarray(extreme_points, np.float64)
+            extreme_points = core_array(extreme_points, np.float64)
         if not isinstance(fade, str):
-            fade = np.ascontiguousarray(fade, np.float32)
+            fade = core_array(fade, np.float32)
         view = View(self.surface, image, camera, kind=kind, mask=mask, supersample=int(self._settings.supersample))
         if view.num_samples == 0:
             pos = ", ".join(f"{x + 0.0:.4g}" for x in camera.position)  # + 0.0: no "-0"
@@ -831,7 +832,7 @@ def _vertices(vertices: npt.ArrayLike | None) -> npt.NDArray[np.float32] | None:
     if vertices is None:
         return None
     try:
-        v = np.ascontiguousarray(vertices, dtype=np.float32)
+        v = core_array(vertices, np.float32)
     except (TypeError, ValueError) as e:
         raise InputError(f"vertices must be an array of numbers of shape (num_input_vertices, 3) ({e})") from None
     if v.ndim != 2 or v.shape[1] != 3:

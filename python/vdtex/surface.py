@@ -16,6 +16,7 @@ import numpy as np
 import numpy.typing as npt
 
 from . import _vdtex
+from .arrays import core_array
 from .errors import InputError, InputTypeError, MeshError, MeshWarning, integer
 
 F32 = npt.NDArray[np.float32]
@@ -87,7 +88,7 @@ class Surface:
                 raise InputTypeError("Surface(vertices, faces): pass faces, or a mesh object with .vertices and .faces")
             source = f"{type(vertices).__name__} mesh"
             vertices, faces = vertices.vertices, vertices.faces
-        v = np.ascontiguousarray(vertices, np.float64)
+        v = core_array(vertices, np.float64)
         if v.ndim != 2 or v.shape[1] != 3:
             raise InputError(f"vertices must have shape (n, 3), got {v.shape}")
         off, idx = _polygons(faces, source)
@@ -193,14 +194,14 @@ class Surface:
         points, normals, tangents : (n, 3) float32
             Tangent is ∂P/∂u made orthogonal to the normal.
         """
-        c = np.ascontiguousarray(cells, np.int64).reshape(-1)
+        c = core_array(np.reshape(cells, -1), np.int64)
         q = _uv(uv)
         out = self._inner.evaluate(c, q)
         return out[:, 0], out[:, 1], out[:, 2]
 
     def cell_keys(self, k: int, cells: npt.ArrayLike, uv: npt.ArrayLike) -> I64:
         """(n,) int64 layer-k keys of the points (cell, u, v); u = 1 and v = 1 belong to the last cell."""
-        c = np.ascontiguousarray(cells, np.int64).reshape(-1)
+        c = core_array(np.reshape(cells, -1), np.int64)
         return self._inner.cell_keys(k, c, _uv(uv))
 
     def __repr__(self) -> str:
@@ -209,7 +210,7 @@ class Surface:
 
 def _uv(uv: npt.ArrayLike) -> npt.NDArray[np.float32]:
     """(n, 2) float32 parameters; finite, since a NaN cannot be clamped into [0, 1]²."""
-    q = np.ascontiguousarray(uv, np.float32).reshape(-1, 2) if np.size(uv) else np.zeros((0, 2), np.float32)
+    q = core_array(np.reshape(uv, (-1, 2)), np.float32) if np.size(uv) else np.zeros((0, 2), np.float32)
     bad = ~np.isfinite(q).all(axis=1)
     if bad.any():
         i = int(np.argmax(bad))

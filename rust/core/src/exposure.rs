@@ -62,7 +62,7 @@ pub fn layer(views: &[&View], layers: u32) -> u32 {
 pub fn gains(views: &[&View], k: u32) -> Result<Vec<[f32; 3]>> {
     // Released views come back one at a time, for their cells at layer k alone.
     let cells = crate::view::map_restored(views, |_, v| usable_cells(v, k))?;
-    Ok(gains_of(&cells))
+    Ok(gains_of(cells))
 }
 
 /// A view's usable cells at layer `k` for [`gains_of`]: (key, ln rgb), ascending keys, of the
@@ -78,12 +78,15 @@ pub fn usable_cells(v: &View, k: u32) -> Result<Vec<(u64, [f64; 3])>> {
         .collect())
 }
 
-/// [`gains`] from each view's [`usable_cells`].
-pub fn gains_of(cells: &[Vec<(u64, [f64; 3])>]) -> Vec<[f32; 3]> {
+/// [`gains`] from each view's [`usable_cells`] (dropped as they are read: with hundreds of photos
+/// they are the calibration's memory).
+pub fn gains_of(cells: Vec<Vec<(u64, [f64; 3])>>) -> Vec<[f32; 3]> {
     let n_views = cells.len();
     // Observations grouped by cell: (cell index, view, ln rgb), cells seen by two views or more.
-    let mut all: Vec<(u64, u32, [f64; 3])> =
-        cells.iter().enumerate().flat_map(|(v, c)| c.iter().map(move |(k, y)| (*k, v as u32, *y))).collect();
+    let mut all: Vec<(u64, u32, [f64; 3])> = Vec::with_capacity(cells.iter().map(Vec::len).sum());
+    for (v, c) in cells.into_iter().enumerate() {
+        all.extend(c.into_iter().map(|(k, y)| (k, v as u32, y)));
+    }
     all.sort_unstable_by_key(|o| (o.0, o.1));
     let mut obs: Vec<(u32, u32, [f64; 3])> = Vec::with_capacity(all.len());
     let mut n_cells = 0u32;
@@ -96,6 +99,7 @@ pub fn gains_of(cells: &[Vec<(u64, [f64; 3])>]) -> Vec<[f32; 3]> {
         }
         i = j;
     }
+    drop(all);
     let mut out = vec![[1.0f32; 3]; n_views];
     // The channels are independent: solved side by side (the same result on any thread count).
     let solved: Vec<Vec<Option<f64>>> =

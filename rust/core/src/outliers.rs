@@ -127,7 +127,11 @@ pub fn trust(surface: &Surface, views: &[&View], k: u32) -> Result<Vec<Option<Re
 /// [`trust`] from the views' observations (made here or by a build's workers), view by view.
 pub fn consensus(per_view: Vec<Vec<Observation>>, k: u32) -> Vec<Option<Rejected>> {
     let n = per_view.len();
-    let mut all: Vec<Observation> = per_view.into_iter().flatten().collect();
+    // Of exactly the size: with hundreds of photos this is the calibration's memory.
+    let mut all: Vec<Observation> = Vec::with_capacity(per_view.iter().map(Vec::len).sum());
+    for v in per_view {
+        all.extend(v);
+    }
     all.par_sort_unstable_by_key(|o| (o.key, o.view));
     let groups = group_starts(&all);
     // Per observation its weight, cell by cell (independent: the same on any thread count).

@@ -125,7 +125,7 @@ impl Model {
                 let k = exposure::layer(&views, self.surface.layers());
                 match workers.as_mut() {
                     None => exposure::gains(&views, k)?,
-                    Some((w, per)) => exposure::gains_of(&self.remote_cells(&mut **w, k, *per)?),
+                    Some((w, per)) => exposure::gains_of(self.remote_cells(&mut **w, k, *per)?),
                 }
             };
             for (mv, g) in self.views.iter().zip(gains) {
