@@ -309,13 +309,7 @@ impl Model {
         let pyr = Arc::new(Pyramid { hemisphere: n, unseen_color: unseen, independent, dependent, dependent_top });
         self.set_pyramid(Some(pyr.clone()));
         if let Some(c) = coverage_sums {
-            let coverage = Pyramid {
-                hemisphere: n,
-                unseen_color: unseen,
-                independent: assemble::fill_gaps(&surface, c.into_layers(), false),
-                dependent: Default::default(),
-                dependent_top: surface.layers(),
-            };
+            let coverage = super::render::coverage_pyramid(&surface, c, n, unseen);
             self.render.preset_coverage(Arc::new(coverage), surface.layers());
         }
         Ok(pyr)

@@ -13,7 +13,6 @@ use crate::directions::fade::FadeCurve;
 use crate::error::{Error, Result};
 use crate::files::persist::{Decoder, Encoder};
 use crate::geometry::camera::Camera;
-use crate::geometry::lod::Lod;
 use crate::geometry::surface::Surface;
 use crate::gpu::GpuMesh;
 use crate::names::Named;
@@ -321,7 +320,7 @@ fn group_sums(
     let (layers, num_base) = (surface.layers(), surface.num_base_cells());
     let mut sums = StreamedSums::new(&views, layers, num_base);
     let mut coverage = StreamedSums::new(&views, layers, num_base);
-    let (lod, coverage_lod) = (m.lod(), Lod::new(0.0, 1));
+    let (lod, coverage_lod) = (m.lod(), super::render::coverage_lod());
     let mut parts: Vec<Option<Vec<DependentPart>>> = vec![None; all.len()];
     crate::view::for_each_restored(&views, |j, v| {
         let i = members[j];

@@ -102,6 +102,27 @@ pub struct Texture {
     pub blend: f32,
 }
 
+/// The level of detail coverage images are summed at: each view's depth itself.
+pub(super) fn coverage_lod() -> crate::geometry::lod::Lod {
+    crate::geometry::lod::Lod::new(0.0, 1)
+}
+
+/// The coverage pyramid from its sums, gap-filled like the real one (no hemisphere arrays).
+pub(super) fn coverage_pyramid(
+    surface: &crate::geometry::surface::Surface,
+    sums: crate::pyramid::partial::Partial,
+    hemisphere: u32,
+    unseen_color: [f32; 3],
+) -> Pyramid {
+    Pyramid {
+        hemisphere,
+        unseen_color,
+        independent: crate::pyramid::assemble::fill_gaps(surface, sums.into_layers(), false),
+        dependent: Default::default(),
+        dependent_top: surface.layers(),
+    }
+}
+
 /// A distinct colour per independent view (golden-ratio hues), for coverage images.
 pub fn coverage_color(i: usize) -> [f32; 3] {
     let h = (i as f32 * 0.618_034 + 0.1).fract() * 6.0;
@@ -197,26 +218,17 @@ impl Model {
         let base: Vec<fill::BaseWeights> =
             views.iter().map(|v| fill::BaseWeights::new(&self.surface, v, self.settings.weighting)).collect();
         let layers = self.surface.layers();
-        let lod = crate::geometry::lod::Lod::new(0.0, 1);
         let summed = fill::accumulate_streamed(
             &views,
             &base,
             Some(&paint),
-            lod,
+            coverage_lod(),
             layers,
             self.surface.num_base_cells(),
             |_, _| Ok(()),
-        )?
-        .into_layers();
+        )?;
         drop(guards);
-        let independent = crate::pyramid::assemble::fill_gaps(&self.surface, summed, false);
-        let p = Arc::new(Pyramid {
-            hemisphere: pyramid.hemisphere,
-            unseen_color: pyramid.unseen_color,
-            independent,
-            dependent: Default::default(),
-            dependent_top: self.surface.layers(),
-        });
+        let p = Arc::new(coverage_pyramid(&self.surface, summed, pyramid.hemisphere, pyramid.unseen_color));
         let out = (p, Arc::new(Resolved::new(self.surface.layers())));
         *c = Some(out.clone());
         Ok(out)
