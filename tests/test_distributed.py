@@ -150,3 +150,37 @@ def test_a_cluster_build_refuses_views_it_cannot_read_and_what_is_not_a_client(r
         m.add_records(records[:2], keep_raster=True, client=client)
     with pytest.raises(vdtex.InputError, match="per_task"):
         m.build(client=client, per_task=0)
+
+
+def test_progress_counts_each_photo_as_a_worker_reads_it(records, monkeypatch) -> None:
+    """Per photo, not per task: with one task of 4 photos the client hears of 1, 2 and 3 photos
+    before the task ends (each read slowed so that the client's polls, 0.1 s apart, see each)."""
+    import time
+
+    import vdtex.distributed as dist
+
+    real = dist.reader
+
+    def slow(rec):
+        read = real(rec)
+
+        def r():
+            time.sleep(0.6)
+            return read()
+
+        return r
+
+    # An in-process worker, so that the slowed reader is the one it runs (its HTTP server on a
+    # port of its own: the module's cluster has the default).
+    monkeypatch.setattr(dist, "reader", slow)
+    seen: list[tuple[str, int, int]] = []
+    surface = vdtex.Surface.from_obj(DTU / "mesh.obj", layers=2)
+    with (
+        LocalCluster(n_workers=1, threads_per_worker=1, processes=False, dashboard_address=":0") as cluster,
+        Client(cluster) as c,
+    ):
+        out = dist.summaries(c, surface, records[:4], ["independent"] * 4, 1, lambda *a: seen.append(a), per_task=4)
+    assert len(out) == 4
+    counts = [done for stage, done, total in seen if stage == "adding views" and total == 4]
+    assert counts[0] == 0 and counts[-1] == 4 and counts == sorted(counts), seen
+    assert {1, 2, 3} <= set(counts), seen

@@ -25,7 +25,8 @@ difference of a few 1e-7 in a cell's colour, DESIGN.md §4).
 from __future__ import annotations
 
 import hashlib
-from collections.abc import Callable, Sequence
+import uuid
+from collections.abc import Callable, Iterator, Sequence
 from typing import TYPE_CHECKING, Any, ClassVar
 
 from . import _vdtex
@@ -66,21 +67,40 @@ def _surface(token: str, data: bytes) -> _vdtex.Surface:
     return s
 
 
-def _summaries(token: str, data: bytes, records: list[ViewRecord], kinds: list[str], supersample: int) -> list[bytes]:
+def _summaries(
+    token: str, data: bytes, topic: str, group: int, records: list[ViewRecord], kinds: list[str], supersample: int
+) -> list[bytes]:
     """A worker's task of adding photos: each read, rasterised and summarised."""
     surface = _surface(token, data)
     out = []
     for rec, kind in zip(records, kinds):
-        view = _vdtex.View(surface, rec.camera._inner, reader(rec)(), kind, supersample)
+        view = _vdtex.View(surface, rec.camera._inner, _told(reader(rec), topic, group)(), kind, supersample)
         out.append(_vdtex.view_summary(view))
         del view
     return out
 
 
-def _answer(token: str, data: bytes, request: bytes, records: list[ViewRecord]) -> list[bytes]:
+def _answer(token: str, data: bytes, topic: str, group: int, request: bytes, records: list[ViewRecord]) -> list[bytes]:
     """A worker's task of a build's pass (the core's answer to the request)."""
-    sources = [(reader(r), str(r.image_path)) for r in records]
+    sources = [(_told(reader(r), topic, group), str(r.image_path)) for r in records]
     return _vdtex.answer(_surface(token, data), request, sources)
+
+
+def _told(read: Callable[[], Any], topic: str, group: int) -> Callable[[], Any]:
+    """``read``, telling the client's progress (the event ``group`` under ``topic``) each time a
+    photo has been read."""
+
+    def told() -> Any:
+        image = read()
+        try:
+            from distributed import get_worker
+
+            get_worker().log_event(topic, group)
+        except ValueError:  # pragma: no cover - not on a worker (the task run in the client)
+            pass
+        return image
+
+    return told
 
 
 def _add(token: str, data: bytes, a: bytes, b: bytes) -> bytes:
@@ -105,6 +125,11 @@ class _Cluster:
         self.token = hashlib.sha256(data).hexdigest()
         self.data = client.scatter(data, broadcast=True, hash=False)
 
+    def submit(self, func: Callable[..., Any], args: Sequence[tuple[Any, ...]], topic: str) -> list[Any]:
+        """``func(token, surface, topic, i, *args[i])`` for each group ``i``, as tasks."""
+        c = self.client
+        return [c.submit(func, self.token, self.data, topic, i, *a, pure=False, retries=0) for i, a in enumerate(args)]
+
     def run(
         self,
         func: Callable[..., Any],
@@ -112,31 +137,71 @@ class _Cluster:
         args: Sequence[tuple[Any, ...]],
         stage: str,
         progress: ProgressCallback | None,
-    ) -> list[Any]:
-        """``func(token, surface, *args[i])`` for each group, as tasks, in order; ``progress``
-        counts the groups' photos as their tasks finish."""
-        futures = [self.client.submit(func, self.token, self.data, *a, pure=False, retries=0) for a in args]
-        self.watch(futures, groups, stage, progress)
-        return list(self.client.gather(futures))
+    ) -> Iterator[Any]:
+        """The results of ``func`` on each group (:meth:`submit`), in order, each as soon as it
+        and those before it are done, then dropped from the cluster: the client holds a few
+        groups' answers, not a pass's."""
+        topic = _topic()
+        futures: list[Any] = self.submit(func, args, topic)
+        done: set[int] = set()
+        at = 0
+        for i in self.follow(futures, groups, topic, stage, progress):
+            done.add(i)
+            while at in done:
+                out, futures[at] = futures[at].result(), None
+                yield out
+                at += 1
 
-    @staticmethod
-    def watch(
-        futures: Sequence[Any], groups: Sequence[Sequence[Any]], stage: str, progress: ProgressCallback | None
-    ) -> None:
-        """Tells ``progress`` the photos of each group whose task has finished, until all have or
-        one failed (gathering it then raises its error)."""
+    def follow(
+        self,
+        futures: Sequence[Any],
+        groups: Sequence[Sequence[Any]],
+        topic: str,
+        stage: str,
+        progress: ProgressCallback | None,
+    ) -> Iterator[int]:
+        """Yields the index of each future as it finishes (raising the first one's error), while
+        ``progress`` counts photos: each as a worker has read it (the events under ``topic``),
+        a group's all once its task is done."""
+        import time
+
         from distributed import as_completed
 
-        sizes = {f.key: len(g) for f, g in zip(futures, groups)}
-        total, done = sum(sizes.values()), 0
-        if progress:
-            progress(stage, 0, total)
-        for f in as_completed(futures):  # type: ignore[no-untyped-call]
-            if f.status == "error":
-                return
-            done += sizes[f.key]
-            if progress:
-                progress(stage, done, total)
+        sizes = [len(g) for g in groups]
+        total = sum(sizes)
+        read = [0] * len(groups)
+        index = {f.key: i for i, f in enumerate(futures)}
+
+        def on_read(event: tuple[float, Any]) -> None:
+            g = int(event[1])
+            if 0 <= g < len(read):
+                read[g] = min(sizes[g], read[g] + 1)
+
+        self.client.subscribe_topic(topic, on_read)
+        try:
+            ready: Any = as_completed(futures)  # type: ignore[no-untyped-call]
+            shown = -1
+            while True:
+                if progress and sum(read) != shown:
+                    shown = sum(read)
+                    progress(stage, shown, total)
+                if ready.is_empty():
+                    return
+                finished = ready.next_batch(block=False)
+                if not finished:
+                    time.sleep(0.1)
+                for f in sorted(finished, key=lambda f: index[f.key]):
+                    if f.status == "error":
+                        f.result()  # raises the task's error (the photo, named)
+                    read[index[f.key]] = sizes[index[f.key]]
+                    yield index[f.key]
+        finally:
+            self.client.unsubscribe_topic(topic)
+
+
+def _topic() -> str:
+    """A topic of events of its own for a pass's progress."""
+    return f"vdtex-progress-{uuid.uuid4().hex}"
 
 
 def summaries(
@@ -153,8 +218,7 @@ def summaries(
     idx = range(0, len(records), per_task)
     groups = [list(records[i : i + per_task]) for i in idx]
     args = [(g, list(kinds[i : i + per_task]), supersample) for g, i in zip(groups, idx)]
-    out = cluster.run(_summaries, groups, args, "adding views", progress)
-    return [s for group in out for s in group]
+    return [s for group in cluster.run(_summaries, groups, args, "adding views", progress) for s in group]
 
 
 class Workers:
@@ -191,25 +255,25 @@ class Workers:
         #: back, "sums totals" the groups' sums sent into the trees and the totals back.
         self.sent: dict[str, tuple[int, int]] = {}
 
-    def _pass(self, stage: str, requests: list[bytes]) -> list[list[bytes]]:
+    def _check(self, requests: list[bytes]) -> None:
         if len(requests) != len(self.groups):
             raise InputError(f"{len(requests)} requests for {len(self.groups)} groups of photos")
-        args = [(r, g) for r, g in zip(requests, self.groups)]
-        out = self.cluster.run(_answer, self.groups, args, self.STAGES[stage], self.progress)
-        self.sent[stage] = (sum(len(r) for r in requests), sum(len(p) for a in out for p in a))
-        return out
 
-    def map(self, stage: str, requests: list[bytes]) -> list[bytes]:
-        return [a[0] for a in self._pass(stage, requests)]
+    def map(self, stage: str, requests: list[bytes]) -> Iterator[bytes]:
+        """Each request's answer, in order, as the tasks finish."""
+        self._check(requests)
+        args = [(r, g) for r, g in zip(requests, self.groups)]
+        back = 0
+        for a in self.cluster.run(_answer, self.groups, args, self.STAGES[stage], self.progress):
+            back += len(a[0])
+            yield a[0]
+        self.sent[stage] = (sum(len(r) for r in requests), back)
 
     def sums(self, requests: list[bytes], shards: int) -> tuple[list[bytes], list[bytes]]:
         c = self.cluster
-        if len(requests) != len(self.groups):
-            raise InputError(f"{len(requests)} requests for {len(self.groups)} groups of photos")
-        tasks = [
-            c.client.submit(_answer, c.token, c.data, r, g, pure=False, retries=0)
-            for r, g in zip(requests, self.groups)
-        ]
+        self._check(requests)
+        topic = _topic()
+        tasks = c.submit(_answer, [(r, g) for r, g in zip(requests, self.groups)], topic)
         lists = [c.client.submit(_part, t, shards, pure=False) for t in tasks]
         # What each group sends into the trees (bytes), told back without its data.
         sizes_in = [c.client.submit(_sizes, t, pure=False) for t in tasks]
@@ -225,7 +289,8 @@ class Workers:
                 ]
                 level = pairs + level[len(level) - len(level) % 2 :]
             totals.append(level[0])
-        c.watch(tasks, self.groups, "independent", self.progress)
+        for _ in c.follow(tasks, self.groups, topic, "independent", self.progress):
+            pass
         # A group's whole answer is dropped from its worker once its shards went into the trees.
         del tasks
         # Each shard's total comes to the client as it is ready, one at a time.

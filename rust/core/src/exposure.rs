@@ -61,11 +61,19 @@ pub fn layer(views: &[&View], layers: u32) -> u32 {
 /// well-exposed cell with another gets 1.
 pub fn gains(views: &[&View], k: u32) -> Result<Vec<[f32; 3]>> {
     // Released views come back one at a time, for their cells at layer k alone.
-    let cells = crate::view::map_restored(views, |_, v| usable_cells(v, k))?;
-    Ok(gains_of(cells))
+    let mut overlaps = Overlaps::new(views.len());
+    crate::view::visit_restored(
+        views,
+        |_, v| usable_cells(v, k),
+        |i, c| {
+            overlaps.add(i, c);
+            Ok(())
+        },
+    )?;
+    Ok(overlaps.gains())
 }
 
-/// A view's usable cells at layer `k` for [`gains_of`]: (key, ln rgb), ascending keys, of the
+/// A view's usable cells at layer `k` for [`Overlaps`]: (key, ln rgb), ascending keys, of the
 /// cells it sees whole and well exposed.
 pub fn usable_cells(v: &View, k: u32) -> Result<Vec<(u64, [f64; 3])>> {
     let c = v.raw_cell_colors(k)?;
@@ -78,9 +86,77 @@ pub fn usable_cells(v: &View, k: u32) -> Result<Vec<(u64, [f64; 3])>> {
         .collect())
 }
 
-/// [`gains`] from each view's [`usable_cells`] (dropped as they are read: with hundreds of photos
-/// they are the calibration's memory).
-pub fn gains_of(cells: Vec<Vec<(u64, [f64; 3])>>) -> Vec<[f32; 3]> {
+/// The most (photo, cell) observations the gains are estimated from: about 200 MB with the
+/// solver's. A few hundred full-size photos see more (30,000 usable cells each at 12 MP).
+pub const MAX_OBSERVATIONS: usize = 1 << 21;
+
+/// The views' [`usable_cells`], gathered view by view, for [`Overlaps::gains`]. Past
+/// [`MAX_OBSERVATIONS`] it keeps a sample of the cells, the same cells for every view (those whose
+/// key hashes below a threshold, halved as often as needed), so that its memory is bounded
+/// however many photos there are and what is kept still overlaps. The threshold it ends at
+/// depends only on the observations, not on the order the views came in; below the limit every
+/// cell counts. A few thousand cells a photo fix its three gains to well under 1 %.
+pub struct Overlaps {
+    cells: Vec<Vec<(u64, [f64; 3])>>,
+    held: usize,
+    /// Cells are kept whose key's hash has this many leading zero bits.
+    level: u32,
+    limit: usize,
+}
+
+impl Overlaps {
+    pub fn new(views: usize) -> Overlaps {
+        Overlaps::with_limit(views, MAX_OBSERVATIONS)
+    }
+
+    fn with_limit(views: usize, limit: usize) -> Overlaps {
+        Overlaps { cells: vec![Vec::new(); views], held: 0, level: 0, limit }
+    }
+
+    /// View `view`'s usable cells (replacing any it had).
+    pub fn add(&mut self, view: usize, mut cells: Vec<(u64, [f64; 3])>) {
+        let level = self.level;
+        cells.retain(|c| sampled(c.0, level));
+        cells.shrink_to_fit();
+        self.held += cells.len();
+        self.held -= std::mem::replace(&mut self.cells[view], cells).len();
+        while self.held > self.limit && self.level < 63 {
+            self.level += 1;
+            let level = self.level;
+            for c in &mut self.cells {
+                c.retain(|c| sampled(c.0, level));
+                c.shrink_to_fit();
+            }
+            self.held = self.cells.iter().map(Vec::len).sum();
+        }
+    }
+
+    /// The share of the cells kept (1 below [`MAX_OBSERVATIONS`]).
+    pub fn share(&self) -> f64 {
+        0.5f64.powi(self.level as i32)
+    }
+
+    /// [`gains`] from the views' cells.
+    pub fn gains(self) -> Vec<[f32; 3]> {
+        gains_of(self.cells)
+    }
+}
+
+/// Whether a cell is in the sample of `level` (all at 0, half at 1, …): the top bits of a hash of
+/// its key (splitmix64's finaliser: neighbouring keys spread evenly).
+fn sampled(key: u64, level: u32) -> bool {
+    if level == 0 {
+        return true;
+    }
+    let mut z = key.wrapping_add(0x9e37_79b9_7f4a_7c15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+    z ^= z >> 31;
+    z >> (64 - level) == 0
+}
+
+/// The gains from each view's cells (dropped as they are read).
+fn gains_of(cells: Vec<Vec<(u64, [f64; 3])>>) -> Vec<[f32; 3]> {
     let n_views = cells.len();
     // Observations grouped by cell: (cell index, view, ln rgb), cells seen by two views or more.
     let mut all: Vec<(u64, u32, [f64; 3])> = Vec::with_capacity(cells.iter().map(Vec::len).sum());
@@ -205,6 +281,49 @@ mod tests {
         let got = solve(&obs, 500, b.len(), 0);
         for (g, want) in got.iter().zip(&b) {
             assert!((g.unwrap() - want).abs() < 0.01, "{got:?}");
+        }
+    }
+
+    /// Per view, its usable cells of a capture of `views` views with log gains `b(v)` and noise.
+    fn cells_of(views: usize, cells: u64, b: impl Fn(usize) -> f64) -> Vec<Vec<(u64, [f64; 3])>> {
+        (0..views)
+            .map(|v| {
+                (0..cells)
+                    .filter(|c| (c + v as u64) % 4 != 0)
+                    .map(|c| {
+                        let noise = ((c * 31 + v as u64 * 17) as f64 * 0.618).fract() * 0.02 - 0.01;
+                        let a = -1.5 + (c as f64 * 0.377).fract();
+                        (c * 16 + 3, [a + b(v) + noise, a + b(v) * 0.5 + noise, a - b(v) + noise])
+                    })
+                    .collect()
+            })
+            .collect()
+    }
+
+    #[test]
+    fn a_sample_of_the_cells_gives_the_gains_whatever_the_order_of_the_views() {
+        let b = |v: usize| ((v as f64 * 0.71).fract() - 0.5) * 0.8;
+        let all = cells_of(30, 4000, b);
+        let total: usize = all.iter().map(Vec::len).sum();
+        let mut whole = Overlaps::with_limit(30, usize::MAX);
+        let mut sampled = Overlaps::with_limit(30, total / 5);
+        let mut reversed = Overlaps::with_limit(30, total / 5);
+        for (v, c) in all.iter().enumerate() {
+            whole.add(v, c.clone());
+            sampled.add(v, c.clone());
+        }
+        for (v, c) in all.iter().enumerate().rev() {
+            reversed.add(v, c.clone());
+        }
+        // Halved until it fits: an eighth of the cells (at most a fifth of the observations).
+        assert_eq!((whole.share(), sampled.share(), reversed.share()), (1.0, 0.125, 0.125));
+        assert!(sampled.held <= total / 5 && sampled.held > total / 16, "{} of {total}", sampled.held);
+        let (g_whole, g_sampled) = (whole.gains(), sampled.gains());
+        assert_eq!(g_sampled, reversed.gains());
+        for (w, s) in g_whole.iter().zip(&g_sampled) {
+            for c in 0..3 {
+                assert!((w[c] / s[c] - 1.0).abs() < 2e-3, "{g_whole:?} {g_sampled:?}");
+            }
         }
     }
 

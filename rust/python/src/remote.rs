@@ -34,8 +34,25 @@ fn bytes_list(requests: Vec<Vec<u8>>, py: Python<'_>) -> Vec<Bound<'_, PyBytes>>
 }
 
 impl Workers for PyWorkers {
-    fn map(&mut self, stage: Stage, requests: Vec<Vec<u8>>) -> vdtex_core::Result<Vec<Vec<u8>>> {
-        self.call(|py, w| w.call_method1("map", (stage.as_str(), bytes_list(requests, py)))?.extract())
+    fn map(
+        &mut self,
+        stage: Stage,
+        requests: Vec<Vec<u8>>,
+        sink: &mut dyn FnMut(Vec<u8>) -> vdtex_core::Result<()>,
+    ) -> vdtex_core::Result<()> {
+        // Python's `map` yields the answers in order; each is taken without holding the GIL
+        // (the Dask client's thread needs it to receive the next).
+        let answers = self.call(|py, w| {
+            Ok(w.call_method1("map", (stage.as_str(), bytes_list(requests, py)))?.try_iter()?.unbind())
+        })?;
+        loop {
+            let next =
+                self.call(|py, _| answers.bind(py).clone().next().map(|a| a?.extract::<Vec<u8>>()).transpose())?;
+            match next {
+                Some(a) => sink(a)?,
+                None => return Ok(()),
+            }
+        }
     }
     fn sums(&mut self, requests: Vec<Vec<u8>>, shards: usize) -> vdtex_core::Result<Answers> {
         self.call(|py, w| w.call_method1("sums", (bytes_list(requests, py), shards))?.extract())

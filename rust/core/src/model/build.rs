@@ -125,7 +125,7 @@ impl Model {
                 let k = exposure::layer(&views, self.surface.layers());
                 match workers.as_mut() {
                     None => exposure::gains(&views, k)?,
-                    Some((w, per)) => exposure::gains_of(self.remote_cells(&mut **w, k, *per)?),
+                    Some((w, per)) => self.remote_cells(&mut **w, k, *per)?.gains(),
                 }
             };
             for (mv, g) in self.views.iter().zip(gains) {
@@ -140,7 +140,12 @@ impl Model {
                 let k = outliers::layer(&views, self.surface.layers());
                 let rejected = match workers.as_mut() {
                     None => outliers::trust(&self.surface, &views, k)?,
-                    Some((w, per)) => outliers::consensus(self.remote_observations(&mut **w, k, *per)?, k),
+                    Some((w, per)) => {
+                        let base = self.surface.num_base_cells() as u32;
+                        let mut bands = outliers::Bands::new(&views, k, base, outliers::BAND_BYTES)?;
+                        self.remote_observations(&mut **w, k, *per, &mut bands)?;
+                        bands.consensus()?
+                    }
                 };
                 // The maps of the views that keep their rasters, in parallel; released ones make
                 // theirs when a build restores them.

@@ -11,12 +11,13 @@ use super::parts::{Cached, Parts};
 use super::{Extreme, Model, Release, read};
 use crate::directions::fade::FadeCurve;
 use crate::error::{Error, Result};
+use crate::exposure::Overlaps;
 use crate::files::persist::{Decoder, Encoder};
 use crate::geometry::camera::Camera;
 use crate::geometry::surface::Surface;
 use crate::gpu::GpuMesh;
 use crate::names::Named;
-use crate::outliers::{self, Observation};
+use crate::outliers;
 use crate::pyramid::fill::{self, BaseWeights, DependentPart, StreamedSums};
 use crate::pyramid::partial::Partial;
 use crate::settings::Settings;
@@ -26,7 +27,6 @@ use std::path::Path;
 use std::sync::{Arc, RwLock};
 
 /// Per photo, its well-exposed cells: (key, ln rgb).
-type Cells = Vec<Vec<(u64, [f64; 3])>>;
 /// A group's independent sums, coverage sums and each photo's dependent lists (if wanted).
 type GroupSums = (Partial, Partial, Vec<Option<Vec<DependentPart>>>);
 /// The photos' sums, added, and the dependent lists made, as the model caches them.
@@ -53,12 +53,13 @@ impl Named for Stage {
 }
 
 /// Where a build's passes run: `map` answers each request (one group of photos) with the worker's
-/// [`answer`], in order. `sums` answers [`Stage::Sums`] requests, each answered with `shards`
+/// [`answer`], in order, to a sink. `sums` answers [`Stage::Sums`] requests, each answered with `shards`
 /// shards of sums and then the group's dependent lists, with each shard's sums over the groups
 /// added (a tree of [`add_sums`] per shard, its shape fixed by the groups' order), and each
 /// group's dependent lists.
 pub trait Workers {
-    fn map(&mut self, stage: Stage, requests: Vec<Vec<u8>>) -> Result<Vec<Vec<u8>>>;
+    /// Each request's answer to `sink`, in order, as it comes: the client holds one at a time.
+    fn map(&mut self, stage: Stage, requests: Vec<Vec<u8>>, sink: &mut dyn FnMut(Vec<u8>) -> Result<()>) -> Result<()>;
     fn sums(&mut self, requests: Vec<Vec<u8>>, shards: usize) -> Result<Answers>;
 }
 
@@ -392,43 +393,47 @@ impl Model {
     }
 
     /// Every photo's usable cells at layer `k`, from the workers.
-    pub(super) fn remote_cells(&self, w: &mut dyn Workers, k: u32, per_task: usize) -> Result<Cells> {
-        let answers = w.map(Stage::Exposure, self.requests(Stage::Exposure, k, per_task, &[])?)?;
-        let mut out = Vec::with_capacity(self.views.len());
-        for (a, g) in answers.iter().zip(self.views.chunks(per_task.max(1))) {
-            decoded(a, |d| {
+    pub(super) fn remote_cells(&self, w: &mut dyn Workers, k: u32, per_task: usize) -> Result<Overlaps> {
+        let mut out = Overlaps::new(self.views.len());
+        let mut groups = self.views.chunks(per_task.max(1));
+        let mut n = 0;
+        w.map(Stage::Exposure, self.requests(Stage::Exposure, k, per_task, &[])?, &mut |a| {
+            let g = groups.next().ok_or_else(|| self.answered(n + 1))?;
+            decoded(&a, |d| {
                 for _ in g {
                     let keys: Vec<u64> = d.vec("cell keys")?;
                     let ln: Vec<f64> = d.slice(keys.len() * 3, "cell colours")?;
-                    out.push(keys.into_iter().zip(ln.chunks(3).map(|c| [c[0], c[1], c[2]])).collect());
+                    out.add(n, keys.into_iter().zip(ln.chunks(3).map(|c| [c[0], c[1], c[2]])).collect());
+                    n += 1;
                 }
                 Ok(())
-            })?;
-        }
-        self.check_answers(out.len())?;
+            })
+        })?;
+        self.check_answers(n)?;
         Ok(out)
     }
 
-    /// Every photo's observations at layer `k`, from the workers.
+    /// Every photo's observations at layer `k`, from the workers, into `bands`.
     pub(super) fn remote_observations(
         &self,
         w: &mut dyn Workers,
         k: u32,
         per_task: usize,
-    ) -> Result<Vec<Vec<Observation>>> {
-        let answers = w.map(Stage::Outliers, self.requests(Stage::Outliers, k, per_task, &[])?)?;
-        let n = self.views.len();
-        let mut out = Vec::with_capacity(n);
-        for (a, g) in answers.iter().zip(self.views.chunks(per_task.max(1))) {
-            decoded(a, |d| {
+        bands: &mut outliers::Bands,
+    ) -> Result<()> {
+        let mut groups = self.views.chunks(per_task.max(1));
+        let mut n = 0;
+        w.map(Stage::Outliers, self.requests(Stage::Outliers, k, per_task, &[])?, &mut |a| {
+            let g = groups.next().ok_or_else(|| self.answered(n + 1))?;
+            decoded(&a, |d| {
                 for _ in g {
-                    out.push(outliers::read_observations(d, n)?);
+                    bands.add(outliers::read_observations(d, self.views.len())?)?;
+                    n += 1;
                 }
                 Ok(())
-            })?;
-        }
-        self.check_answers(out.len())?;
-        Ok(out)
+            })
+        })?;
+        self.check_answers(n)
     }
 
     /// The photos' independent and coverage sums, added, and the dependent lists of those at
@@ -473,8 +478,12 @@ impl Model {
     fn check_answers(&self, n: usize) -> Result<()> {
         match n == self.views.len() {
             true => Ok(()),
-            false => Err(Error::Value(format!("the workers answered for {n} photos of {}", self.views.len()))),
+            false => Err(self.answered(n)),
         }
+    }
+
+    fn answered(&self, n: usize) -> Error {
+        Error::Value(format!("the workers answered for {n} photos of {}", self.views.len()))
     }
 }
 

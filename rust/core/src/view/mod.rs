@@ -16,7 +16,7 @@ mod sort;
 mod stream;
 mod summary;
 pub mod trust;
-pub use stream::{ImageSource, Restored, fingerprint, for_each_restored, map_restored};
+pub use stream::{ImageSource, Restored, fingerprint, for_each_restored, map_restored, visit_restored};
 pub use summary::Summary;
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]

@@ -231,21 +231,32 @@ pub fn for_each_restored(views: &[&View], mut f: impl FnMut(usize, &View) -> Res
 /// one at a time (as [`for_each_restored`]) over the released ones; results in view order.
 pub fn map_restored<T: Send>(views: &[&View], f: impl Fn(usize, &View) -> Result<T> + Sync) -> Result<Vec<T>> {
     let mut out: Vec<Option<T>> = (0..views.len()).map(|_| None).collect();
-    let kept: Vec<(usize, T)> = (0..views.len())
-        .into_par_iter()
-        .filter(|&i| views[i].keeps_raster())
-        .map(|i| Ok((i, f(i, views[i])?)))
-        .collect::<Result<_>>()?;
-    for (i, t) in kept {
+    visit_restored(views, f, |i, t| {
         out[i] = Some(t);
-    }
-    let released: Vec<&View> = views.iter().copied().filter(|v| !v.keeps_raster()).collect();
-    let index: Vec<usize> = (0..views.len()).filter(|&i| !views[i].keeps_raster()).collect();
-    for_each_restored(&released, |j, v| {
-        out[index[j]] = Some(f(index[j], v)?);
         Ok(())
     })?;
     Ok(out.into_iter().map(|t| t.expect("every view mapped")).collect())
+}
+
+/// `sink(i, f(i, view))` for each view, as [`map_restored`] makes them, without holding them all:
+/// the views that keep their rasters first, a few at a time in parallel, then the released ones
+/// in order. What a calibration gathers from hundreds of photos goes straight into its bounded
+/// store.
+pub fn visit_restored<T: Send>(
+    views: &[&View],
+    f: impl Fn(usize, &View) -> Result<T> + Sync,
+    mut sink: impl FnMut(usize, T) -> Result<()>,
+) -> Result<()> {
+    let kept: Vec<usize> = (0..views.len()).filter(|&i| views[i].keeps_raster()).collect();
+    for chunk in kept.chunks(2 * rayon::current_num_threads().max(1)) {
+        let made: Vec<(usize, T)> = chunk.par_iter().map(|&i| Ok((i, f(i, views[i])?))).collect::<Result<_>>()?;
+        for (i, t) in made {
+            sink(i, t)?;
+        }
+    }
+    let released: Vec<&View> = views.iter().copied().filter(|v| !v.keeps_raster()).collect();
+    let index: Vec<usize> = (0..views.len()).filter(|&i| !views[i].keeps_raster()).collect();
+    for_each_restored(&released, |j, v| sink(index[j], f(index[j], v)?))
 }
 
 fn panic_error() -> Error {

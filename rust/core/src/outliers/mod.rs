@@ -26,6 +26,10 @@
 //! result is widened by [`crate::view::trust::WIDEN`] pixels. A highlight seen by one photo alone cannot be told
 //! from an occluder.
 
+mod bands;
+
+pub use bands::{BAND_BYTES, Bands};
+
 use crate::error::Result;
 use crate::files::persist::{Decoder, Encoder};
 use crate::geometry::surface::Surface;
@@ -119,14 +123,13 @@ pub struct Observation {
 /// from them where the view's raster is ([`View::set_rejected`], [`crate::view::trust`]):
 /// released views are restored once here, for their cells at layers k and k + 1.
 pub fn trust(surface: &Surface, views: &[&View], k: u32) -> Result<Vec<Option<Rejected>>> {
-    let per_view: Vec<Vec<Observation>> =
-        crate::view::map_restored(views, |vi, v| observations(surface, v, vi as u32, k))?;
-    Ok(consensus(per_view, k))
+    let mut bands = Bands::new(views, k, surface.num_base_cells() as u32, BAND_BYTES)?;
+    crate::view::visit_restored(views, |vi, v| observations(surface, v, vi as u32, k), |_, o| bands.add(o))?;
+    bands.consensus()
 }
 
-/// [`trust`] from the views' observations (made here or by a build's workers), view by view.
-pub fn consensus(per_view: Vec<Vec<Observation>>, k: u32) -> Vec<Option<Rejected>> {
-    let n = per_view.len();
+/// [`trust`] from the observations of `n` views (made here or by a build's workers), in pieces.
+pub fn consensus(per_view: Vec<Vec<Observation>>, n: usize, k: u32) -> Vec<Option<Rejected>> {
     // Of exactly the size: with hundreds of photos this is the calibration's memory.
     let mut all: Vec<Observation> = Vec::with_capacity(per_view.iter().map(Vec::len).sum());
     for v in per_view {
