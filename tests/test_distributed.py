@@ -184,3 +184,17 @@ def test_progress_counts_each_photo_as_a_worker_reads_it(records, monkeypatch) -
     counts = [done for stage, done, total in seen if stage == "adding views" and total == 4]
     assert counts[0] == 0 and counts[-1] == 4 and counts == sorted(counts), seen
     assert {1, 2, 3} <= set(counts), seen
+
+
+def test_workers_read_photos_from_a_url(records, client) -> None:
+    """Photos on a server (here a local one): the workers fetch them, the client reads only the
+    COLMAP model, and the model is the one of the same photos on disk, bit for bit."""
+    from conftest import served
+
+    with served(DTU) as base:
+        at_url = vdtex.io.read_colmap(DTU / "sparse", f"{base}/images", f"{base}/masks")
+        at_url = [at_url[i] for i in PHOTOS][:6]
+        a = vdtex.capture_model(at_url, DTU / "mesh.obj", layers=2, client=client)
+    b = vdtex.capture_model(records[:6], DTU / "mesh.obj", layers=2, client=client)
+    assert all(isinstance(r.image_path, str) for r in at_url)
+    assert_same_layers(a, b, 0.0)

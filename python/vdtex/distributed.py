@@ -13,13 +13,14 @@ passes to the cluster's workers, :data:`PER_TASK` photos a task:
   (about 64 MB each) and added shard by shard in trees of tasks on the workers; the client joins
   the shards' totals, fills the pyramid's gaps and splats the photos' dependent lists.
 
-Workers read the photos from the paths in the records (they must reach them); no pixel passes
-through the client. Each worker process makes its own wgpu device. A worker that dies is replaced
-by the cluster and its tasks run again, with the same result; an error in a task (a photo that
-cannot be read) fails the build, naming the photo. The tasks and the tree's shape are fixed by the
-photos' order and ``per_task``, so the model does not depend on the number of workers or on
-retries; it equals a local build but for the order its sums are added in (float32: a relative
-difference of a few 1e-7 in a cell's colour, DESIGN.md §4).
+Workers read the photos from the paths or URLs in the records (they must reach them: a shared
+file system, a server, an object store; :mod:`vdtex.urls`); no pixel passes through the client.
+Each worker process makes its own wgpu device. A worker that dies is replaced by the cluster and
+its tasks run again, with the same result; an error in a task (a photo that cannot be read) fails
+the build, naming the photo. The tasks and the tree's shape are fixed by the photos' order and
+``per_task``, so the model does not depend on the number of workers or on retries; it equals a
+local build but for the order its sums are added in (float32: a relative difference of a few 1e-7
+in a cell's colour, DESIGN.md §4).
 """
 
 from __future__ import annotations

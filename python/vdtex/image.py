@@ -4,12 +4,14 @@ views use."""
 from __future__ import annotations
 
 import os
+import urllib.parse
 
 import numpy as np
 import numpy.typing as npt
 
 from . import _vdtex
 from .errors import InputError, InputTypeError
+from .urls import fetch, is_url
 
 _EXTENSIONS = (".png", ".exr")
 
@@ -23,6 +25,8 @@ def read_image(
     ----------
     path : str or PathLike
         The file; one ending in ``.exr`` (any case) is read as OpenEXR, any other as PNG or JPEG.
+        A URL (``https://…``, or ``s3://…`` and other schemes through fsspec: :mod:`vdtex.urls`)
+        is fetched and decoded the same way.
 
     Returns
     -------
@@ -34,12 +38,19 @@ def read_image(
     Raises
     ------
     FileNotFoundError
-        If the file does not exist.
+        If the file does not exist (a URL: the server has nothing there).
+    vdtex.FileError
+        A URL that cannot be read (refused, timed out, an HTTP error).
     FormatError
         If it is not a decodable PNG or JPEG, or (``.exr``) not a readable OpenEXR file with
         R, G and B channels.
     """
     p = os.fspath(path)
+    if is_url(p):
+        # A photo on a server or in an object store (vdtex.urls): fetched whole, then decoded.
+        data = fetch(p)
+        exr = urllib.parse.urlsplit(p).path.lower().endswith(".exr")
+        return _vdtex.decode_exr(data, p) if exr else _vdtex.decode_image(data, p)
     if p.lower().endswith(".exr"):
         return _vdtex.read_exr(p)
     return _vdtex.read_image(p)

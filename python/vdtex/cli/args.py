@@ -102,7 +102,8 @@ def add_capture_args(p: argparse.ArgumentParser) -> None:
     src.add_argument(
         "--images",
         metavar="DIR",
-        help="folder of the photos: required with --colmap; with --transforms it defaults to the JSON's folder",
+        help="folder of the photos: required with --colmap (there also a URL, https://… or s3://… with fsspec, for a "
+        "cluster's workers to read); with --transforms it defaults to the JSON's folder",
     )
     src.add_argument(
         "--masks", metavar="DIR", help="folder of grayscale masks (0 = background), named after the photos"

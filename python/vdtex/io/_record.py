@@ -27,10 +27,11 @@ class ViewRecord:
         Pinhole intrinsics, world→camera pose and size (width, height) of the photo. For a
         distorted photo it is the camera of the *undistorted* image :attr:`image` returns
         (same K and size as the lens model, distortion removed).
-    image_path : pathlib.Path
-        The photo on disk (checked to exist when the model was read).
-    mask_path : pathlib.Path or None
-        The mask on disk, or None when the model was read without a masks folder.
+    image_path : pathlib.Path or str
+        The photo on disk (checked to exist when the model was read), or its URL (a str,
+        ``https://…`` or any scheme of :mod:`vdtex.urls`; read, and so checked, when decoded).
+    mask_path : pathlib.Path, str or None
+        The mask on disk or its URL, or None when the model was read without a masks folder.
     distortion : vdtex.io.undistort.Distortion or None
         The lens distortion removed on decoding, None for a pinhole photo (also when every
         coefficient of the model is zero).
@@ -41,8 +42,8 @@ class ViewRecord:
 
     name: str
     camera: Camera
-    image_path: Path
-    mask_path: Path | None = None
+    image_path: Path | str
+    mask_path: Path | str | None = None
     distortion: Distortion | None = None
     image_alpha: bool = False
 
@@ -69,7 +70,10 @@ class ViewRecord:
         Raises
         ------
         FileNotFoundError
-            The photo or mask was removed since the model was read.
+            The photo or mask was removed since the model was read (a URL: the server has
+            nothing there).
+        vdtex.FileError
+            A URL that cannot be read.
         vdtex.FormatError
             A file cannot be decoded, the photo's size differs from the camera's, or the
             mask's size differs from the photo's.
@@ -104,9 +108,14 @@ class ViewRecord:
 
     def __repr__(self) -> str:
         width, height = self.camera.size
-        mask = None if self.mask_path is None else self.mask_path.name
+        mask = None if self.mask_path is None else _name(self.mask_path)
         lens = "" if self.distortion is None else f", distortion={self.distortion.model}"
         return f"ViewRecord(name={self.name!r}, size={width}x{height}, mask={mask!r}{lens})"
+
+
+def _name(location: Path | str) -> str:
+    """The last part of a path or URL."""
+    return location.name if isinstance(location, Path) else location.rstrip("/").rsplit("/", 1)[-1]
 
 
 def find_mask(masks_dir: Path, names: list[str], where: str, image: str) -> Path:

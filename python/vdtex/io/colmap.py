@@ -23,8 +23,10 @@ from typing import Literal, NamedTuple
 
 import numpy as np
 
+from .. import urls
 from ..camera import Camera
 from ..errors import CameraError, FormatError, InputError, MissingFileError
+from ..urls import is_url
 from ._record import ViewRecord, find_mask
 from ._text import read_text
 from .undistort import Distortion
@@ -69,11 +71,14 @@ def read_colmap(
         Folder holding ``cameras.txt`` and ``images.txt``, or ``cameras.bin`` and
         ``images.bin`` (COLMAP's mapper writes them to numbered subfolders, ``sparse/0``).
     images_dir : str or pathlib.Path
-        Folder the NAME fields of the images are relative to.
+        Folder the NAME fields of the images are relative to, or its URL (``https://…``, or
+        ``s3://…`` and other schemes through fsspec: :mod:`vdtex.urls`), for a cluster's
+        workers to read the photos from; a URL's photos are read, and so checked, when decoded.
     masks_dir : str or pathlib.Path, optional
         Folder of grayscale masks (0 = background). For image NAME the mask is the first of
-        ``stem(NAME).png``, ``NAME.png`` (COLMAP's convention) and ``NAME`` that exists.
-        Without it, a photo's own alpha channel (an RGBA PNG) is its mask.
+        ``stem(NAME).png``, ``NAME.png`` (COLMAP's convention) and ``NAME`` that exists; at a
+        URL, ``stem(NAME).png``. Without it, a photo's own alpha channel (an RGBA PNG) is its
+        mask.
     model_format : {"auto", "text", "binary"}, default "auto"
         Which files to read. ``"auto"`` takes the binary pair when both ``.bin`` files
         exist (COLMAP's own rule), else the text pair.
@@ -81,8 +86,8 @@ def read_colmap(
     Returns
     -------
     list of ViewRecord
-        One record per image, in the order of the images file. Files are checked to exist
-        here but decoded only by ``ViewRecord.image``. Records of SIMPLE_RADIAL, RADIAL and
+        One record per image, in the order of the images file. Files (not URLs) are checked
+        to exist here but decoded only by ``ViewRecord.image``. Records of SIMPLE_RADIAL, RADIAL and
         OPENCV cameras with a non-zero coefficient carry their ``distortion`` and decode to
         undistorted (H, W, 4) images; their ``camera`` is the pinhole camera of that image.
 
@@ -96,10 +101,14 @@ def read_colmap(
         id, zero quaternion, non-positive size or focal length), or a camera model other than
         SIMPLE_PINHOLE, PINHOLE, SIMPLE_RADIAL, RADIAL and OPENCV is used.
     """
-    sparse, images = Path(sparse_dir), Path(images_dir)
-    masks = None if masks_dir is None else Path(masks_dir)
+    sparse = Path(sparse_dir)
+    # A folder's URL stays a str (a Path would fold its "//").
+    images: Path | str = str(images_dir) if is_url(images_dir) else Path(images_dir)
+    masks: Path | str | None = None
+    if masks_dir is not None:
+        masks = str(masks_dir) if is_url(masks_dir) else Path(masks_dir)
     for folder in (sparse, images, masks):
-        if folder is not None and not folder.is_dir():
+        if isinstance(folder, Path) and not folder.is_dir():
             raise MissingFileError(f"COLMAP reader: folder not found: {folder}")
     records = []
     for entry, intr, camera in _posed(sparse, model_format):
@@ -111,10 +120,18 @@ def read_colmap(
             raise FormatError(
                 f"{where}: image name {entry.name!r} leaves the images folder {images}; COLMAP names are relative to it"
             )
-        image_path = images / entry.name
-        if not image_path.is_file():
-            raise MissingFileError(f"{where}: image {entry.name!r} not found: {image_path}")
-        mask_path = None if masks is None else _find_mask(masks, entry.name, where)
+        image_path: Path | str
+        if isinstance(images, str):
+            image_path = urls.join(images, entry.name)
+        else:
+            image_path = images / entry.name
+            if not image_path.is_file():
+                raise MissingFileError(f"{where}: image {entry.name!r} not found: {image_path}")
+        mask_path: Path | str | None = None
+        if isinstance(masks, str):
+            mask_path = urls.join(masks, str(Path(entry.name).with_suffix(".png")))
+        elif masks is not None:
+            mask_path = _find_mask(masks, entry.name, where)
         records.append(
             ViewRecord(entry.name, camera, image_path, mask_path, intr.distortion, image_alpha=masks is None)
         )

@@ -11,15 +11,26 @@ use vdtex_core::files::image::Pixels;
 #[pyfunction]
 pub fn read_image(py: Python<'_>, path: std::path::PathBuf) -> PyResult<Py<PyAny>> {
     let d = py.detach(move || vdtex_core::files::image::read_image(&path)).py_err()?;
+    Ok(decoded_array(py, d))
+}
+
+/// [`read_image`] of a file's bytes (fetched from a URL), `name` in the errors.
+#[pyfunction]
+pub fn decode_image(py: Python<'_>, data: Vec<u8>, name: String) -> PyResult<Py<PyAny>> {
+    let d = py.detach(move || vdtex_core::files::image::decode_image(&data, &name)).py_err()?;
+    Ok(decoded_array(py, d))
+}
+
+fn decoded_array(py: Python<'_>, d: vdtex_core::files::image::Decoded) -> Py<PyAny> {
     let (h, w, c) = (d.height as usize, d.width as usize, d.channels as usize);
-    Ok(match d.pixels {
+    match d.pixels {
         Pixels::U8(p) if c == 1 => Array2::from_shape_vec((h, w), p).expect("h×w").into_pyarray(py).into_any().unbind(),
         Pixels::U8(p) => Array3::from_shape_vec((h, w, c), p).expect("h×w×c").into_pyarray(py).into_any().unbind(),
         Pixels::U16(p) if c == 1 => {
             Array2::from_shape_vec((h, w), p).expect("h×w").into_pyarray(py).into_any().unbind()
         }
         Pixels::U16(p) => Array3::from_shape_vec((h, w, c), p).expect("h×w×c").into_pyarray(py).into_any().unbind(),
-    })
+    }
 }
 
 /// Writes a (H, W) or (H, W, C) uint8/uint16 array as PNG, atomically.
@@ -88,6 +99,16 @@ pub fn write_exr(py: Python<'_>, path: std::path::PathBuf, array: &Bound<'_, PyA
 #[pyfunction]
 pub fn read_exr(py: Python<'_>, path: std::path::PathBuf) -> PyResult<Bound<'_, PyArray3<f32>>> {
     let (w, h, rgba) = py.detach(move || vdtex_core::files::image::read_exr(&path)).py_err()?;
-    let flat = rgba.into_flattened();
-    Ok(Array3::from_shape_vec((h as usize, w as usize, 4), flat).expect("h×w×4").into_pyarray(py))
+    Ok(exr_array(py, w, h, rgba))
+}
+
+/// [`read_exr`] of a file's bytes (fetched from a URL), `name` in the errors.
+#[pyfunction]
+pub fn decode_exr(py: Python<'_>, data: Vec<u8>, name: String) -> PyResult<Bound<'_, PyArray3<f32>>> {
+    let (w, h, rgba) = py.detach(move || vdtex_core::files::image::decode_exr(data, &name)).py_err()?;
+    Ok(exr_array(py, w, h, rgba))
+}
+
+fn exr_array(py: Python<'_>, w: u32, h: u32, rgba: Vec<[f32; 4]>) -> Bound<'_, PyArray3<f32>> {
+    Array3::from_shape_vec((h as usize, w as usize, 4), rgba.into_flattened()).expect("h×w×4").into_pyarray(py)
 }

@@ -32,6 +32,8 @@ fn _vdtex(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(image::read_image, m)?)?;
     m.add_function(wrap_pyfunction!(image::write_png, m)?)?;
     m.add_function(wrap_pyfunction!(image::read_exr, m)?)?;
+    m.add_function(wrap_pyfunction!(image::decode_image, m)?)?;
+    m.add_function(wrap_pyfunction!(image::decode_exr, m)?)?;
     m.add_function(wrap_pyfunction!(image::write_exr, m)?)?;
     m.add_function(wrap_pyfunction!(image::write_bytes, m)?)?;
     m.add_function(wrap_pyfunction!(persist::save_model, m)?)?;

@@ -21,20 +21,21 @@ pub struct Decoded {
 /// Decodes a PNG or JPEG file. Gray, gray+alpha, RGB and RGBA keep their channel count; 16-bit
 /// PNGs stay 16-bit; float formats are converted to 16-bit.
 pub fn read_image(path: &Path) -> Result<Decoded> {
-    let bytes = std::fs::read(path).map_err(Error::io(path))?;
-    let reader = image::ImageReader::new(std::io::Cursor::new(&bytes))
+    decode_image(&std::fs::read(path).map_err(Error::io(path))?, &path.display().to_string())
+}
+
+/// [`read_image`] of a file's bytes (fetched from a URL), `name` in the errors.
+pub fn decode_image(bytes: &[u8], name: &str) -> Result<Decoded> {
+    let reader = image::ImageReader::new(std::io::Cursor::new(bytes))
         .with_guessed_format()
-        .map_err(|e| Error::Format(format!("{}: {e}", path.display())))?;
-    if reader.format() == Some(image::ImageFormat::Jpeg) && !jpeg_is_complete(&bytes) {
+        .map_err(|e| Error::Format(format!("{name}: {e}")))?;
+    if reader.format() == Some(image::ImageFormat::Jpeg) && !jpeg_is_complete(bytes) {
         return Err(Error::Format(format!(
-            "{}: truncated JPEG: the file ends ({} bytes) before the image's end marker",
-            path.display(),
+            "{name}: truncated JPEG: the file ends ({} bytes) before the image's end marker",
             bytes.len()
         )));
     }
-    let img = reader
-        .decode()
-        .map_err(|e| Error::Format(format!("{}: not a readable PNG or JPEG image ({e})", path.display())))?;
+    let img = reader.decode().map_err(|e| Error::Format(format!("{name}: not a readable PNG or JPEG image ({e})")))?;
     let (width, height) = (img.width(), img.height());
     use image::DynamicImage as D;
     let (channels, pixels) = match img {
@@ -138,9 +139,13 @@ pub fn write_exr(path: &Path, width: u32, height: u32, rgba: &[[f32; 4]]) -> Res
 /// `(width, height, pixels)`. Half and uint samples are converted to float; a missing alpha
 /// channel reads as 1.
 pub fn read_exr(path: &Path) -> Result<(u32, u32, Vec<[f32; 4]>)> {
+    decode_exr(std::fs::read(path).map_err(Error::io(path))?, &path.display().to_string())
+}
+
+/// [`read_exr`] of a file's bytes (fetched from a URL), `name` in the errors.
+pub fn decode_exr(bytes: Vec<u8>, name: &str) -> Result<(u32, u32, Vec<[f32; 4]>)> {
     use exr::prelude::{ReadChannels, ReadLayers};
-    let bytes = std::fs::read(path).map_err(Error::io(path))?;
-    check_exr_size(path, &bytes)?;
+    check_exr_size(name, &bytes)?;
     let image = exr::prelude::read()
         .no_deep_data()
         .largest_resolution_level()
@@ -153,11 +158,11 @@ pub fn read_exr(path: &Path) -> Result<(u32, u32, Vec<[f32; 4]>)> {
         .first_valid_layer()
         .all_attributes()
         .from_buffered(std::io::Cursor::new(bytes))
-        .map_err(|e| Error::Format(format!("{}: not a readable OpenEXR RGB(A) image ({e})", path.display())))?;
+        .map_err(|e| Error::Format(format!("{name}: not a readable OpenEXR RGB(A) image ({e})")))?;
     let size = image.layer_data.size;
     let (width, height) = (u32::try_from(size.width()), u32::try_from(size.height()));
     let (Ok(width), Ok(height)) = (width, height) else {
-        return Err(Error::Format(format!("{}: EXR image of {}×{} is too large", path.display(), size.0, size.1)));
+        return Err(Error::Format(format!("{name}: EXR image of {}×{} is too large", size.0, size.1)));
     };
     Ok((width, height, image.layer_data.channel_data.pixels.1))
 }
@@ -169,9 +174,9 @@ pub const MAX_SIDE: usize = 1 << 20;
 /// allocated for them: sides beyond [`MAX_SIDE`], or float RGBA pixels beyond
 /// nine tenths of the memory available (a few mutated header bytes claimed 16 million columns,
 /// and the decoder allocated 1.5 GB for an 8 × 6 file).
-fn check_exr_size(path: &Path, bytes: &[u8]) -> Result<()> {
+fn check_exr_size(name: &str, bytes: &[u8]) -> Result<()> {
     let meta = exr::meta::MetaData::read_from_buffered(std::io::Cursor::new(bytes), false)
-        .map_err(|e| Error::Format(format!("{}: not a readable OpenEXR RGB(A) image ({e})", path.display())))?;
+        .map_err(|e| Error::Format(format!("{name}: not a readable OpenEXR RGB(A) image ({e})")))?;
     let max = MAX_SIDE;
     for h in &meta.headers {
         let (w, ht) = (h.layer_size.width(), h.layer_size.height());
@@ -179,8 +184,7 @@ fn check_exr_size(path: &Path, bytes: &[u8]) -> Result<()> {
         let room = crate::memory::available().map_or(u128::MAX, |a| u128::from(a / 10 * 9));
         if w > max || ht > max || need > room {
             return Err(Error::Format(format!(
-                "{}: the EXR header claims {w}×{ht} pixels ({} as float RGBA), {}",
-                path.display(),
+                "{name}: the EXR header claims {w}×{ht} pixels ({} as float RGBA), {}",
                 crate::memory::human(u64::try_from(need).unwrap_or(u64::MAX)),
                 if w > max || ht > max {
                     format!("beyond the largest side vdtex reads, {max}")
