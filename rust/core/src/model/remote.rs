@@ -26,7 +26,6 @@ use crate::view::{ImageSource, Summary, View, ViewKind};
 use std::path::Path;
 use std::sync::{Arc, RwLock};
 
-/// Per photo, its well-exposed cells: (key, ln rgb).
 /// A group's independent sums, coverage sums and each photo's dependent lists (if wanted).
 type GroupSums = (Partial, Partial, Vec<Option<Vec<DependentPart>>>);
 /// The photos' sums, added, and the dependent lists made, as the model caches them.
@@ -395,21 +394,12 @@ impl Model {
     /// Every photo's usable cells at layer `k`, from the workers.
     pub(super) fn remote_cells(&self, w: &mut dyn Workers, k: u32, per_task: usize) -> Result<Overlaps> {
         let mut out = Overlaps::new(self.views.len());
-        let mut groups = self.views.chunks(per_task.max(1));
-        let mut n = 0;
-        w.map(Stage::Exposure, self.requests(Stage::Exposure, k, per_task, &[])?, &mut |a| {
-            let g = groups.next().ok_or_else(|| self.answered(n + 1))?;
-            decoded(&a, |d| {
-                for _ in g {
-                    let keys: Vec<u64> = d.vec("cell keys")?;
-                    let ln: Vec<f64> = d.slice(keys.len() * 3, "cell colours")?;
-                    out.add(n, keys.into_iter().zip(ln.chunks(3).map(|c| [c[0], c[1], c[2]])).collect());
-                    n += 1;
-                }
-                Ok(())
-            })
+        self.each_answer(w, Stage::Exposure, k, per_task, |d, photo| {
+            let keys: Vec<u64> = d.vec("cell keys")?;
+            let ln: Vec<f64> = d.slice(keys.len() * 3, "cell colours")?;
+            out.add(photo, keys.into_iter().zip(ln.chunks(3).map(|c| [c[0], c[1], c[2]])).collect());
+            Ok(())
         })?;
-        self.check_answers(n)?;
         Ok(out)
     }
 
@@ -421,13 +411,27 @@ impl Model {
         per_task: usize,
         bands: &mut outliers::Bands,
     ) -> Result<()> {
+        let views = self.views.len();
+        self.each_answer(w, Stage::Outliers, k, per_task, |d, _| bands.add(outliers::read_observations(d, views)?))
+    }
+
+    /// Each photo's part of the workers' answers to a calibration `stage` at layer `k`, in order,
+    /// to `take(answer, photo)`, as the answers come.
+    fn each_answer(
+        &self,
+        w: &mut dyn Workers,
+        stage: Stage,
+        k: u32,
+        per_task: usize,
+        mut take: impl FnMut(&mut Decoder<'_>, usize) -> Result<()>,
+    ) -> Result<()> {
         let mut groups = self.views.chunks(per_task.max(1));
         let mut n = 0;
-        w.map(Stage::Outliers, self.requests(Stage::Outliers, k, per_task, &[])?, &mut |a| {
+        w.map(stage, self.requests(stage, k, per_task, &[])?, &mut |a| {
             let g = groups.next().ok_or_else(|| self.answered(n + 1))?;
             decoded(&a, |d| {
                 for _ in g {
-                    bands.add(outliers::read_observations(d, self.views.len())?)?;
+                    take(d, n)?;
                     n += 1;
                 }
                 Ok(())
