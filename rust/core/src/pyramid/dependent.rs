@@ -37,7 +37,31 @@ fn encode(e: [f32; 4]) -> [u16; 4] {
 
 #[inline]
 fn decode(e: [u16; 4]) -> [f32; 4] {
-    e.map(|x| f16::from_bits(x).to_f32())
+    [to_f32(e[0]), to_f32(e[1]), to_f32(e[2]), to_f32(e[3])]
+}
+
+/// One f16 as f32, exactly, inlined: `half`'s conversion of a single value checks the CPU and
+/// calls an F16C function each time, a third of a frame's array lookups (benches/README.md,
+/// "The texture update's regression since f9f428f"). Shifting the half's exponent and mantissa into place and
+/// multiplying by 2^112 rebiases the exponent, and normalises subnormals exactly; infinities
+/// and NaNs (which a loaded layer never holds, see [`DependentLayer::inconsistency`]) take
+/// `half`'s path.
+#[inline(always)]
+fn to_f32(h: u16) -> f32 {
+    if h & 0x7c00 == 0x7c00 {
+        return f16::from_bits(h).to_f32();
+    }
+    let magnitude = f32::from_bits(((h & 0x7fff) as u32) << 13) * f32::from_bits(0x7780_0000);
+    f32::from_bits(magnitude.to_bits() | ((h & 0x8000) as u32) << 16)
+}
+
+/// The place of element `e` among a cell's stored ones (its mask `m`), if it is stored.
+#[inline]
+fn rank(m: &[u64], e: usize) -> Option<usize> {
+    let (word, bit) = (e / 64, e % 64);
+    (m[word] >> bit & 1 == 1).then(|| {
+        (m[..word].iter().map(|x| x.count_ones()).sum::<u32>() + (m[word] & ((1 << bit) - 1)).count_ones()) as usize
+    })
 }
 
 impl DependentLayer {
@@ -143,14 +167,25 @@ impl DependentLayer {
     /// Element `e` of cell `i`: (P, a), zero where not stored.
     #[inline]
     pub fn element(&self, i: usize, e: usize) -> [f32; 4] {
+        rank(self.cell_mask(i), e).map_or([0.0; 4], |r| decode(self.elements[self.start[i] as usize + r]))
+    }
+
+    /// Σ w·element of cell `i` over `taps` (element, weight), in their order: a frame's bilinear
+    /// lookup of the cell's array, with its mask and first element read once.
+    #[inline]
+    pub fn weighted(&self, i: usize, taps: &[(usize, f32); 4]) -> [f32; 4] {
         let m = self.cell_mask(i);
-        let (word, bit) = (e / 64, e % 64);
-        if m[word] & (1 << bit) == 0 {
-            return [0.0; 4];
+        let first = self.start[i] as usize;
+        let mut out = [0.0f32; 4];
+        for &(e, w) in taps {
+            if let Some(r) = rank(m, e).filter(|_| w > 0.0) {
+                let v = decode(self.elements[first + r]);
+                for (x, y) in out.iter_mut().zip(v) {
+                    *x += w * y;
+                }
+            }
         }
-        let before: u32 =
-            m[..word].iter().map(|x| x.count_ones()).sum::<u32>() + (m[word] & ((1 << bit) - 1)).count_ones();
-        decode(self.elements[self.start[i] as usize + before as usize])
+        out
     }
 
     /// Cell `i` as a dense n² array (zeros where not stored).
@@ -249,6 +284,14 @@ impl DependentLayer {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_inlined_conversion_equals_halfs_for_every_half() {
+        for h in 0..=u16::MAX {
+            let (want, got) = (f16::from_bits(h).to_f32(), to_f32(h));
+            assert!(want.to_bits() == got.to_bits() || (want.is_nan() && got.is_nan()), "{h:#06x}: {want} {got}");
+        }
+    }
 
     #[test]
     fn cells_round_trip_and_leave_weightless_elements_out() {

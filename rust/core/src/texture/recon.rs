@@ -458,14 +458,7 @@ fn lookup(n: u32, extent: [u8; 4], frame: &Frame, from: Vec3, cam: Vec3) -> Opti
 /// colour is P − a·independent.
 #[inline]
 fn offset_at(layer: &DependentLayer, cell: usize, taps: &[(usize, f32); 4], indep: [f32; 3]) -> Vec3 {
-    let mut e = [0.0f32; 4];
-    for &(ix, w) in taps {
-        if w > 0.0 {
-            for (x, v) in e.iter_mut().zip(layer.element(cell, ix)) {
-                *x += w * v;
-            }
-        }
-    }
+    let e = layer.weighted(cell, taps);
     Vec3::new(e[0], e[1], e[2]) - e[3] * Vec3::from(indep)
 }
 
