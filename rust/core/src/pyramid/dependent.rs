@@ -42,10 +42,10 @@ fn decode(e: [u16; 4]) -> [f32; 4] {
 
 /// One f16 as f32, exactly, inlined: `half`'s conversion of a single value checks the CPU and
 /// calls an F16C function each time, a third of a frame's array lookups (benches/README.md,
-/// "The texture update's regression since f9f428f"). Shifting the half's exponent and mantissa into place and
-/// multiplying by 2^112 rebiases the exponent, and normalises subnormals exactly; infinities
-/// and NaNs (which a loaded layer never holds, see [`DependentLayer::inconsistency`]) take
-/// `half`'s path.
+/// "The texture update's regression since f9f428f"). Shifting the half's exponent and mantissa
+/// into place and multiplying by 2^112 rebiases the exponent and normalises subnormals exactly;
+/// infinities and NaNs (which a loaded layer never holds, see
+/// [`DependentLayer::inconsistency`]) take `half`'s path.
 #[inline(always)]
 fn to_f32(h: u16) -> f32 {
     if h & 0x7c00 == 0x7c00 {
@@ -178,7 +178,9 @@ impl DependentLayer {
         let first = self.start[i] as usize;
         let mut out = [0.0f32; 4];
         for &(e, w) in taps {
-            if let Some(r) = rank(m, e).filter(|_| w > 0.0) {
+            if w > 0.0
+                && let Some(r) = rank(m, e)
+            {
                 let v = decode(self.elements[first + r]);
                 for (x, y) in out.iter_mut().zip(v) {
                     *x += w * y;
@@ -311,6 +313,16 @@ mod tests {
                 assert!(want.iter().zip(got).all(|(x, y)| (x - y).abs() < 1e-3), "{n} {e}: {want:?} {got:?}");
             }
             assert_eq!(l.element(1, n2 - 1), [1.0, 0.0, 0.0, 1.0]);
+            // A lookup's weighted taps: Σ w·element in tap order, unstored and weightless taps adding nothing.
+            let taps = [(0, 0.25), (1, 0.5), (3, 0.0), (n2 - 1, 0.25)];
+            let mut want = [0.0f32; 4];
+            for &(e, w) in &taps {
+                for (x, y) in want.iter_mut().zip(l.element(0, e)) {
+                    *x += w * y;
+                }
+            }
+            assert_eq!(l.weighted(0, &taps), want);
+            assert_eq!(l.weighted(1, &taps), [0.25, 0.0, 0.0, 0.25]);
             assert_eq!(l.element(1, 0), [0.0; 4]);
             let dense = l.array(1);
             assert_eq!(dense[n2 - 1], [1.0, 0.0, 0.0, 1.0]);
